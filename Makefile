@@ -1,0 +1,34 @@
+# drill_twin: `make demo` and `make test` set up everything from the pinned files.
+# DDS must stay on loopback on these machines (and is the sane default for a local twin);
+# real multi-machine deployments set their own ROS_AUTOMATIC_DISCOVERY_RANGE.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: venv demo test test-fast bench clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt setup.py
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade 'pip==26.3'
+	$(PY) -m pip install --quiet -r requirements.txt -c constraints.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+demo: venv
+	$(VENV)/bin/drill-twin demo
+
+test: venv
+	$(PY) -m pytest -q -p no:cacheprovider test
+
+test-fast: venv
+	$(PY) -m pytest -q -p no:cacheprovider -m "not slow" test
+
+bench: venv
+	$(PY) benchmarks/bench_core.py
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info

@@ -1,0 +1,1 @@
+"""Pure numerical core: no ROS, no file I/O."""

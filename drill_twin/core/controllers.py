@@ -1,0 +1,188 @@
+"""Top-drive controllers (Eq. 6-13): stiff PI, SoftSpeed PI, ZTorque; SoftSpeed design.
+
+One control law, :meth:`PIController.law`, serves both the paper's continuous-time
+controller (its states are integrated with the plant, see :mod:`.integrator`) and the
+sampled controller (:meth:`PIController.update`, zero-order hold, forward-Euler integral),
+which is what ``controller_node`` runs.
+
+Torque limit: the output is clamped to +-``torque_limit_nm``; anti-windup by conditional
+integration (the integral stops while the output is saturated and the error pushes further).
+
+ZTorque (model-notes section 4): string-torque estimate T^ = T_drive - Ir dw_top/dt,
+high-passed with time constant tau, e = Omega - w_top - a T^_hp / Z, fed to a PI.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..config import ControllerConfig, StringConfig
+from ..errors import ConfigError
+from .string import build_model, modal_analysis
+
+__all__ = [
+    "PIController",
+    "paper_gains",
+    "design_softspeed",
+    "SoftSpeedDesign",
+    "reflection_coefficient",
+    "sampled_stiffness_ratio",
+    "check_sampled_stability",
+]
+
+
+def paper_gains(strategy: str) -> tuple[float, float]:
+    """(KP [N m s/rad], KI [N m/rad]) published by the paper (ZTorque: the stiff PI)."""
+    return {"stiff": (120e3, 120e3), "softspeed": (1860.0, 611.0), "ztorque": (120e3, 120e3)}[strategy]
+
+
+class PIController:
+    """PI speed controller of the top drive, with optional ZTorque torque feedback.
+
+    State: ``z`` integral of the speed error [rad], ``lp`` low-passed torque estimate [N m]
+    (ZTorque only). ``ir_kg_m2`` and ``impedance`` (Z [N m s/rad]) are needed by ZTorque.
+    """
+
+    def __init__(self, cfg: ControllerConfig, omega_set: float, ir_kg_m2: float, impedance: float) -> None:
+        self.cfg = cfg
+        self.omega_set = float(omega_set)
+        self.ir = float(ir_kg_m2)
+        self.impedance = float(impedance)
+        self.z = 0.0
+        self.lp = 0.0
+        self._prev_w: float | None = None
+        self._prev_torque = 0.0
+        self._ztorque = cfg.strategy == "ztorque"
+
+    # -- the law shared by the continuous and the sampled forms
+    def law(self, w_top: float, t_hat: float, z: float, lp: float) -> tuple[float, float, float]:
+        """Return (torque [N m], dz/dt [rad/s], dlp/dt [N m/s]) at speed ``w_top`` [rad/s].
+
+        ``t_hat`` is the string-torque estimate at the top [N m] (used by ZTorque).
+        """
+        c = self.cfg
+        e = self.omega_set - w_top
+        dlp = 0.0
+        if self._ztorque:
+            e -= c.mobility * (t_hat - lp) / self.impedance
+            dlp = (t_hat - lp) / c.hp_tau_s
+        u = c.kp * e + c.ki * z
+        lim = c.torque_limit_nm
+        if u > lim:
+            return lim, (0.0 if e > 0 else e), dlp
+        if u < -lim:
+            return -lim, (0.0 if e < 0 else e), dlp
+        return u, e, dlp
+
+    # -- sampled form (zero-order hold)
+    def update(self, w_top: float, dt: float, applied_torque: float | None = None) -> float:
+        """One sample: torque to hold for the next ``dt`` [s] given top speed ``w_top``.
+
+        ZTorque estimates T^ = T_prev - Ir (w - w_prev)/dt from the previous applied
+        torque (``applied_torque`` if given, else the previous command).
+        """
+        t_hat = 0.0
+        if self._ztorque:
+            prev_t = self._prev_torque if applied_torque is None else applied_torque
+            if self._prev_w is None:
+                t_hat = prev_t
+                self.lp = t_hat
+            else:
+                t_hat = prev_t - self.ir * (w_top - self._prev_w) / dt
+        torque, dz, dlp = self.law(w_top, t_hat, self.z, self.lp)
+        self.z += dt * dz
+        self.lp += dt * dlp
+        self._prev_w = w_top
+        self._prev_torque = torque
+        return torque
+
+    def set_speed(self, omega_set: float) -> None:
+        """Change the set speed [rad/s] bumplessly: the integral absorbs the KP step."""
+        if self.cfg.ki > 0:
+            self.z -= self.cfg.kp * (omega_set - self.omega_set) / self.cfg.ki
+        self.omega_set = float(omega_set)
+
+    def reset(self, z: float = 0.0, lp: float = 0.0) -> None:
+        self.z, self.lp, self._prev_w, self._prev_torque = z, lp, None, 0.0
+
+
+def reflection_coefficient(w: np.ndarray | float, kp: float, ki: float, ir: float, z: float) -> np.ndarray | float:
+    """Drive reflection coefficient r(w) of Eq. 8 (complex)."""
+    x = w * ir - ki / w
+    return -(kp - z + 1j * x) / (kp + z + 1j * x)
+
+
+@dataclass(frozen=True)
+class SoftSpeedDesign:
+    kp: float  # [N m s/rad]
+    ki: float  # [N m/rad]
+    omega_s: float  # stick-slip frequency used [rad/s]
+    impedance: float  # Z [N m s/rad]
+    reading: str
+
+
+def design_softspeed(string: StringConfig, mobility: float = 0.25, reading: str = "fixed_top_mode") -> SoftSpeedDesign:
+    """SoftSpeed gains KP = Z/a, KI = Jr ws^2 (Eq. 9-12) for a string and its Ir.
+
+    Readings of Eq. 11 for the stick-slip frequency ws:
+
+    - ``fixed_top_mode`` (default): ws = the first natural frequency of the string with
+      the top clamped. This is what the transcendental equation approximates (a pipe of
+      length l with a lumped BHA at the bottom, clamped at the top), and with Ir = 900 it
+      gives KI ~ 604 N m/rad against the paper's 611 (Ir ~ 912 reproduces 611 exactly).
+    - ``kyllingstad``: ws = (pi - 2 atan(ws J_bha / Z)) c / (2 l) with the BHA inertia in
+      the arctan (Kyllingstad & Nessjoen's form), solved by root bracketing.
+    - ``paper_literal``: Eq. 11 as printed, with Jr in the arctan. It cannot reproduce the
+      published KI for any Jr (Jr ws^2 stays below G J_pipe / l); offered for comparison.
+    """
+    if not 0 < mobility < 1:
+        raise ConfigError(f"mobility a must be in (0, 1), got {mobility}")
+    z = string.pipe_impedance
+    pipe = string.sections[0]
+    c = math.sqrt(string.shear_modulus_pa / string.density_kg_m3)
+    l_pipe = pipe.length_m
+    if reading == "fixed_top_mode":
+        ws = float(modal_analysis(build_model(string), top_fixed=True)[0][0])
+    elif reading in ("kyllingstad", "paper_literal"):
+        if reading == "kyllingstad":
+            j = sum(s.polar_moment_m4 * s.length_m for s in string.sections[1:]) * string.density_kg_m3
+            j += string.density_kg_m3 * string.bit.length_m * string.bit.polar_moment_m4
+        else:
+            j = string.ir_kg_m2
+        f = lambda w: w - (math.pi - 2.0 * math.atan(w * j / z)) * c / (2.0 * l_pipe)  # noqa: E731
+        ws = brentq(f, 1e-9, math.pi * c / (2.0 * l_pipe) + 1e-9)
+    else:
+        raise ConfigError(f"unknown SoftSpeed reading '{reading}': fixed_top_mode, kyllingstad or paper_literal")
+    return SoftSpeedDesign(kp=z / mobility, ki=string.ir_kg_m2 * ws**2, omega_s=ws, impedance=z, reading=reading)
+
+
+def sampled_stiffness_ratio(kp: float, dt: float, ir: float) -> float:
+    """KP dt / Ir: sampled P control of the top inertia is stable below 2, monotone below 1.
+
+    The top inertia alone under sampled P control obeys w[k+1] = (1 - KP dt/Ir) w[k].
+    """
+    return kp * dt / ir
+
+
+def check_sampled_stability(cfg: ControllerConfig, ir: float) -> str | None:
+    """A warning text when the control period is too long for the gains, else None."""
+    if not cfg.sampled:
+        return None
+    r = sampled_stiffness_ratio(cfg.kp, cfg.control_period_s, ir)
+    if r >= 2.0:
+        return (f"control period {cfg.control_period_s * 1e3:.3g} ms is UNSTABLE for KP = {cfg.kp:g} N m s/rad "
+                f"and Ir = {ir:g} kg m^2 (KP dt / Ir = {r:.2f} >= 2): raise the control rate above "
+                f"{cfg.kp / (2 * ir):.0f} Hz")
+    if r >= 1.0:
+        return (f"control period {cfg.control_period_s * 1e3:.3g} ms is long for KP = {cfg.kp:g} N m s/rad "
+                f"(KP dt / Ir = {r:.2f} >= 1: the top-drive loop rings at the Nyquist frequency)")
+    return None
+
+
+def with_paper_gains(cfg: ControllerConfig) -> ControllerConfig:
+    kp, ki = paper_gains(cfg.strategy)
+    return replace(cfg, kp=kp, ki=ki)

@@ -1,0 +1,84 @@
+"""The stateful twin: what ``plant_node`` wraps and the sampled simulation drives.
+
+:class:`TwinPlant` owns the state vector, the random stream and the operating inputs
+(WOB) and advances exactly one control period per :meth:`step` with a held top torque.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config import TwinConfig
+from .bitrock import burn_in_h
+from .integrator import Plant
+from .string import build_model
+
+__all__ = ["TwinPlant", "make_plant", "substeps_per_period"]
+
+
+def make_plant(cfg: TwinConfig) -> Plant:
+    return Plant(build_model(cfg.string), cfg.bitrock, cfg.stochastic, cfg.dt_s)
+
+
+def substeps_per_period(period_s: float, dt_s: float) -> int:
+    return max(1, int(round(period_s / dt_s)))
+
+
+class TwinPlant:
+    """One drill string, advanced one control period at a time.
+
+    ``x0`` is the initial state (default: at rest). When stochastic, H starts from a
+    15 s burn-in at the set speed (one draw from the seeded stream), unless ``x0``
+    already carries a non-zero H or ``burn_in=False``.
+    """
+
+    def __init__(self, cfg: TwinConfig, period_s: float, x0: NDArray[np.float64] | None = None,
+                 rng: np.random.Generator | None = None, burn_in: bool = True) -> None:
+        self.cfg = cfg
+        self.plant = make_plant(cfg)
+        self.n_sub = substeps_per_period(period_s, cfg.dt_s)
+        self.period_s = self.n_sub * cfg.dt_s
+        self.rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+        self.x = self.plant.rest_state() if x0 is None else np.array(x0, dtype=float)
+        self.wob_n = cfg.wob_n
+        self.t = 0.0
+        self.steps = 0
+        self.torque_nm = 0.0
+        sp = cfg.stochastic
+        if sp is not None and burn_in and self.x[self.plant.i_h] == 0.0:
+            self.x[self.plant.i_h] = burn_in_h(self.rng, cfg.omega_set, sp)
+        self._sqdt = math.sqrt(cfg.dt_s)
+
+    def draw(self) -> NDArray[np.float64]:
+        """Wiener increments for one period (zeros when deterministic)."""
+        if self.cfg.stochastic is None:
+            return np.zeros(self.n_sub)
+        return self._sqdt * self.rng.standard_normal(self.n_sub)
+
+    def step(self, torque_nm: float) -> None:
+        """Advance one control period holding ``torque_nm`` [N m] at the top."""
+        self.torque_nm = float(torque_nm)
+        self.x = self.plant.advance(self.x, self.wob_n, self.draw(), torque=self.torque_nm)
+        self.steps += 1
+        self.t = self.steps * self.period_s
+
+    # --- measurements (SI)
+    @property
+    def top_speed(self) -> float:
+        return float(self.x[self.plant.i_top_w])
+
+    @property
+    def bit_speed(self) -> float:
+        return float(self.x[self.plant.i_bit_w])
+
+    @property
+    def tob(self) -> float:
+        """Torque on bit [N m]."""
+        return self.plant.bit_torque(self.x, self.wob_n)
+
+    @property
+    def H(self) -> float:
+        return float(self.x[self.plant.i_h])

@@ -1,0 +1,68 @@
+"""The single schema of every parameter: name, type, default, unit, bounds, description.
+
+``config/twin.yaml``, the ROS nodes' declared parameters (descriptors, ranges) and the
+CLIs' ``--config`` all come from this table. No ROS import here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["ParamSpec", "PARAMS", "PARAMS_BY_NAME", "defaults", "STRATEGIES"]
+
+STRATEGIES = ("stiff", "softspeed", "ztorque")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: Any
+    description: str
+    unit: str = ""
+    min: float | None = None
+    max: float | None = None
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+
+    @property
+    def type(self) -> type:
+        return type(self.default)
+
+
+_P = ParamSpec
+PARAMS: tuple[ParamSpec, ...] = (
+    _P("string_config_file", "", "drill-string YAML (Table 1 layout); '' = packaged config/drill_string.yaml", read_only=True),
+    _P("n_pipe_elements", 15, "number of equal drill-pipe elements", "-", 1, 200, read_only=True),
+    _P("ir_kg_m2", 900.0, "top-drive (rotary system) inertia; inferred, the paper does not state it", "kg m^2", 1.0, 1e5, read_only=True),
+    _P("wob_kn", 245.0, "weight on bit", "kN", 0.0, 2000.0),
+    _P("set_speed_rpm", 120.0, "top-drive set speed", "rpm", 0.0, 400.0),
+    _P("a0", 0.2290, "bit-rock a0 (Eq. 5)", "-", 0.0, 10.0),
+    _P("a1", 0.4687, "bit-rock a1 (Eq. 5)", "s/rad", 0.0, 5.0),
+    _P("a2", 8.0031, "bit-rock a2 (Eq. 5)", "s/rad", 0.0, 15.0),
+    _P("a3", 4.2250, "bit-rock a3 (Eq. 5)", "s^2/rad^2", 0.0, 10.0),
+    _P("stochastic", False, "stochastic bit-rock (coupled process, Eq. 14-18)"),
+    _P("nu1", 0.3220, "CP nu1 (Table 3)", "s^2/rad^2", 1e-9, 100.0),
+    _P("nu2", 0.0368, "CP nu2 (Table 3); must satisfy nu2 < sqrt(2 nu1)", "s/rad", 1e-9, 100.0),
+    _P("a0m", 0.2150, "CP mean a0 (Table 3)", "-", 0.0, 10.0),
+    _P("seed", 0, "random seed of the stochastic bit-rock", "-", 0, 2**31 - 1, read_only=True),
+    _P("dt_s", 0.001, "integrator step (stochastic Heun)", "s", 1e-5, 0.01, read_only=True),
+    _P("control_rate_hz", 100.0, "top-drive control / top_drive/speed rate", "Hz", 1.0, 1000.0, read_only=True),
+    _P("dmm_rate_hz", 50.0, "downhole DMM stream rate", "Hz", 1.0, 1000.0, read_only=True),
+    _P("strategy", "stiff", "top-drive controller", choices=STRATEGIES),
+    _P("torque_limit_nm", 0.0, "drive torque limit with anti-windup; 0 = unlimited", "N m", 0.0, 1e7),
+    _P("stiff.kp", 120e3, "stiff PI proportional gain", "N m s/rad", 0.0, 1e8),
+    _P("stiff.ki", 120e3, "stiff PI integral gain", "N m/rad", 0.0, 1e8),
+    _P("softspeed.kp", 1860.0, "SoftSpeed KP (paper Eq. 13)", "N m s/rad", 0.0, 1e8),
+    _P("softspeed.ki", 611.0, "SoftSpeed KI (paper Eq. 13)", "N m/rad", 0.0, 1e8),
+    _P("ztorque.kp", 120e3, "ZTorque inner PI KP", "N m s/rad", 0.0, 1e8),
+    _P("ztorque.ki", 120e3, "ZTorque inner PI KI", "N m/rad", 0.0, 1e8),
+    _P("ztorque.mobility", 0.25, "ZTorque mobility a (torque feedback weight)", "-", 0.0, 1.0),
+    _P("ztorque.hp_tau_s", 20.0, "ZTorque high-pass time constant", "s", 0.1, 1000.0),
+)
+PARAMS_BY_NAME: dict[str, ParamSpec] = {p.name: p for p in PARAMS}
+
+
+def defaults() -> dict[str, Any]:
+    """All parameters at their defaults, as a flat dict."""
+    return {p.name: p.default for p in PARAMS}

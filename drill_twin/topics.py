@@ -1,0 +1,22 @@
+"""The topic contract of the twin (names relative, so ``-r __ns:=/rig1`` namespaces a twin).
+
+Every topic carries ``std_msgs/msg/Float64`` in SI units, except ``/clock`` and
+``/diagnostics``. No ROS import here: the names are shared by the nodes, the recorder,
+the calibrator's defaults and the docs.
+"""
+
+__all__ = ["BIT_SPEED", "TOB", "WOB", "TOP_SPEED", "TOP_TORQUE", "TORQUE_CMD", "CLOCK", "DIAGNOSTICS",
+           "PLANT_TOPICS", "CONTROLLER_TOPICS", "FLOAT64"]
+
+BIT_SPEED = "dmm/bit_speed"  # [rad/s], dmm_rate_hz, plant -> out
+TOB = "dmm/tob"  # torque on bit [N m], dmm_rate_hz, plant -> out
+WOB = "dmm/wob"  # weight on bit [N], dmm_rate_hz, plant -> out
+TOP_SPEED = "top_drive/speed"  # [rad/s], control rate, plant -> controller
+TOP_TORQUE = "top_drive/torque"  # applied top torque [N m], control rate, plant -> controller
+TORQUE_CMD = "top_drive/torque_cmd"  # [N m], one per top_drive/speed in lock-step, controller -> plant
+CLOCK = "/clock"  # rosgraph_msgs/Clock, lock-step only
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
+
+FLOAT64 = "std_msgs/msg/Float64"
+PLANT_TOPICS = (BIT_SPEED, TOB, WOB, TOP_SPEED, TOP_TORQUE)
+CONTROLLER_TOPICS = (TORQUE_CMD,)

@@ -1,0 +1,48 @@
+"""Suite-wide settings: DDS on loopback only, a private ROS domain, a writable log dir.
+
+These machines may send traffic to loopback only, and DDS discovery multicasts on every
+interface by default. The suite therefore sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+(ROS_LOCALHOST_ONLY is ignored by Kilted) and refuses to run if it is set to anything
+else. Every test run gets its own ROS_DOMAIN_ID so parallel runs don't see each other.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "test"))
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+if os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] != "LOCALHOST":
+    raise pytest.UsageError(
+        "ROS_AUTOMATIC_DISCOVERY_RANGE must be LOCALHOST for this suite (DDS must stay on loopback); "
+        f"it is {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']!r}"
+    )
+# private domain per run (0..101 are safe for Fast DDS ports; avoid 0, the default)
+os.environ["ROS_DOMAIN_ID"] = os.environ.get("DRILL_TWIN_TEST_DOMAIN_ID", str(1 + os.getpid() % 100))
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="drill_twin_roslog_"))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def require_loopback_env() -> dict[str, str]:
+    """Environment for a process that starts ROS nodes; refuses anything but loopback DDS."""
+    env = dict(os.environ)
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
+        raise RuntimeError("refusing to start ROS nodes without ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST")
+    return env
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "slow: long-running test (still run by make test)")
+    config.addinivalue_line("markers", "ros: starts real ROS 2 nodes over DDS on loopback")
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    return require_loopback_env()

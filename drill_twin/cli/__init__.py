@@ -15,7 +15,7 @@ from ..errors import DrillTwinError
 
 __all__ = ["main", "OneLineParser"]
 
-_MODULES = ("simulate", "severity_map", "up", "record", "play", "bag", "calibrate")
+_MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate")
 
 
 class OneLineParser(argparse.ArgumentParser):

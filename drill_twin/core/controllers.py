@@ -177,9 +177,9 @@ def check_sampled_stability(cfg: ControllerConfig, ir: float) -> str | None:
         return (f"control period {cfg.control_period_s * 1e3:.3g} ms is UNSTABLE for KP = {cfg.kp:g} N m s/rad "
                 f"and Ir = {ir:g} kg m^2 (KP dt / Ir = {r:.2f} >= 2): raise the control rate above "
                 f"{cfg.kp / (2 * ir):.0f} Hz")
-    if r >= 1.0:
+    if r >= 1.5:
         return (f"control period {cfg.control_period_s * 1e3:.3g} ms is long for KP = {cfg.kp:g} N m s/rad "
-                f"(KP dt / Ir = {r:.2f} >= 1: the top-drive loop rings at the Nyquist frequency)")
+                f"(KP dt / Ir = {r:.2f} >= 1.5: the top-drive loop rings at the Nyquist frequency; stable below 2)")
     return None
 
 

@@ -111,6 +111,14 @@ class Plant:
         k2 = np.zeros(self.size)
         xp = np.empty(self.size)
         nu2 = self.stochastic.nu2 if self.stochastic is not None else 0.0
+        with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is reported below, not warned
+            self._loop(x, k1, k2, xp, wob_n, dW, torque, law, nu2, dt, hdt)
+        if not np.isfinite(x).all():
+            raise BlowUpError("the state became non-finite (numerical blow-up): reduce dt_s or check the parameters")
+        return x
+
+    def _loop(self, x, k1, k2, xp, wob_n, dW, torque, law, nu2, dt, hdt) -> None:  # noqa: ANN001
+        """The Heun substeps, in place on x (k1, k2, xp are scratch)."""
         ib, ih = self.i_bit_w, self.i_h
         ev = self._eval
         for dw in dW.tolist():
@@ -124,9 +132,6 @@ class Plant:
             k1 *= hdt
             x += k1
             x[ih] += 0.5 * (g1 + nu2 * xp.item(ib)) * dw
-        if not np.isfinite(x).all():
-            raise BlowUpError("the state became non-finite (numerical blow-up): reduce dt_s or check the parameters")
-        return x
 
     def rhs(self, x: NDArray[np.float64], wob_n: float, torque: float | None = None,
             law: ContinuousLaw | None = None) -> NDArray[np.float64]:

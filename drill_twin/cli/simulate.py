@@ -1,0 +1,72 @@
+"""``drill-twin simulate``: one offline run of the twin."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+
+import numpy as np
+
+from ..core.simulate import simulate
+from ..errors import ConfigError
+from .common import add_case_args, case_config
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="simulate one case offline and print its severity",
+                       description="Simulate one case offline (same model and step as the ROS plant).")
+    add_case_args(p)
+    p.add_argument("--duration", type=float, default=150.0, help="simulated time [s] (default 150)")
+    p.add_argument("--window", type=float, default=None,
+                   help="severity window at the end [s] (default: 60, or half the duration if shorter)")
+    p.add_argument("--start", choices=("spinup", "equilibrium", "deterministic"), default=None,
+                   help="initial condition (default: spinup; stochastic: the deterministic run's end state)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="PNG", help="write bit/top speed and TOB against time")
+    p.add_argument("--csv", metavar="CSV", help="write the sampled trajectories")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.duration <= 0:
+        raise ConfigError(f"--duration must be positive, got {args.duration}")
+    if args.window is None:
+        args.window = min(60.0, args.duration / 2)
+    if not 0 < args.window <= args.duration:
+        raise ConfigError(f"--window must be in (0, --duration], got {args.window}")
+    cfg = case_config(args)
+    res = simulate(cfg, args.duration, start=args.start, window_s=args.window)
+    out = {
+        "controller": cfg.controller.strategy,
+        "rpm": cfg.set_speed_rpm,
+        "wob_kn": cfg.wob_kn,
+        "stochastic": None if cfg.stochastic is None else asdict(cfg.stochastic),
+        "seed": cfg.seed,
+        "duration_s": args.duration,
+        "window_s": args.window,
+        "control_period_s": cfg.controller.control_period_s,
+        **res.summary(),
+    }
+    if args.csv:
+        hdr = "t_s,bit_speed_rad_s,top_speed_rad_s,top_torque_nm,tob_nm,H"
+        try:
+            np.savetxt(args.csv, np.column_stack([res.t, res.w_bit, res.w_top, res.torque_top, res.tob, res.H]),
+                       delimiter=",", header=hdr, comments="", fmt="%.9g")
+        except OSError as err:
+            raise ConfigError(f"cannot write {args.csv}: {err.strerror}") from err
+    if args.plot:
+        from ..plotting import plot_runs
+
+        plot_runs([(f"{cfg.controller.strategy}, {cfg.set_speed_rpm:g} rpm, {cfg.wob_kn:g} kN: SSS {res.severity:.2f}", res)],
+                  args.plot)
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(f"{cfg.controller.strategy} at {cfg.set_speed_rpm:g} rpm, {cfg.wob_kn:g} kN: severity {res.severity:.3f}"
+              f" ({'stick-slip' if res.severity > 0.8 else 'no severe stick-slip'})")
+    return 0

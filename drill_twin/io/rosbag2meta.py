@@ -1,0 +1,110 @@
+"""rosbag2 ``metadata.yaml``: read it, and write it (version 9, MCAP storage) for our own bags.
+
+The layout matches what rosbags' Writer and rosbag2 (Jazzy and later) write, so
+``ros2 bag info``/``ros2 bag play`` open the directory. No rclpy here.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import BagError
+
+__all__ = ["METADATA", "TopicRecord", "read_metadata", "write_metadata"]
+
+METADATA = "metadata.yaml"
+
+
+@dataclass(frozen=True)
+class TopicRecord:
+    """A topic's entry in metadata.yaml. ``type_hash`` is the RIHS01 hash ('' if unknown)."""
+
+    name: str
+    msgtype: str
+    message_count: int
+    type_hash: str = ""
+    serialization_format: str = "cdr"
+    offered_qos_profiles: str = ""
+
+
+def read_metadata(bag_dir: Path) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` mapping of ``bag_dir/metadata.yaml``."""
+    path = Path(bag_dir) / METADATA
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise BagError(f"cannot read {path}: {err.strerror}") from err
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        raise BagError(f"{path} is not valid YAML ({err.__class__.__name__}); run 'drill-twin bag repair {bag_dir}'") from err
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f"{path} has no 'rosbag2_bagfile_information'; run 'drill-twin bag repair {bag_dir}'")
+    return info
+
+
+def write_metadata(
+    bag_dir: Path,
+    files: Sequence[tuple[str, int, int, int]],
+    topics: Sequence[TopicRecord],
+    *,
+    storage: str = "mcap",
+    ros_distro: str = "kilted",
+    custom_data: dict[str, str] | None = None,
+) -> Path:
+    """Write ``bag_dir/metadata.yaml`` atomically (tmp file + rename).
+
+    ``files``: (relative path, start [ns since epoch], end [ns], message count) per storage file.
+    """
+    msg_total = sum(f[3] for f in files)
+    starts = [f[1] for f in files if f[3]]
+    ends = [f[2] for f in files if f[3]]
+    start = min(starts) if starts else 0
+    duration = (max(ends) - start) if ends else 0
+    info = {
+        "version": 9,
+        "storage_identifier": storage,
+        "relative_file_paths": [f[0] for f in files],
+        "duration": {"nanoseconds": int(duration)},
+        "starting_time": {"nanoseconds_since_epoch": int(start)},
+        "message_count": int(msg_total),
+        "topics_with_message_count": [
+            {
+                "topic_metadata": {
+                    "name": t.name,
+                    "type": t.msgtype,
+                    "serialization_format": t.serialization_format,
+                    "offered_qos_profiles": t.offered_qos_profiles,
+                    "type_description_hash": t.type_hash,
+                },
+                "message_count": int(t.message_count),
+            }
+            for t in topics
+        ],
+        "compression_format": "",
+        "compression_mode": "",
+        "files": [
+            {
+                "path": f[0],
+                "starting_time": {"nanoseconds_since_epoch": int(f[1] if f[3] else 0)},
+                "duration": {"nanoseconds": int(f[2] - f[1] if f[3] else 0)},
+                "message_count": int(f[3]),
+            }
+            for f in files
+        ],
+        "custom_data": dict(custom_data) if custom_data else None,
+        "ros_distro": ros_distro,
+    }
+    path = Path(bag_dir) / METADATA
+    tmp = path.with_suffix(".yaml.tmp")
+    try:
+        tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as err:
+        raise BagError(f"cannot write {path}: {err.strerror}") from err
+    return path

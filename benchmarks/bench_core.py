@@ -1,0 +1,69 @@
+"""Speed of one deterministic 150 s trajectory: the fixed-step core against scipy's LSODA.
+
+Run: ``.venv/bin/python benchmarks/bench_core.py [--repeat 3]``. Everything runs side by
+side in this one process (the machines are shared and noisy: compare the ratios). Case:
+stiff controller, 120 rpm, 245 kN (stick-slip), continuous control, from rest.
+LSODA is run at its default tolerances and at rtol = atol = 1e-8, which is about the
+accuracy of the fixed 1 ms Heun step (max bit-speed difference printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from drill_twin.config import load_twin_config
+from drill_twin.core.plant import make_plant
+from drill_twin.core.simulate import make_controller, simulate
+
+
+def _best(fn, repeat: int) -> tuple[float, object]:
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=150.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args()
+    cfg = load_twin_config(continuous=True)
+    T = a.duration
+    rows = []
+    t_core, ref = _best(lambda: simulate(cfg, T), a.repeat)
+    rows.append(("fixed-step core (numpy, Heun dt=1 ms)", t_core, 0.0, ref.severity))
+    p = make_plant(cfg)
+    law = make_controller(cfg).law
+    for label, kw in (("scipy LSODA (default rtol=1e-3)", {}), ("scipy LSODA (rtol=atol=1e-8)", {"rtol": 1e-8, "atol": 1e-8})):
+        el, sol = _best(lambda kw=kw: solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n, law=law), (0, T), p.rest_state(),
+                                                method="LSODA", t_eval=ref.t, **kw), a.repeat)
+        wb = sol.y[p.i_bit_w]
+        m = ref.t >= T - 60
+        sss = (wb[m].max() - wb[m].min()) / (2 * cfg.omega_set)
+        rows.append((label, el, float(np.abs(wb - ref.w_bit).max()), sss))
+    try:  # the compiled batch kernel of the Monte Carlo path, one realization
+        from drill_twin.core import batch  # noqa: F401
+
+        fast = getattr(batch, "bench_single_trajectory", None)
+        if fast is not None:
+            fast(cfg, T)  # compile / load cache
+            el, (w_bit, sss) = _best(lambda: fast(cfg, T), a.repeat)
+            rows.append(("compiled kernel (numba, same step)", el, float(np.abs(w_bit - ref.w_bit).max()), sss))
+    except ImportError:
+        pass
+    print(f"one deterministic {T:g} s trajectory, stiff, 120 rpm, 245 kN (best of {a.repeat})")
+    print(f"{'path':42s} {'wall [s]':>9s} {'sim-s/wall-s':>13s} {'vs LSODA':>9s} {'max |dw_b| [rad/s]':>19s} {'SSS':>6s}")
+    lsoda = rows[1][1]
+    for label, el, err, sss in rows:
+        print(f"{label:42s} {el:9.3f} {T / el:13.1f} {lsoda / el:8.2f}x {err:19.2e} {sss:6.3f}")
+
+
+if __name__ == "__main__":
+    main()

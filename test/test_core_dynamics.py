@@ -171,9 +171,10 @@ def test_softspeed_design_reproduces_the_papers_gains():
     assert s.pipe_impedance == pytest.approx(466.5, abs=0.2)
     assert d.kp == pytest.approx(4 * s.pipe_impedance)
     assert d.kp == pytest.approx(1860.0, rel=5e-3)  # paper: 1.860e3 = 4 Z
-    assert d.ki == pytest.approx(611.0, rel=0.1)  # paper 0.611e3 (Ir inferred)
-    ky = design_softspeed(s, reading="kyllingstad")
-    assert ky.ki == pytest.approx(611.0, rel=0.15)
+    assert d.reading == "kyllingstad"
+    assert d.ki == pytest.approx(611.0, rel=0.02)  # paper 0.611e3 (with Ir = 900, inferred)
+    fixed = design_softspeed(s, reading="fixed_top_mode")
+    assert fixed.ki == pytest.approx(611.0, rel=0.1)
     # Eq. 11 as printed (Jr in the arctan) cannot reach KI = 611 for any Jr
     best = max(design_softspeed(replace(s, ir_kg_m2=j), reading="paper_literal").ki for j in np.geomspace(10, 1e5, 60))
     assert best < 611.0

@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     runs = []
-    print("offline twin, continuous control as in the paper, severity over the last 60 s:")
+    print(f"offline twin, continuous control as in the paper, severity over the last {min(60.0, args.duration / 2):g} s:")
     for strategy in ("stiff", "softspeed"):
         for wob in (245.0, 191.0):
             cfg = load_twin_config(continuous=True, overrides={"strategy": strategy, "wob_kn": wob})

@@ -125,19 +125,20 @@ class SoftSpeedDesign:
     reading: str
 
 
-def design_softspeed(string: StringConfig, mobility: float = 0.25, reading: str = "fixed_top_mode") -> SoftSpeedDesign:
+def design_softspeed(string: StringConfig, mobility: float = 0.25, reading: str = "kyllingstad") -> SoftSpeedDesign:
     """SoftSpeed gains KP = Z/a, KI = Jr ws^2 (Eq. 9-12) for a string and its Ir.
 
     Readings of Eq. 11 for the stick-slip frequency ws:
 
-    - ``fixed_top_mode`` (default): ws = the first natural frequency of the string with
-      the top clamped. This is what the transcendental equation approximates (a pipe of
-      length l with a lumped BHA at the bottom, clamped at the top), and with Ir = 900 it
-      gives KI ~ 604 N m/rad against the paper's 611 (Ir ~ 912 reproduces 611 exactly).
-    - ``kyllingstad``: ws = (pi - 2 atan(ws J_bha / Z)) c / (2 l) with the BHA inertia in
-      the arctan (Kyllingstad & Nessjoen's form), solved by root bracketing.
+    - ``kyllingstad`` (default): ws = (pi - 2 atan(ws J_bha / Z)) c / (2 l), Eq. 11 with the
+      BHA (plus bit) inertia inside the arctan, the form of the paper's source [66]
+      (Kyllingstad & Nessjoen). It is a pipe of length l clamped at the top with a lumped
+      BHA at the bottom; with Ir = 900 kg m^2 it gives KI = 606 N m/rad against the
+      published 611 (KP = 1866 against 1860).
+    - ``fixed_top_mode``: ws = the first natural frequency of the discretised string with the
+      top clamped (0.80 rad/s with the paper's lumping, KI = 577).
     - ``paper_literal``: Eq. 11 as printed, with Jr in the arctan. It cannot reproduce the
-      published KI for any Jr (Jr ws^2 stays below G J_pipe / l); offered for comparison.
+      published KI for any Jr (Jr ws^2 stays below G J_pipe / l ~ 325); for comparison only.
     """
     if not 0 < mobility < 1:
         raise ConfigError(f"mobility a must be in (0, 1), got {mobility}")

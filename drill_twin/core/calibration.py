@@ -78,8 +78,8 @@ class LogData:
     """One log, aligned and cleaned: equal-length SI arrays on the TOB time stamps.
 
     ``t_s`` [s] strictly increasing, ``bit_speed_rad_s`` [rad/s], ``tob_nm`` [N m];
-    ``wob_n`` [N] is the log's mean weight on bit; ``n_dropped`` counts the samples
-    dropped as NaN/inf under ``nan="skip"``.
+    ``wob_n`` [N] is the log's mean weight on bit; ``n_dropped`` counts the TOB stamps
+    left out (NaN/inf under ``nan="skip"``, or outside the bit-speed/WOB span).
     """
 
     name: str
@@ -157,7 +157,7 @@ def prepare_log(name: str, t_bit_s: FloatArray, bit_speed_rad_s: FloatArray, t_t
     for what, (t, v) in series.items():
         if t.shape != v.shape or t.ndim != 1:
             raise CalibrationError(f"{name}: {what} time and value arrays differ in shape ({t.shape} vs {v.shape})")
-        if t.size < min_samples:
+        if t.size < (min_samples if what != "WOB" else 1):
             raise CalibrationError(f"{name}: too few {what} samples: {t.size} (need at least {min_samples})")
         _check_time(name, what, t)
     bad_counts = {what: int(np.count_nonzero(~np.isfinite(v))) for what, (t, v) in series.items()}
@@ -165,24 +165,25 @@ def prepare_log(name: str, t_bit_s: FloatArray, bit_speed_rad_s: FloatArray, t_t
     if n_bad and nan == "refuse":
         detail = ", ".join(f"{k}: {c} of {series[k][1].size}" for k, c in bad_counts.items() if c)
         raise CalibrationError(f"{name}: {n_bad} NaN/inf samples ({detail}); pass --nan skip to drop them")
-    # drop bad samples of each series before aligning, so interpolation never spreads a NaN
-    clean = {k: (t[np.isfinite(v)], v[np.isfinite(v)]) for k, (t, v) in series.items()}
-    t_ref, tob = clean["TOB"]
-    w = align_to(t_ref, *clean["bit speed"])
-    keep = np.isfinite(w)
-    if "WOB" in clean:
-        wob_al = align_to(t_ref, *clean["WOB"])
-        keep &= np.isfinite(wob_al)
+    # align with the bad samples still in: a TOB stamp next to a bad bit-speed sample
+    # interpolates to NaN and is dropped with it, never bridged over
+    t_ref, tob = series["TOB"]
+    with np.errstate(invalid="ignore"):
+        w = align_to(t_ref, *series["bit speed"])
+        keep = np.isfinite(tob) & np.isfinite(w)
+        if "WOB" in series:
+            wob_al = align_to(t_ref, *series["WOB"])
+            keep &= np.isfinite(wob_al)
     n_keep = int(np.count_nonzero(keep))
     if n_keep < min_samples:
         raise CalibrationError(
-            f"{name}: too few usable samples: {n_keep} where bit speed, TOB{' and WOB' if 'WOB' in clean else ''} "
+            f"{name}: too few usable samples: {n_keep} where bit speed, TOB{' and WOB' if 'WOB' in series else ''} "
             f"overlap and are finite (need at least {min_samples})")
-    if "WOB" in clean:
+    if "WOB" in series:
         wob_n = float(np.mean(wob_al[keep]))
         if not wob_n > 0:
             raise CalibrationError(f"{name}: the logged WOB averages {wob_n:.6g} N; it must be positive")
-    n_dropped = int(series["TOB"][0].size - n_keep) if n_bad else 0
+    n_dropped = int(tob.size - n_keep)
     return LogData(name=name, t_s=t_ref[keep], bit_speed_rad_s=w[keep], tob_nm=tob[keep], wob_n=float(wob_n),
                    n_dropped=n_dropped)
 

@@ -1,0 +1,258 @@
+"""Calibration math (drill_twin.core.calibration) on synthetic arrays with known answers.
+
+Each test builds data whose exact parameters are known (the bit-rock curve itself, an
+exact Ornstein-Uhlenbeck path) and checks the estimate against a stated tolerance: exact
+for noise-free curves, k sigma of the MLE's asymptotic standard deviation for random
+paths (whose formula is itself checked against a seeded Monte Carlo).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drill_twin.config import TABLE3, BitRockParams, StochasticParams, twin_config
+from drill_twin.core.bitrock import friction_shape
+from drill_twin.core.calibration import (
+    EQ19_BOUNDS,
+    BinnedCurve,
+    LogData,
+    bin_tob,
+    calibrate,
+    fit_bitrock,
+    fit_stochastic,
+    ou_mle,
+    prepare_log,
+)
+from drill_twin.errors import CalibrationError
+from drill_twin.params import PARAMS_BY_NAME
+
+TABLE2 = BitRockParams()
+R_BIT = 0.108
+OMEGA = 4.0 * math.pi  # 120 rpm
+
+
+def ou_path(n: int, kappa1: float, kappa2: float, dt: float, rng: np.random.Generator, m: int = 1) -> np.ndarray:
+    """Exact OU transitions (stationary start), shape (m, n)."""
+    var = kappa2**2 / (2 * kappa1)
+    b = math.exp(-kappa1 * dt)
+    s = math.sqrt(var * (1 - b * b))
+    xi = rng.standard_normal((m, n))
+    H = np.empty((m, n))
+    H[:, 0] = math.sqrt(var) * xi[:, 0]
+    for i in range(1, n):
+        H[:, i] = b * H[:, i - 1] + s * xi[:, i]
+    return H
+
+
+def steady_log(n: int, sp: StochasticParams, rng: np.random.Generator, wob_n: float = 191e3,
+               noise_nm: float = 0.0) -> LogData:
+    dt = 0.02
+    t = np.arange(n) * dt
+    w = OMEGA + 0.3 * np.sin(0.7 * t)  # the bit turns at ~Omega (slow wander)
+    H = ou_path(n, sp.nu1 * OMEGA**2, sp.nu2 * OMEGA, dt, rng)[0]
+    tob = wob_n * R_BIT * sp.a0m * (sp.h + H) ** 2 * friction_shape(w, TABLE2) + noise_nm * rng.standard_normal(n)
+    return prepare_log("steady", t, w, t, tob, wob_n=wob_n)
+
+
+# --------------------------------------------------------------------------- binning
+def test_binning_means_and_first_interval_dropped() -> None:
+    w = np.array([0.0, 0.05, 0.5, 0.6, 1.0, 1.0])
+    tob = np.array([9.0, 11.0, 1.0, 3.0, 5.0, 7.0])
+    b = bin_tob(w, tob, n_bins=4, drop_first=1)
+    # edges 0, .25, .5, .75, 1: first bin (0, .05) dropped; bin 2 holds .5 and .6; bin 3 is empty... 1.0 goes last
+    np.testing.assert_allclose(b.edges_rad_s, [0, 0.25, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(b.w_rad_s, [0.55, 1.0])
+    np.testing.assert_allclose(b.tob_nm, [2.0, 6.0])
+    np.testing.assert_array_equal(b.counts, [2, 2])
+    b0 = bin_tob(w, tob, n_bins=4, drop_first=0)
+    np.testing.assert_allclose(b0.tob_nm, [10.0, 2.0, 6.0])
+
+
+def test_binning_constant_speed_refused() -> None:
+    with pytest.raises(CalibrationError, match="constant"):
+        bin_tob(np.ones(10), np.ones(10))
+
+
+# --------------------------------------------------------------------------- Eq. 19
+def test_fit_recovers_table2_from_exact_curve() -> None:
+    w = np.linspace(0.3, 27.0, 99)
+    wob = 245e3
+    tob = wob * R_BIT * TABLE2.a0 * friction_shape(w, TABLE2)
+    bins = BinnedCurve(w, tob, np.ones(w.size, dtype=np.int64), np.linspace(0, 27, 101), 1)
+    fit = fit_bitrock(bins, wob, R_BIT)
+    got = np.array([fit.bitrock.a0, fit.bitrock.a1, fit.bitrock.a2, fit.bitrock.a3])
+    np.testing.assert_allclose(got, [TABLE2.a0, TABLE2.a1, TABLE2.a2, TABLE2.a3], rtol=1e-6)
+    assert fit.residual_rms_nm < 1e-6
+    lo, hi = EQ19_BOUNDS
+    assert all(lo[i] <= got[i] <= hi[i] for i in range(4))
+
+
+def test_fit_respects_eq19_bounds() -> None:
+    # a curve needing a0 > 10 (huge torque) must end on the bound, not beyond it
+    w = np.linspace(0.3, 27.0, 50)
+    tob = 245e3 * R_BIT * 30.0 * friction_shape(w, TABLE2)
+    fit = fit_bitrock(BinnedCurve(w, tob, np.ones(50, dtype=np.int64), np.linspace(0, 27, 51), 1), 245e3, R_BIT)
+    assert fit.bitrock.a0 <= 10.0 and fit.bitrock.a1 <= 5.0 and fit.bitrock.a2 <= 15.0 and fit.bitrock.a3 <= 10.0
+
+
+def test_fit_not_converging_raises() -> None:
+    w = np.linspace(0.3, 27.0, 50)
+    tob = 245e3 * R_BIT * TABLE2.a0 * friction_shape(w, TABLE2) * 0.9
+    bins = BinnedCurve(w, tob, np.ones(50, dtype=np.int64), np.linspace(0, 27, 51), 1)
+    with pytest.raises(CalibrationError, match="did not converge"):
+        fit_bitrock(bins, 245e3, R_BIT, max_nfev=1)
+
+
+def test_fit_needs_enough_intervals() -> None:
+    w = np.array([1.0, 2.0, 3.0])
+    with pytest.raises(CalibrationError, match="non-empty bit-speed intervals"):
+        fit_bitrock(BinnedCurve(w, w, np.ones(3, dtype=np.int64), np.arange(4.0), 1), 245e3, R_BIT)
+
+
+# --------------------------------------------------------------------------- OU MLE
+def test_ou_mle_std_matches_monte_carlo() -> None:
+    """The asymptotic standard deviations the recovery tolerances rest on, checked by a
+    seeded Monte Carlo of 300 exact OU paths (their own sampling error is ~4 %)."""
+    k1, k2, dt, n = TABLE3.nu1 * OMEGA**2, TABLE3.nu2 * OMEGA, 0.02, 3000
+    H = ou_path(n, k1, k2, dt, np.random.default_rng(7), m=300)
+    est = [ou_mle(h, dt) for h in H]
+    k1s = np.array([e.kappa1 for e in est])
+    k2s = np.array([e.kappa2 for e in est])
+    pred_k1 = np.mean([e.kappa1_std for e in est])
+    pred_k2 = np.mean([e.kappa2_rel_std * e.kappa2 for e in est])
+    assert abs(k1s.std() / pred_k1 - 1) < 0.2
+    assert abs(k2s.std() / pred_k2 - 1) < 0.2
+    # unbiased within 4 sigma of the mean of 300
+    assert abs(k1s.mean() - k1) < 4 * pred_k1 / math.sqrt(300) + 0.01 * k1
+    assert abs(k2s.mean() - k2) < 4 * pred_k2 / math.sqrt(300) + 0.01 * k2
+
+
+def test_ou_mle_pairs_mask_and_refusals() -> None:
+    rng = np.random.default_rng(3)
+    H = ou_path(5000, 50.0, 0.5, 0.02, rng)[0]
+    full = ou_mle(H, 0.02)
+    masked = ou_mle(H, 0.02, pairs=np.arange(H.size - 1) % 2 == 0)
+    assert masked.n_pairs == (H.size - 1 + 1) // 2
+    assert abs(masked.kappa1 - full.kappa1) < 4 * masked.kappa1_std
+    with pytest.raises(CalibrationError, match="beta1"):
+        ou_mle(np.tile([1.0, -1.0], 500) + 0.01 * rng.standard_normal(1000), 0.02)
+    with pytest.raises(CalibrationError, match="constant"):
+        ou_mle(np.zeros(500), 0.02)
+    with pytest.raises(CalibrationError, match="pairs"):
+        ou_mle(H[:50], 0.02)
+
+
+# --------------------------------------------------------------------------- stochastic step
+@pytest.mark.parametrize("sp", [TABLE3, StochasticParams(nu1=0.0317, nu2=0.0167, a0m=0.2290)], ids=["table3", "table4"])
+def test_stochastic_step_recovers_known_process(sp: StochasticParams) -> None:
+    n = 15000  # 5 min at 50 Hz
+    log = steady_log(n, sp, np.random.default_rng(11), noise_nm=20.0)
+    fit = fit_stochastic(log, TABLE2, R_BIT, OMEGA)
+    k = 4.0  # 4 sigma of the asymptotic std, plus 1 % for the slow bit-speed wander around Omega
+    assert abs(fit.params.nu1 - sp.nu1) < k * fit.nu1_std + 0.01 * sp.nu1
+    assert abs(fit.params.nu2 - sp.nu2) < k * fit.nu2_std + 0.01 * sp.nu2
+    # a0m = mean of a0m (h+H)^2: its std is 2 sqrt(var) / sqrt(n_eff); 1 % is > 5 sigma here
+    assert fit.params.a0m == pytest.approx(sp.a0m, rel=0.01)
+    assert fit.iterations == 2  # Eq. 24-26 estimate the mean, so h only shifts H_exp (see module doc)
+    assert abs(fit.ou.beta2) < 1e-3
+    assert np.mean(fit.process) == pytest.approx(1.0, abs=0.01)
+
+
+def test_stochastic_iteration_limit_raises() -> None:
+    log = steady_log(3000, TABLE3, np.random.default_rng(1))
+    with pytest.raises(CalibrationError, match="did not converge in 1 iteration"):
+        fit_stochastic(log, TABLE2, R_BIT, OMEGA, max_iterations=1)
+
+
+def test_stochastic_opposite_sign_torque_raises() -> None:
+    log = steady_log(3000, TABLE3, np.random.default_rng(5))
+    tob = log.tob_nm.copy()
+    tob[::100] *= -1.0
+    bad = LogData("steady", log.t_s, log.bit_speed_rad_s, tob, log.wob_n)
+    with pytest.raises(CalibrationError, match="30 samples have TOB of the opposite sign"):
+        fit_stochastic(bad, TABLE2, R_BIT, OMEGA)
+
+
+# --------------------------------------------------------------------------- log checks
+def _series(n: int = 1000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = np.arange(n) * 0.02
+    return t, np.full(n, OMEGA), np.full(n, 5000.0)
+
+
+def test_prepare_log_too_few_samples() -> None:
+    t, w, tob = _series(100)
+    with pytest.raises(CalibrationError, match="too few bit speed samples: 100"):
+        prepare_log("x", t, w, t, tob, wob_n=1e5)
+
+
+def test_prepare_log_time_backwards_and_repeats() -> None:
+    t, w, tob = _series()
+    tb = t.copy()
+    tb[500] = tb[498]
+    with pytest.raises(CalibrationError, match="time goes backwards in TOB at sample 500"):
+        prepare_log("x", t, w, tb, tob, wob_n=1e5)
+    tr = t.copy()
+    tr[10] = tr[9]
+    with pytest.raises(CalibrationError, match="time repeats in bit speed"):
+        prepare_log("x", tr, w, t, tob, wob_n=1e5)
+
+
+def test_prepare_log_nan_refuse_counts_and_skip_drops() -> None:
+    t, w, tob = _series()
+    w[[3, 4]] = np.nan
+    tob[7] = np.inf
+    with pytest.raises(CalibrationError, match=r"3 NaN/inf samples \(bit speed: 2 of 1000, TOB: 1 of 1000\)"):
+        prepare_log("x", t, w, t, tob, wob_n=1e5)
+    log = prepare_log("x", t, w, t, tob, wob_n=1e5, nan="skip")
+    assert log.n == 997 and log.n_dropped == 3
+    assert 3 * 0.02 not in log.t_s and 7 * 0.02 not in log.t_s
+    assert np.all(np.isfinite(log.bit_speed_rad_s)) and np.all(np.isfinite(log.tob_nm))
+
+
+def test_prepare_log_aligns_other_stamps_and_averages_wob() -> None:
+    t, w, tob = _series()
+    tw = t + 0.005  # bit speed stamped 5 ms later, linear in time
+    lin = 10.0 + tw
+    wob_t = t[::5]
+    log = prepare_log("x", tw, lin, t, tob, t_wob_s=wob_t, wob_series_n=np.full(wob_t.size, 2e5))
+    np.testing.assert_allclose(log.bit_speed_rad_s, 10.0 + log.t_s)
+    assert log.wob_n == pytest.approx(2e5)
+    assert log.t_s[0] == pytest.approx(0.02)  # the first TOB stamp precedes every bit-speed stamp
+    with pytest.raises(CalibrationError, match="no WOB"):
+        prepare_log("x", t, w, t, tob)
+
+
+# --------------------------------------------------------------------------- both steps
+def stick_slip_log(n: int, rng: np.random.Generator) -> LogData:
+    """A synthetic stick-slip cycle: bit speed sweeps 0..2 Omega, TOB on the Table 2 curve."""
+    t = np.arange(n) * 0.02
+    w = OMEGA * np.clip(1.0 - 1.3 * np.cos(2 * np.pi * t / 8.0), 0.0, None)
+    tob = 245e3 * R_BIT * TABLE2.a0 * friction_shape(w, TABLE2) + 10 * rng.standard_normal(n)
+    return prepare_log("stick-slip", t, w + 0.01 * rng.standard_normal(n), t, tob, wob_n=245e3)
+
+
+def test_calibrate_end_to_end_and_params_file_keys() -> None:
+    rng = np.random.default_rng(2)
+    res = calibrate(stick_slip_log(9000, rng), steady_log(9000, TABLE3, rng), R_BIT, omega_rad_s=OMEGA)
+    assert res.deterministic.bitrock.a0 == pytest.approx(TABLE2.a0, rel=0.02)
+    p = res.to_params()
+    real = {k for k in p if not k.startswith("calibration.")}
+    assert real == {"a0", "a1", "a2", "a3", "stochastic", "nu1", "nu2", "a0m"}
+    assert real <= set(PARAMS_BY_NAME)
+    assert not any(k in PARAMS_BY_NAME for k in p if k.startswith("calibration."))
+    cfg = twin_config(p)  # the twin accepts the file: stochastic, with the calibrated values
+    assert cfg.stochastic is not None and cfg.stochastic.nu1 == pytest.approx(p["nu1"])
+    assert cfg.wob_kn == PARAMS_BY_NAME["wob_kn"].default  # the data's WOB does not override the user's
+
+
+def test_calibrate_refuses_swapped_logs() -> None:
+    rng = np.random.default_rng(4)
+    steady = steady_log(3000, TABLE3, rng)
+    ss = stick_slip_log(3000, rng)
+    with pytest.raises(CalibrationError, match="no stick-slip in the stick-slip log"):
+        calibrate(steady, steady, R_BIT, omega_rad_s=OMEGA)
+    with pytest.raises(CalibrationError, match="steady log shows stick-slip"):
+        calibrate(ss, ss, R_BIT, omega_rad_s=OMEGA)

@@ -4,7 +4,8 @@ Run: ``.venv/bin/python benchmarks/bench_core.py [--repeat 3]``. Everything runs
 side in this one process (the machines are shared and noisy: compare the ratios). Case:
 stiff controller, 120 rpm, 245 kN (stick-slip), continuous control, from rest.
 LSODA is run at its default tolerances and at rtol = atol = 1e-8, which is about the
-accuracy of the fixed 1 ms Heun step (max bit-speed difference printed).
+accuracy of the fixed 1 ms Heun step (max bit-speed difference to the core printed). The
+compiled kernel is the Monte Carlo path's numba version of the same step.
 """
 
 from __future__ import annotations
@@ -48,21 +49,22 @@ def main() -> None:
         m = ref.t >= T - 60
         sss = (wb[m].max() - wb[m].min()) / (2 * cfg.omega_set)
         rows.append((label, el, float(np.abs(wb - ref.w_bit).max()), sss))
-    try:  # the compiled batch kernel of the Monte Carlo path, one realization
-        from drill_twin.core import batch  # noqa: F401
+    # the compiled kernel of the Monte Carlo path (same step, numba), one realization:
+    # it keeps only running extrema, so it is compared on severity and final state
+    from drill_twin.core.batch import deterministic_run
 
-        fast = getattr(batch, "bench_single_trajectory", None)
-        if fast is not None:
-            fast(cfg, T)  # compile / load cache
-            el, (w_bit, sss) = _best(lambda: fast(cfg, T), a.repeat)
-            rows.append(("compiled kernel (numba, same step)", el, float(np.abs(w_bit - ref.w_bit).max()), sss))
-    except ImportError:
-        pass
+    t0 = time.perf_counter()
+    deterministic_run(cfg, 1.0)
+    compile_s = time.perf_counter() - t0
+    el, b = _best(lambda: deterministic_run(cfg, T), a.repeat)
+    dx = float(np.abs(b.x_final[p.i_bit_w, 0] - ref.x_final[p.i_bit_w]))
+    rows.append(("compiled kernel (numba, same Heun step)", el, dx, float(b.severity[0])))
     print(f"one deterministic {T:g} s trajectory, stiff, 120 rpm, 245 kN (best of {a.repeat})")
     print(f"{'path':42s} {'wall [s]':>9s} {'sim-s/wall-s':>13s} {'vs LSODA':>9s} {'max |dw_b| [rad/s]':>19s} {'SSS':>6s}")
     lsoda = rows[1][1]
     for label, el, err, sss in rows:
         print(f"{label:42s} {el:9.3f} {T / el:13.1f} {lsoda / el:8.2f}x {err:19.2e} {sss:6.3f}")
+    print(f"(compiled kernel: first call {compile_s:.2f} s incl. loading its numba cache; its |dw_b| is at the end state)")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,194 @@
+"""``controller_node``: the top-drive speed controller (stiff, SoftSpeed or ZTorque).
+
+Runs :meth:`drill_twin.core.controllers.PIController.update` (sampled, zero-order hold)
+once for every ``top_drive/speed`` [rad/s] sample it receives and publishes exactly one
+``top_drive/torque_cmd`` [N m] in reply: that one rule makes it work unchanged in
+lock-step and in real time. ZTorque also reads ``top_drive/torque`` [N m, applied].
+The sample period is the configured control period (``control_rate_hz``), which is the
+plant's sim-time step in both modes.
+
+Parameters come from the shared schema: strategy, gains, set speed, torque limit (all
+changeable while running; a set-speed change is bumpless, a gain or strategy change
+restarts the integral so the torque carries on), and the string's Ir and pipe impedance
+(read-only, ZTorque and the sampled-stability check need them). The node warns when
+the control period is too long for the gains (KP dt / Ir >= 1.5; unstable at 2).
+A non-finite speed sample is rejected and counted; the reply then holds the last torque.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import replace
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rcl_interfaces.msg import SetParametersResult
+from std_msgs.msg import Float64
+
+from ..config import TwinConfig
+from ..core.controllers import PIController, check_sampled_stability
+from ..core.plant import substeps_per_period
+from ..core.simulate import make_controller
+from ..errors import ConfigError
+from .. import topics
+from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, ERROR, OK, WARN, NodeParam, PeriodStats, accept, build_config,
+                     declare_node_params, declare_schema_params, diag_array, diag_status, finite_float, live_values,
+                     reject, run_node)
+
+__all__ = ["ControllerNode", "CONTROLLER_SCHEMA_PARAMS", "CONTROLLER_RUNTIME_PARAMS", "main"]
+
+CONTROLLER_SCHEMA_PARAMS: tuple[str, ...] = (
+    "string_config_file", "n_pipe_elements", "ir_kg_m2", "set_speed_rpm", "dt_s", "control_rate_hz",
+    "strategy", "torque_limit_nm", "stiff.kp", "stiff.ki", "softspeed.kp", "softspeed.ki",
+    "ztorque.kp", "ztorque.ki", "ztorque.mobility", "ztorque.hp_tau_s",
+)
+CONTROLLER_RUNTIME_PARAMS: tuple[str, ...] = (
+    "set_speed_rpm", "strategy", "torque_limit_nm", "stiff.kp", "stiff.ki", "softspeed.kp", "softspeed.ki",
+    "ztorque.kp", "ztorque.ki", "ztorque.mobility", "ztorque.hp_tau_s",
+)
+CONTROLLER_NODE_PARAMS: tuple[NodeParam, ...] = (
+    NodeParam("diagnostics_period_s", 1.0, "publish /diagnostics every this much (sim) time", "s", 0.01, 3600.0,
+              read_only=True),
+)
+
+
+class ControllerNode(Node):
+    """One PI top-drive controller answering each top-speed sample with one torque command."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("controller_node", **kwargs)
+        declare_schema_params(self, CONTROLLER_SCHEMA_PARAMS, CONTROLLER_RUNTIME_PARAMS)
+        declare_node_params(self, CONTROLLER_NODE_PARAMS)
+        self.cfg: TwinConfig = build_config(live_values(self, CONTROLLER_SCHEMA_PARAMS))
+        self.period_s = substeps_per_period(self.cfg.controller.control_period_s, self.cfg.dt_s) * self.cfg.dt_s
+        self.ctrl: PIController = make_controller(self.cfg)
+        self.stability_warning = self._check_stability()
+        self.replies = 0
+        self.rejected_inputs = 0
+        self.deadline_misses = 0
+        self._applied: float | None = None
+        self._last_torque = 0.0
+        self._last_w: float | None = None
+        self._pending: list[float] = []
+        self.speed_stats = PeriodStats(self.period_s)
+        # torque first: when both samples of a period are ready, the applied torque is read first
+        self.sub_torque = self.create_subscription(Float64, topics.TOP_TORQUE, self._on_torque, CONTROL_QOS)
+        self.pub_cmd = self.create_publisher(Float64, topics.TORQUE_CMD, CONTROL_QOS,
+                                             event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
+        self.sub_speed = self.create_subscription(Float64, topics.TOP_SPEED, self._on_speed, CONTROL_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.create_timer(self.get_parameter("diagnostics_period_s").value, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
+        c = self.cfg.controller
+        self.get_logger().info(f"controller: {c.strategy} KP {c.kp:g} N m s/rad, KI {c.ki:g} N m/rad, "
+                               f"set speed {self.cfg.set_speed_rpm:g} rpm, period {self.period_s * 1e3:g} ms")
+
+    def _check_stability(self) -> str | None:
+        w = check_sampled_stability(self.cfg.controller, self.cfg.string.ir_kg_m2)
+        if w:
+            self.get_logger().warning(w)
+        return w
+
+    # ------------------------------------------------------------------ parameters
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if isinstance(p.value, float) and not math.isfinite(p.value):
+                return reject(f"{p.name} must be finite, got {p.value}")
+        try:
+            build_config(live_values(self, CONTROLLER_SCHEMA_PARAMS, params))
+        except ConfigError as err:
+            return reject(str(err))
+        return accept()
+
+    def _apply(self, params: list[Parameter]) -> None:
+        names = {p.name for p in params} & set(CONTROLLER_SCHEMA_PARAMS)
+        if not names:
+            return
+        old = self.ctrl
+        self.cfg = build_config(live_values(self, CONTROLLER_SCHEMA_PARAMS))
+        if names == {"set_speed_rpm"}:
+            old.set_speed(self.cfg.omega_set)  # bumpless
+        elif names <= {"set_speed_rpm", "torque_limit_nm"}:
+            old.set_speed(self.cfg.omega_set)
+            old.cfg = replace(old.cfg, torque_limit_nm=self.cfg.controller.torque_limit_nm)
+        else:  # new law: carry the torque on through the integral
+            new = make_controller(self.cfg)
+            c = new.cfg
+            if old._prev_w is not None and c.ki > 0:
+                new.z = (self._last_torque - c.kp * (new.omega_set - old._prev_w)) / c.ki
+            new.lp, new._prev_w, new._prev_torque = old.lp, old._prev_w, old._prev_torque
+            self.ctrl = new
+        self.stability_warning = self._check_stability()
+        self.get_logger().info(f"parameters changed ({', '.join(sorted(names))}): {self.cfg.controller.strategy}, "
+                               f"set speed {self.cfg.set_speed_rpm:g} rpm")
+
+    # ------------------------------------------------------------------ the loop
+    def _on_torque(self, msg: Float64) -> None:
+        if finite_float(msg.data):
+            self._applied = float(msg.data)
+
+    def _on_speed(self, msg: Float64) -> None:
+        self.speed_stats.mark(time.monotonic())
+        if self.speed_stats._iv and self.speed_stats._iv[-1] > 1.5 * self.period_s and not self.use_sim_time():
+            self.deadline_misses += 1
+        w = msg.data
+        if not finite_float(w):
+            self.rejected_inputs += 1
+            self.get_logger().warning(f"rejected non-finite top_drive/speed {w!r} (reply holds the last torque)",
+                                      throttle_duration_sec=5.0)
+            torque = self._last_torque
+        else:
+            applied = self._applied if self.ctrl.cfg.strategy == "ztorque" else None
+            torque = self.ctrl.update(float(w), self.period_s, applied_torque=applied)
+            self._last_w = float(w)
+        self._last_torque = torque
+        self._send(torque)
+
+    def use_sim_time(self) -> bool:
+        return bool(self.get_parameter("use_sim_time").value)
+
+    def _send(self, torque: float) -> None:
+        self._pending.append(torque)
+        if self.pub_cmd.get_subscription_count() > 0:
+            self._flush()
+        elif len(self._pending) > 1000:
+            del self._pending[:-1000]
+
+    def _on_matched(self, info: Any) -> None:
+        if info.current_count > 0:
+            self._flush()
+
+    def _flush(self) -> None:
+        for t in self._pending:
+            self.pub_cmd.publish(Float64(data=t))
+            self.replies += 1
+        self._pending.clear()
+
+    def _publish_diagnostics(self) -> None:
+        p50, p99, jmax = self.speed_stats.jitter_ms()
+        values = {
+            "strategy": self.ctrl.cfg.strategy, "kp": self.ctrl.cfg.kp, "ki": self.ctrl.cfg.ki,
+            "set_speed_rpm": self.cfg.set_speed_rpm, "control_period_s": self.period_s,
+            "replies": self.replies, "rejected_inputs": self.rejected_inputs,
+            "deadline_misses": self.deadline_misses, "speed_jitter_p50_ms": p50, "speed_jitter_p99_ms": p99,
+            "speed_jitter_max_ms": jmax, "stability_warning": self.stability_warning or "",
+        }
+        unstable = bool(self.stability_warning) and "UNSTABLE" in self.stability_warning
+        level = ERROR if unstable else WARN if self.stability_warning else OK
+        msg = self.stability_warning or "running"
+        self.pub_diag.publish(diag_array(self, [diag_status(f"{self.get_name()}: controller", level, msg, values,
+                                                            hardware_id=f"drill_twin{self.get_namespace().rstrip('/')}")]))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ControllerNode, args=args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -39,7 +39,7 @@ from ..errors import BagError
 from .mcapscan import MCAP_MAGIC, McapChannel, McapScan, scan_mcap
 from .mcapwrite import McapStreamWriter, msgdef_for
 from .numeric import data_field_kind, decode_scalar_only, encode_scalar_only
-from .rosbag2meta import METADATA, TopicRecord, read_metadata, write_metadata
+from .rosbag2meta import METADATA, TopicRecord, qos_from_text, read_metadata, write_metadata
 
 __all__ = [
     "FloatSeries",
@@ -54,6 +54,9 @@ __all__ = [
     "write_float_bag1",
     "repair_bag",
     "match_topic",
+    "read_raw",
+    "RawTopic",
+    "RawMessages",
     "FORMATS",
 ]
 
@@ -198,6 +201,7 @@ class _Contents:
     cdr: bool
     typestore: Any
     deserialize: Callable[[bytes, str], Any] | None = None
+    qos: dict[str, tuple[dict[str, Any], ...]] = field(default_factory=dict)
 
 
 def _natural_key(p: Path) -> list[object]:
@@ -319,8 +323,9 @@ def _open_mcap(kind: str, p: Path, files: tuple[Path, ...], note: str | None,
     store = _typestore_from_mcap(all_channels)
     for acc in topics.values():
         acc.fielddefs = store.fielddefs.get(acc.msgtype)
+    qos = {ch.topic: qos_from_text(ch.metadata.get("offered_qos_profiles", "")) for ch in all_channels}
     return _Contents(p, "mcap" if kind == "mcap" else "rosbag2/mcap", files, topics,
-                     "; ".join(damages) or None, True, store, store.deserialize_cdr)
+                     "; ".join(damages) or None, True, store, store.deserialize_cdr, qos)
 
 
 def _open_any(kind: str, p: Path, files: tuple[Path, ...], keep: Callable[[str], bool] | None) -> _Contents:
@@ -454,6 +459,79 @@ def _series(c: _Contents, acc: _Acc) -> FloatSeries:
     except Exception as err:  # noqa: BLE001 - a corrupt message: say which topic
         raise BagError(f"topic {acc.name} in {c.path}: cannot decode {acc.msgtype} messages ({err})") from err
     return FloatSeries(topic=acc.name, msgtype=acc.msgtype, t_ns=t, values=values)
+
+
+# --------------------------------------------------------------------------- raw (player)
+@dataclass(frozen=True)
+class RawTopic:
+    """A topic to republish: bag name, ROS 2 type, offered QoS profiles as recorded (may be empty)."""
+
+    name: str
+    msgtype: str
+    qos: tuple[dict[str, Any], ...] = ()
+
+
+@dataclass(frozen=True)
+class RawMessages:
+    """Serialized ROS 2 (CDR) messages of a bag in log-time order (stable for equal times).
+
+    ``topic_index[k]`` indexes ``topics``; ``t_ns[k]`` is the log time [ns]; ``data[k]`` the CDR bytes.
+    """
+
+    path: Path
+    format: str
+    topics: tuple[RawTopic, ...]
+    topic_index: NDArray[np.int64]
+    t_ns: NDArray[np.int64]
+    data: tuple[bytes, ...]
+    damage: str | None = None
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+
+def read_raw(path: str | os.PathLike[str], topics: Sequence[str] | None = None) -> RawMessages:
+    """All messages (or those of ``topics``, matched as in :func:`read_float_series`) as CDR bytes.
+
+    ROS 1 messages are converted to ROS 2 CDR through rosbags' typestore. Everything is
+    loaded into memory (fine for field logs of numeric topics).
+    """
+    c = _open(path, None if topics is None else _could_match(list(topics)))
+    if c.damage:
+        log.warning("bag %s is damaged, read up to the damage: %s", c.path, c.damage)
+    if sum(a.count for a in c.topics.values()) == 0:
+        raise BagError(f"empty bag: {c.path} holds no messages (topics: {_listing(c.topics.values())})")
+    names = list(c.topics) if topics is None else list(dict.fromkeys(
+        match_topic(r, list(c.topics), c.path, _listing(c.topics.values())) for r in topics))
+    accs = [c.topics[n] for n in names if c.topics[n].count]
+    if not accs:
+        raise BagError(f"bag {c.path}: the selected topics have no messages ({_listing(c.topics[n] for n in names)})")
+    raws: list[bytes] = []
+    for a in accs:
+        if a.extra_types:
+            raise BagError(f"topic {a.name} in {c.path} carries several types: "
+                           f"{', '.join(sorted({a.msgtype, *a.extra_types}))}")
+        if c.cdr:
+            raws.extend(a.raw)
+        else:
+            try:
+                raws.extend(c.typestore.serialize_cdr(c.typestore.deserialize_ros1(r, a.msgtype), a.msgtype)
+                            for r in a.raw)
+            except Exception as err:  # noqa: BLE001 - rosbags raises several types
+                raise BagError(f"topic {a.name} in {c.path}: cannot convert ROS 1 {a.msgtype} to ROS 2 ({err})") from err
+    idx = np.concatenate([np.full(a.count, i, dtype=np.int64) for i, a in enumerate(accs)])
+    ts = np.concatenate([np.asarray(a.t, dtype=np.int64) for a in accs])
+    order = np.argsort(ts, kind="stable")
+    qos = getattr(c, "qos", {})
+    return RawMessages(
+        path=c.path,
+        format=c.format,
+        topics=tuple(RawTopic(a.name, a.msgtype, qos.get(a.name, ())) for a in accs),
+        topic_index=idx[order],
+        t_ns=ts[order],
+        data=tuple(raws[k] for k in order),
+        damage=c.damage,
+    )
 
 
 # --------------------------------------------------------------------------- info
@@ -661,7 +739,7 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
                 except Exception:  # noqa: BLE001 - unknown type: no hash
                     digest = ""
                 records.append(TopicRecord(topic, ch.msgtype, n, digest,
-                                           offered_qos_profiles=ch.metadata.get("offered_qos_profiles", "")))
+                                           offered_qos_profiles=qos_from_text(ch.metadata.get("offered_qos_profiles", ""))))
             write_metadata(p, file_rows, records)
             actions.append("wrote metadata.yaml" + (" (it was missing)" if note else ""))
     if not actions:
@@ -684,7 +762,7 @@ def _rewrite_mcap(f: Path, backup: Path) -> int:
             digest = ""
             cid = ids[ch.id] = w.add_channel(ch.topic, ch.msgtype, schema_text=ch.schema_text,
                                              schema_encoding=ch.schema_encoding or "ros2msg", type_hash=digest,
-                                             qos=ch.metadata.get("offered_qos_profiles", ""))
+                                             qos=qos_from_text(ch.metadata.get("offered_qos_profiles", "")))
         w.write(cid, t, data)
 
     try:
@@ -693,7 +771,7 @@ def _rewrite_mcap(f: Path, backup: Path) -> int:
             if ch.id not in ids:
                 ids[ch.id] = w.add_channel(ch.topic, ch.msgtype, schema_text=ch.schema_text,
                                            schema_encoding=ch.schema_encoding or "ros2msg", type_hash="",
-                                           qos=ch.metadata.get("offered_qos_profiles", ""))
+                                           qos=qos_from_text(ch.metadata.get("offered_qos_profiles", "")))
         w.close()
         os.replace(f, backup)
         os.replace(tmp, f)

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 
@@ -100,8 +101,10 @@ def scan_mcap(path: Path, on_message: Callable[[McapChannel, int, bytes], None] 
                     footer = True
                 elif profile is None and hasattr(rec, "profile"):
                     profile = rec.profile
+        except EndOfFile:
+            damage = f"file ends at byte {size} without a footer: its writer did not close it (a partial last record, if any, is lost)"
         except Exception as err:  # noqa: BLE001 - any damage ends the scan, keeping what was read
-            damage = f"{type(err).__name__}: {err}".strip() if str(err) else type(err).__name__
+            damage = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
             damage = f"stopped at damage near byte {fh.tell()} of {size} ({damage})"
         if profile is None:
             raise BagError(f"not a readable MCAP file: {path} (no header record)")

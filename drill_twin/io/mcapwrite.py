@@ -10,13 +10,15 @@ last flush is on disk as complete chunks. :class:`BagDirWriter` is a rosbag2 bag
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
 from ..errors import BagError
-from .rosbag2meta import TopicRecord, write_metadata
+from .rosbag2meta import TopicRecord, qos_to_text, write_metadata
 
 __all__ = ["McapStreamWriter", "BagDirWriter", "msgdef_for"]
 
@@ -41,7 +43,7 @@ class _Stat:
     topic: str
     msgtype: str
     type_hash: str
-    qos: str
+    qos: tuple[dict[str, Any], ...]
     count: int = 0
     start: int = 2**63 - 1
     end: int = 0
@@ -73,7 +75,7 @@ class McapStreamWriter:
         schema_text: str | None = None,
         schema_encoding: str = "ros2msg",
         type_hash: str | None = None,
-        qos: str = "",
+        qos: Sequence[dict[str, Any]] = (),
     ) -> int:
         """Register ``topic`` of ``msgtype``; the schema comes from rosbags when not given."""
         if schema_text is None or type_hash is None:
@@ -82,8 +84,8 @@ class McapStreamWriter:
             type_hash = digest if type_hash is None else type_hash
         if msgtype not in self._schemas:
             self._schemas[msgtype] = self._w.register_schema(msgtype, schema_encoding, schema_text.encode())
-        cid = self._w.register_channel(topic, "cdr", self._schemas[msgtype], {"offered_qos_profiles": qos})
-        self.stats[cid] = _Stat(topic, msgtype, type_hash, qos)
+        cid = self._w.register_channel(topic, "cdr", self._schemas[msgtype], {"offered_qos_profiles": qos_to_text(qos)})
+        self.stats[cid] = _Stat(topic, msgtype, type_hash, tuple(qos))
         return cid
 
     def write(self, channel_id: int, log_time_ns: int, data: bytes, publish_time_ns: int | None = None) -> None:
@@ -153,7 +155,7 @@ class BagDirWriter:
         return self._mcap.path
 
     def add_topic(self, topic: str, msgtype: str, *, schema_text: str | None = None, type_hash: str | None = None,
-                  qos: str = "") -> int:
+                  qos: Sequence[dict[str, Any]] = ()) -> int:
         """Register a topic once; returns its channel id."""
         if topic in self._topics:
             return self._topics[topic]

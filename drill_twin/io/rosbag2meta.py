@@ -16,7 +16,7 @@ import yaml
 
 from ..errors import BagError
 
-__all__ = ["METADATA", "TopicRecord", "read_metadata", "write_metadata"]
+__all__ = ["METADATA", "TopicRecord", "read_metadata", "write_metadata", "qos_to_text", "qos_from_text"]
 
 METADATA = "metadata.yaml"
 
@@ -30,7 +30,21 @@ class TopicRecord:
     message_count: int
     type_hash: str = ""
     serialization_format: str = "cdr"
-    offered_qos_profiles: str = ""
+    offered_qos_profiles: tuple[dict[str, Any], ...] = ()
+
+
+def qos_to_text(qos: Sequence[dict[str, Any]]) -> str:
+    """QoS profiles as the YAML text rosbag2 keeps in an MCAP channel's ``offered_qos_profiles``."""
+    return yaml.safe_dump([dict(q) for q in qos], sort_keys=False).strip() if qos else ""
+
+
+def qos_from_text(text: str) -> tuple[dict[str, Any], ...]:
+    """Inverse of :func:`qos_to_text`; malformed text gives no profiles (the player then uses defaults)."""
+    try:
+        items = yaml.safe_load(text) if text else None
+    except yaml.YAMLError:
+        return ()
+    return tuple(dict(q) for q in items if isinstance(q, dict)) if isinstance(items, list) else ()
 
 
 def read_metadata(bag_dir: Path) -> dict[str, Any]:
@@ -79,7 +93,7 @@ def write_metadata(
                     "name": t.name,
                     "type": t.msgtype,
                     "serialization_format": t.serialization_format,
-                    "offered_qos_profiles": t.offered_qos_profiles,
+                    "offered_qos_profiles": [dict(q) for q in t.offered_qos_profiles],
                     "type_description_hash": t.type_hash,
                 },
                 "message_count": int(t.message_count),

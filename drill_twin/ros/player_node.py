@@ -1,0 +1,195 @@
+"""player_node: republish a bag's messages with their original timing.
+
+``python -m drill_twin.ros.player_node BAG [--rate R] [--topics T ...] [--remap OLD:=NEW ...]
+[--loop] [--clock] [--wait-s S] [--ros-args ...]`` (also ``player_node`` and ``drill-twin play``).
+
+* Reads every format :mod:`drill_twin.io.bags` reads (rosbag2 MCAP/sqlite3, bare MCAP,
+  ROS 1, killed recordings); messages go out as recorded (raw CDR; ROS 1 converted to
+  CDR), no unit conversion: a field log in rpm stays in rpm.
+* Timing: message k is published at ``start + (t_k - t_0) / rate`` on the wall clock
+  (``t`` = the bag's log time). ``--clock`` also publishes ``/clock`` = the bag time of
+  each message before it, so nodes with ``use_sim_time:=true`` follow the log.
+* Topic names: as in the bag, remapped with ``--remap OLD:=NEW`` (names compared without
+  the leading ``/``); relative targets resolve in the player's namespace.
+* QoS: the recorded offered profile's reliability/durability when the bag has one, else
+  reliable, volatile, keep-last ``queue_depth``.
+* Before the first message the player waits up to ``--wait-s`` (default 2 s) until every
+  played topic has a subscriber, since DDS discovery takes time and the first messages
+  would otherwise be lost.
+* SIGINT/SIGTERM stop playback; exit 0. The end of the bag (without ``--loop``) exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..errors import ConfigError, DrillTwinError
+from ..io.bags import RawMessages, RawTopic, read_raw
+from .recorder_node import message_class
+
+__all__ = ["PlayerNode", "parse_remaps", "main", "add_play_args"]
+
+_CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+
+def parse_remaps(items: Sequence[str] | None) -> dict[str, str]:
+    """``OLD:=NEW`` pairs -> {old without leading '/': new}."""
+    out: dict[str, str] = {}
+    for it in items or []:
+        old, sep, new = it.partition(":=")
+        if not sep or not old.strip() or not new.strip():
+            raise ConfigError(f"--remap {it!r} must look like OLD:=NEW (e.g. dmm/bit_speed:=/field/bit_speed)")
+        out[old.strip().lstrip("/")] = new.strip()
+    return out
+
+
+def _qos_for(topic: RawTopic, depth: int) -> QoSProfile:
+    rel, dur = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
+    if topic.qos:
+        q = topic.qos[0]
+        if str(q.get("reliability", "")).lower() in ("best_effort", "2"):
+            rel = ReliabilityPolicy.BEST_EFFORT
+        if str(q.get("durability", "")).lower() in ("transient_local", "1"):
+            dur = DurabilityPolicy.TRANSIENT_LOCAL
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel, durability=dur)
+
+
+class PlayerNode(Node):
+    """Publishes the messages of ``bag`` on their (remapped) topics; :meth:`play` runs it."""
+
+    def __init__(self, bag: RawMessages, *, rate: float = 1.0, remap: dict[str, str] | None = None,
+                 loop: bool = False, clock: bool = False, wait_s: float = 2.0, queue_depth: int = 1000,
+                 node_name: str = "player") -> None:
+        super().__init__(node_name)
+        if not rate > 0:
+            raise ConfigError(f"--rate must be > 0, got {rate}")
+        if wait_s < 0:
+            raise ConfigError(f"--wait-s must be >= 0 s, got {wait_s}")
+        self.bag, self.rate, self.loop, self.wait_s = bag, float(rate), bool(loop), float(wait_s)
+        remap = dict(remap or {})
+        unknown = [old for old in remap if old not in {t.name.lstrip("/") for t in bag.topics}]
+        if unknown:
+            raise ConfigError(f"--remap names topics not played: {', '.join(unknown)}; "
+                              f"played: {', '.join(t.name for t in bag.topics)}")
+        self.pubs: list[Any] = []
+        self.names: list[str] = []
+        for t in bag.topics:
+            name = remap.get(t.name.lstrip("/"), t.name)
+            self.names.append(self.resolve_topic_name(name))
+            self.pubs.append(self.create_publisher(message_class(t.msgtype), name, _qos_for(t, queue_depth)))
+        self.clock_pub = None
+        if clock:
+            self.clock_pub = self.create_publisher(message_class(_CLOCK_TYPE), "/clock",
+                                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.published = 0
+
+    def wait_for_subscribers(self) -> bool:
+        """Wait (up to wait_s) until every played topic has a subscriber; True if all have one."""
+        deadline = time.monotonic() + self.wait_s
+        while rclpy.ok(context=self.context):
+            if all(p.get_subscription_count() > 0 for p in self.pubs):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+        return False
+
+    def play(self) -> int:
+        """Play (and loop) the bag; returns the number of messages published."""
+        bag = self.bag
+        if not self.wait_for_subscribers():
+            lonely = [n for n, p in zip(self.names, self.pubs) if p.get_subscription_count() == 0]
+            if lonely:
+                self.get_logger().info(f"no subscriber yet on {', '.join(lonely)}; playing anyway")
+        clock_cls = message_class(_CLOCK_TYPE) if self.clock_pub is not None else None
+        t0 = int(bag.t_ns[0])
+        while rclpy.ok(context=self.context):
+            start = time.monotonic()
+            last_clock = None
+            for k in range(len(bag)):
+                t = int(bag.t_ns[k])
+                due = start + (t - t0) * 1e-9 / self.rate
+                while True:
+                    now = time.monotonic()
+                    if now >= due or not rclpy.ok(context=self.context):
+                        break
+                    time.sleep(min(due - now, 0.05))
+                if not rclpy.ok(context=self.context):
+                    return self.published
+                if clock_cls is not None and t != last_clock:
+                    msg = clock_cls()
+                    msg.clock.sec, msg.clock.nanosec = divmod(t, 1_000_000_000)
+                    self.clock_pub.publish(msg)
+                    last_clock = t
+                self.pubs[int(bag.topic_index[k])].publish(bag.data[k])
+                self.published += 1
+            if not self.loop:
+                break
+        return self.published
+
+
+def add_play_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("bag", help="bag: rosbag2 directory, .mcap file or ROS 1 .bag")
+    p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
+    p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
+    p.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW", help="publish topic OLD as NEW")
+    p.add_argument("--loop", action="store_true", help="play again from the start at the end")
+    p.add_argument("--clock", action="store_true", help="also publish /clock with the bag's time")
+    p.add_argument("--wait-s", type=float, default=2.0,
+                   help="wait up to this for subscribers on every played topic before starting [s] (default 2)")
+
+
+def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
+    """Load the bag (errors before any ROS start), then play it; exit code."""
+    if not ns.rate > 0:
+        raise ConfigError(f"--rate must be > 0, got {ns.rate}")
+    remap = parse_remaps(ns.remap)
+    bag = read_raw(ns.bag, ns.topics)
+    rclpy.init(args=["player_node", *ros_args])
+    node: PlayerNode | None = None
+    code = 0
+    try:
+        node = PlayerNode(bag, rate=ns.rate, remap=remap, loop=ns.loop, clock=ns.clock, wait_s=ns.wait_s)
+        node.play()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except DrillTwinError as err:
+        sys.stderr.write(f"error: {err}\n")
+        code = 2
+    finally:
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if node is not None:
+            sys.stderr.write(f"played {node.published} messages from {bag.path}\n")
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main(args: list[str] | None = None) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv if args is None else args)
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    p = argparse.ArgumentParser(prog="player_node", description="republish a bag with its original timing")
+    add_play_args(p)
+    ns = p.parse_args(remove_ros_args(argv)[1:])
+    try:
+        return run(ns, ros_args)
+    except DrillTwinError as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,280 @@
+"""recorder_node: record topics, serialized as received, into a rosbag2 MCAP bag.
+
+``python -m drill_twin.ros.recorder_node --out DIR [--topics T ...] [--ros-args ...]``
+(also the ``recorder_node`` console script and ``drill-twin record``).
+
+* Default topics: the plant's and controller's (:data:`drill_twin.topics.PLANT_TOPICS`,
+  :data:`~drill_twin.topics.CONTROLLER_TOPICS`), ``/clock`` and ``/diagnostics``. Names are
+  resolved in the node's namespace (``-r __ns:=/rig1`` records ``/rig1/dmm/tob``...).
+  A topic enters the bag with its first message, so ``/clock`` appears only in lock-step.
+* Types: the twin's topics have known types and are subscribed at once. A topic given
+  with ``--topics`` that is not one of them is looked up in the ROS graph every
+  ``discovery_period_s`` until a publisher shows up (warning after ``discovery_warn_s``).
+* Subscriptions are raw (``raw=True``): the CDR bytes go into the bag as they came.
+  QoS: reliable, keep-last ``queue_depth``; best effort for a topic whose publishers are
+  all best effort (a reliable reader would not match them).
+* Stamps: the node clock at reception [ns]: sim time with ``use_sim_time:=true`` (the
+  lock-step twin publishes ``/clock``); messages that arrive before the first ``/clock``
+  are held and stamped with it.
+* Bounded loss: the MCAP chunk is closed and flushed to the OS every ``flush_period_s``
+  (wall clock, default 0.5 s), so ``kill -9`` loses at most that. SIGINT/SIGTERM close
+  the bag (summary + ``metadata.yaml``) and exit 0. ``drill-twin bag repair DIR`` makes a
+  killed recording whole.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .. import topics as T
+from ..errors import DrillTwinError
+from ..io.mcapwrite import BagDirWriter, msgdef_for
+
+__all__ = ["RecorderNode", "DEFAULT_TOPICS", "KNOWN_TYPES", "main", "build_arg_parser"]
+
+DEFAULT_TOPICS: tuple[str, ...] = (*T.PLANT_TOPICS, *T.CONTROLLER_TOPICS, T.CLOCK, T.DIAGNOSTICS)
+KNOWN_TYPES: dict[str, str] = {
+    **{t: T.FLOAT64 for t in (*T.PLANT_TOPICS, *T.CONTROLLER_TOPICS)},
+    T.CLOCK: "rosgraph_msgs/msg/Clock",
+    T.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+_HELD_MAX = 100_000  # messages held while waiting for the first /clock
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python class of ``pkg/msg/Type`` (imported from the installed ROS package)."""
+    try:
+        pkg, kind, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ValueError, ImportError, AttributeError) as err:
+        raise DrillTwinError(f"message type {msgtype!r} is not installed in this Python environment") from err
+
+
+def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
+    """A QoS profile in rosbag2's metadata (v9) form."""
+
+    def dur(d: Any) -> dict[str, int]:
+        ns = int(d.nanoseconds)
+        return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+    return {
+        "history": qos.history.name.lower(),
+        "depth": int(qos.depth),
+        "reliability": qos.reliability.name.lower(),
+        "durability": qos.durability.name.lower(),
+        "deadline": dur(qos.deadline),
+        "lifespan": dur(qos.lifespan),
+        "liveliness": qos.liveliness.name.lower(),
+        "liveliness_lease_duration": dur(qos.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": bool(qos.avoid_ros_namespace_conventions),
+    }
+
+
+class RecorderNode(Node):
+    """Subscribes raw to ``topics`` and streams them into a rosbag2 MCAP bag at ``out``."""
+
+    def __init__(self, out: Path, topics: Sequence[str] | None = None, *, node_name: str = "recorder") -> None:
+        super().__init__(node_name)
+        self._declare("flush_period_s", 0.5, "wall-clock period of closing and flushing the MCAP chunk "
+                      "(bounds what kill -9 loses)", "s", 0.01, 60.0)
+        self._declare("discovery_period_s", 0.2, "period of looking up types of user topics in the graph", "s",
+                      0.01, 10.0)
+        self._declare("discovery_warn_s", 5.0, "warn when a user topic has no publisher after this", "s",
+                      0.0, 3600.0)
+        self._declare("queue_depth", 1000, "keep-last depth of each subscription [messages]", "", 1, 100000)
+        self.flush_period_s = float(self.get_parameter("flush_period_s").value)
+        self.queue_depth = int(self.get_parameter("queue_depth").value)
+        self.discovery_warn_s = float(self.get_parameter("discovery_warn_s").value)
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.writer = BagDirWriter(Path(out))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._t0 = time.monotonic()
+        self._last_flush = time.monotonic()
+        self._held: list[tuple[int, bytes]] = []
+        self._channels: dict[str, int] = {}
+        self._types: dict[str, str] = {}
+        self._subs: dict[str, Any] = {}
+        self._pending: dict[str, str] = {}  # resolved name -> name as given
+        self._warned: set[str] = set()
+        self.dropped = 0
+        self._closed = False
+        for given in dict.fromkeys(topics or DEFAULT_TOPICS):
+            name = self.resolve_topic_name(given)
+            known = KNOWN_TYPES.get(given) or KNOWN_TYPES.get("/" + given.lstrip("/"))
+            if known and (topics is None or self._graph_type(name) in (None, known)):
+                self._subscribe(name, known)
+            else:
+                self._pending[name] = given
+        self._flush_timer = self.create_timer(self.flush_period_s, self._flush_tick, clock=self._steady)
+        self._disc_timer = self.create_timer(float(self.get_parameter("discovery_period_s").value),
+                                             self._discover, clock=self._steady)
+        self._discover()
+        self.get_logger().info(f"recording {len(self._subs) + len(self._pending)} topics to {self.writer.out}"
+                               + (" (sim time)" if self.sim_time else ""))
+
+    # ------------------------------------------------------------------ setup
+    def _declare(self, name: str, default: Any, description: str, unit: str, lo: float, hi: float) -> None:
+        d = ParameterDescriptor(description=f"{description}" + (f" [{unit}]" if unit else ""), read_only=True)
+        if isinstance(default, int):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        try:
+            self.declare_parameter(name, default, d)
+        except Exception as err:  # rclpy's InvalidParameter*Exception
+            raise DrillTwinError(f"recorder: parameter '{name}' must be a {type(default).__name__} "
+                                 f"in [{lo}, {hi}]{' ' + unit if unit else ''}: {err}") from err
+
+    def _graph_type(self, name: str) -> str | None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic == name and types:
+                return types[0]
+        return None
+
+    def _subscribe(self, name: str, msgtype: str) -> None:
+        try:
+            cls = message_class(msgtype)
+            msgdef_for(msgtype)  # the bag needs the definition: fail now, not at the first message
+        except DrillTwinError as err:
+            if name not in self._warned:
+                self._warned.add(name)
+                self.get_logger().error(f"cannot record {name}: {err}")
+            return
+        infos = self.get_publishers_info_by_topic(name)
+        best_effort = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.queue_depth,
+                         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        self._types[name] = msgtype
+        self._subs[name] = self.create_subscription(cls, name, lambda raw, n=name: self._on_raw(n, raw), qos,
+                                                    raw=True)
+
+    def _discover(self) -> None:
+        if not self._pending:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for name, given in list(self._pending.items()):
+            types = graph.get(name)
+            if types:
+                if len(types) > 1:
+                    self.get_logger().warning(f"{name} has several types {types}; recording {types[0]}")
+                del self._pending[name]
+                self._subscribe(name, types[0])
+            elif name not in self._warned and time.monotonic() - self._t0 > self.discovery_warn_s:
+                self._warned.add(name)
+                self.get_logger().warning(f"no publisher of {given} ({name}) yet; still waiting for one")
+
+    # ------------------------------------------------------------------ data path
+    def _on_raw(self, name: str, raw: bytes) -> None:
+        if self._closed:
+            return
+        t = self.get_clock().now().nanoseconds
+        cid = self._channels.get(name)
+        if cid is None:
+            pubs = self.get_publishers_info_by_topic(name)
+            cid = self._channels[name] = self.writer.add_topic(name, self._types[name],
+                                                               qos=[_qos_dict(p.qos_profile) for p in pubs[:1]])
+        if self.sim_time and t == 0:
+            if len(self._held) < _HELD_MAX:
+                self._held.append((cid, bytes(raw)))
+            else:
+                self.dropped += 1
+            return
+        if self._held:
+            for hcid, hraw in self._held:
+                self.writer.write(hcid, t, hraw)
+            self._held.clear()
+        self.writer.write(cid, t, raw)
+        if time.monotonic() - self._last_flush >= self.flush_period_s:
+            self._flush()
+
+    def _flush_tick(self) -> None:
+        if not self._closed:
+            self._flush()
+
+    def _flush(self) -> None:
+        self.writer.flush()
+        self._last_flush = time.monotonic()
+
+    def close(self) -> Path:
+        """Close the bag (summary + metadata.yaml); idempotent. Held messages get the last stamp, or 0."""
+        if not self._closed:
+            self._closed = True
+            t = self.get_clock().now().nanoseconds
+            for hcid, hraw in self._held:
+                self.writer.write(hcid, t, hraw)
+            self._held.clear()
+            self.writer.close()
+        return self.writer.out
+
+    @property
+    def message_count(self) -> int:
+        return self.writer.message_count
+
+
+def build_arg_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="recorder_node", description="record topics into a rosbag2 MCAP bag")
+    add_record_args(p)
+    return p
+
+
+def add_record_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", "-o", required=True, help="bag directory to create (must not exist)")
+    p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
+                   help="topics to record (default: the plant's and controller's, /clock, /diagnostics)")
+
+
+def run(out: str, topics: Sequence[str] | None, ros_args: Sequence[str]) -> int:
+    """Record until SIGINT/SIGTERM; returns the exit code (0 after a clean close)."""
+    rclpy.init(args=["recorder_node", *ros_args])
+    node: RecorderNode | None = None
+    code = 0
+    try:
+        node = RecorderNode(Path(out), topics)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except DrillTwinError as err:
+        sys.stderr.write(f"error: {err}\n")
+        code = 2
+    finally:
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if node is not None:
+            try:
+                path = node.close()
+                sys.stderr.write(f"recorded {node.message_count} messages to {path}"
+                                 + (f" ({node.dropped} dropped waiting for /clock)" if node.dropped else "") + "\n")
+            except DrillTwinError as err:
+                sys.stderr.write(f"error: {err}\n")
+                code = 2
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main(args: list[str] | None = None) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv if args is None else args)
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    ns = build_arg_parser().parse_args(remove_ros_args(argv)[1:])
+    return run(ns.out, ns.topics, ros_args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

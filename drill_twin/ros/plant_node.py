@@ -133,7 +133,8 @@ class PlantNode(Node):
         self.pub_wob = self.create_publisher(Float64, topics.WOB, DMM_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.sub_cmd = self.create_subscription(Float64, topics.TORQUE_CMD, self._on_cmd, CONTROL_QOS)
-        self._outputs = (self.pub_speed, self.pub_torque, self.pub_bit, self.pub_tob, self.pub_wob)
+        self._outputs = (self.pub_speed, self.pub_torque, self.pub_bit, self.pub_tob, self.pub_wob,
+                         *((self.pub_clock,) if self.pub_clock is not None else ()))
 
         # health counters
         self.watchdog_trips = 0

@@ -1,0 +1,315 @@
+"""``drill-twin up``: plant and controller as separate processes over DDS, started and stopped together.
+
+Usable from Python too: :func:`run_closed_loop` (prints, returns an exit code) and
+:func:`closed_loop` (returns a :class:`ClosedLoopResult` with the plant's final report).
+
+Order: the recorder (``--record DIR``) first, waited on until its subscriptions are on
+the graph; then the controller and the plant (the plant handshakes with the controller
+before its first step). At the end of ``--duration`` (sim time in lock-step; the plant
+exits by itself) or on Ctrl-C / SIGTERM: plant, then controller, then the recorder
+last, each with SIGINT, so the bag closes after the last sample.
+
+Children run in their own sessions: a terminal Ctrl-C reaches only ``up``, which then
+stops them in that order. When ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset, ``up`` sets
+it to ``LOCALHOST`` for its children (a local twin's sane default, as the Makefile's);
+a value you set is passed on unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, Mapping, Sequence
+
+from ..config import config_dir, load_params, twin_config
+from ..errors import ConfigError, DrillTwinError
+from ..params import PARAMS_BY_NAME, STRATEGIES
+from ..topics import PLANT_TOPICS
+
+__all__ = ["register", "run", "run_closed_loop", "closed_loop", "ClosedLoopResult", "CONTROLLERS", "MODES",
+           "ros_value"]
+
+CONTROLLERS = STRATEGIES + ("none",)
+MODES = ("lockstep", "realtime")
+_NODE_ONLY = {"mode", "reply_timeout_s", "watchdog_timeout_s", "fallback", "startup_timeout_s",
+              "severity_window_s", "diagnostics_period_s", "use_sim_time"}
+
+
+@dataclass
+class ClosedLoopResult:
+    """Exit code of the run, the plant's final report (None if it wrote none), children's exit codes."""
+
+    exit_code: int
+    report: dict[str, Any] | None
+    returncodes: dict[str, int | None] = field(default_factory=dict)
+
+
+def ros_value(v: Any) -> str:
+    """A Python value as a ``-p name:=value`` literal (floats keep their decimal point)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, int):
+        return str(v)
+    s = str(v)
+    return s if s else "''"
+
+
+def _typed_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in overrides.items():
+        spec = PARAMS_BY_NAME.get(k)
+        if spec is not None and spec.type is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)  # `-p wob_kn:=200` means 200.0: the node's parameter is a double
+        out[k] = v
+    return out
+
+
+def _namespace(ns: str | None) -> str:
+    if not ns:
+        return ""
+    ns = "/" + ns.strip("/")
+    return "" if ns == "/" else ns
+
+
+def _check_config(params_file: str | None, overrides: Mapping[str, Any], controller: str) -> None:
+    params = load_params(params_file or config_dir() / "twin.yaml")
+    params.update({k: v for k, v in overrides.items() if k not in _NODE_ONLY})
+    if controller != "none":
+        params["strategy"] = controller
+    twin_config(params)  # ConfigError -> one error line, before any process starts
+
+
+def _params_file_arg(params_file: str | None, tmp: Path) -> list[str]:
+    """``--params-file`` for the nodes; a plain (non-ROS) YAML mapping is wrapped in ``/**``."""
+    if not params_file:
+        return []
+    import yaml
+
+    p = Path(params_file)
+    if not p.is_file():
+        raise ConfigError(f"params file not found: {p}")
+    data = yaml.safe_load(p.read_text()) or {}
+    if isinstance(data, dict) and any(isinstance(v, dict) and "ros__parameters" in v for v in data.values()):
+        return ["--params-file", str(p)]
+    flat = load_params(p)
+    wrapped = tmp / "params.yaml"
+    wrapped.write_text(yaml.safe_dump({"/**": {"ros__parameters": flat}}))
+    return ["--params-file", str(wrapped)]
+
+
+class _Proc:
+    def __init__(self, name: str, cmd: list[str], env: dict[str, str], stdout: IO[Any] | None,
+                 stderr: IO[Any] | None) -> None:
+        self.name = name
+        self.cmd = cmd
+        self.p = subprocess.Popen(cmd, env=env, stdout=stdout, stderr=stderr, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def stop(self, timeout_s: float) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL; the exit code (negative: killed by a signal)."""
+        for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+            if self.p.poll() is not None:
+                break
+            try:
+                self.p.send_signal(sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.p.wait(wait)
+            except subprocess.TimeoutExpired:
+                sys.stderr.write(f"warning: {self.name} did not stop on {sig.name}\n")
+        return self.p.poll()
+
+
+def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: dict[str, str], timeout_s: float) -> None:
+    """Poll the graph until a node named like a recorder subscribes to one of the topics."""
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    node = Node("drill_twin_up", context=ctx, start_parameter_services=False, enable_rosout=False)
+    try:
+        fq = [t if t.startswith("/") else f"{ns}/{t}" for t in topic_names]
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if not proc.alive():
+                raise DrillTwinError(f"the recorder exited with code {proc.p.returncode} before it was ready")
+            for t in fq:
+                if any("recorder" in i.node_name for i in node.get_subscriptions_info_by_topic(t)):
+                    return
+            time.sleep(0.05)
+        raise DrillTwinError(f"the recorder did not subscribe to {', '.join(fq)} within {timeout_s:g} s")
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: float | None = None,
+                params_file: str | None = None, overrides: Mapping[str, Any] | None = None,
+                record_dir: str | None = None, namespace: str | None = None,
+                record_topics: Sequence[str] | None = None, env: Mapping[str, str] | None = None,
+                stdout: IO[Any] | None = None, stderr: IO[Any] | None = None,
+                startup_timeout_s: float = 60.0) -> ClosedLoopResult:
+    """Start plant (and controller, and recorder) processes, wait for the end, stop them in order.
+
+    ``duration_s`` is sim time (lock-step) or about wall time (real time); None runs until
+    Ctrl-C. ``overrides`` are parameter values (``{'wob_kn': 191.0}``) given to both nodes
+    after ``params_file``. ``controller='none'`` leaves the slot to an external controller.
+    ``stdout``/``stderr`` receive the children's logs (default: inherited).
+    """
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
+    if mode not in MODES:
+        raise ConfigError(f"unknown mode '{mode}': choose lockstep or realtime")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+        raise ConfigError(f"--duration must be a positive number of seconds, got {duration_s}")
+    ov = _typed_overrides(dict(overrides or {}))
+    _check_config(params_file, ov, controller)
+    if record_dir is not None and importlib.util.find_spec("drill_twin.ros.recorder_node") is None:
+        raise DrillTwinError("--record needs drill_twin.ros.recorder_node, which this install does not have yet")
+    ns = _namespace(namespace)
+    child_env = dict(os.environ if env is None else env)
+    child_env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    py = sys.executable
+
+    with tempfile.TemporaryDirectory(prefix="drill_twin_up_") as tmpd:
+        tmp = Path(tmpd)
+        summary = tmp / "plant_summary.json"
+        common = _params_file_arg(params_file, tmp)
+        if controller != "none":
+            ov["strategy"] = controller
+        for k, v in ov.items():
+            common += ["-p", f"{k}:={ros_value(v)}"]
+        if mode == "lockstep":
+            common += ["-p", "use_sim_time:=true"]
+        remap = ["-r", f"__ns:={ns}"] if ns else []
+        plant_args = ["-p", f"mode:={mode}", "-p", f"summary_path:={summary}",
+                      "-p", f"startup_timeout_s:={float(startup_timeout_s)!r}"]
+        if duration_s is not None:
+            plant_args += ["-p", f"duration_s:={float(duration_s)!r}"]
+
+        procs: dict[str, _Proc] = {}
+        stopping = threading.Event()
+
+        def on_term(signum: int, frame: Any) -> None:
+            raise KeyboardInterrupt
+
+        old_term = None
+        if threading.current_thread() is threading.main_thread():
+            old_term = signal.signal(signal.SIGTERM, on_term)
+        interrupted = False
+        try:
+            if record_dir is not None:
+                rcmd = [py, "-m", "drill_twin.ros.recorder_node", "--out", str(record_dir)]
+                if record_topics:
+                    rcmd += ["--topics", *record_topics]
+                rcmd += ["--ros-args"] + (["-p", "use_sim_time:=true"] if mode == "lockstep" else []) + remap
+                procs["recorder"] = _Proc("recorder", rcmd, child_env, stdout, stderr)
+                _wait_for_recorder(ns, list(record_topics or PLANT_TOPICS), procs["recorder"], child_env, 30.0)
+            if controller != "none":
+                procs["controller"] = _Proc("controller", [py, "-m", "drill_twin.ros.controller_node", "--ros-args",
+                                                           *common, *remap], child_env, stdout, stderr)
+            procs["plant"] = _Proc("plant", [py, "-m", "drill_twin.ros.plant_node", "--ros-args", *common,
+                                             *plant_args, *remap], child_env, stdout, stderr)
+            warned: set[str] = set()
+            while procs["plant"].alive():
+                for name, pr in procs.items():
+                    if name != "plant" and not pr.alive() and name not in warned:
+                        warned.add(name)
+                        sys.stderr.write(f"warning: the {name} exited (code {pr.p.returncode}) while the plant runs\n")
+                time.sleep(0.05)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            stopping.set()
+            old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
+            rcs: dict[str, int | None] = {}
+            for name, wait in (("plant", 10.0), ("controller", 10.0), ("recorder", 30.0)):
+                if name in procs:
+                    rcs[name] = procs[name].stop(wait)
+            if old_int is not None:
+                signal.signal(signal.SIGINT, old_int)
+            if old_term is not None:
+                signal.signal(signal.SIGTERM, old_term)
+        report = json.loads(summary.read_text()) if summary.is_file() else None
+
+    code = 0
+    if any(rc not in (0, None) for rc in rcs.values()):
+        code = 1
+    if report is None or report.get("fault"):
+        code = 1
+    elif duration_s is not None and not report.get("complete") and not interrupted:
+        code = 1
+    return ClosedLoopResult(exit_code=code, report=report, returncodes=rcs)
+
+
+def format_report(r: dict[str, Any]) -> str:
+    lines = [f"severity {r['severity']:.3f} over the last {r['severity_window_s']:.1f} s "
+             f"({'severe stick-slip' if r['severity'] > 0.8 else 'no severe stick-slip'}; SSS > 0.8 is severe)",
+             f"sim time {r['sim_time_s']:.2f} s in {r['wall_s']:.2f} s wall ({r['realtime_factor']:.1f}x real time, "
+             f"{r['mode']}), WOB {r['wob_kn']:g} kN, {r['set_speed_rpm']:g} rpm",
+             f"watchdog trips {r['watchdog_trips']}, rejected commands {r['rejected_commands']}, "
+             f"deadline misses {r['deadline_misses']}"]
+    if r["mode"] == "realtime":
+        lines.append(f"DMM period jitter p50/p99/max {r['dmm_jitter_p50_ms']:.2f}/{r['dmm_jitter_p99_ms']:.2f}/"
+                     f"{r['dmm_jitter_max_ms']:.2f} ms, missed periods {r['dmm_missed_periods']}")
+    if r.get("fault"):
+        lines.append(f"FAULT: {r['fault']}")
+    return "\n".join(lines)
+
+
+def run_closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: float | None = None,
+                    params_file: str | None = None, overrides: Mapping[str, Any] | None = None,
+                    record_dir: str | None = None, namespace: str | None = None, **kwargs: Any) -> int:
+    """:func:`closed_loop`, then print the plant's report; returns the exit code."""
+    res = closed_loop(controller, mode, duration_s, params_file, overrides, record_dir, namespace, **kwargs)
+    if res.report is not None:
+        print(format_report(res.report), flush=True)
+    else:
+        sys.stderr.write("error: the plant wrote no final report (see its log above)\n")
+    return res.exit_code
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("up", help="run plant and controller nodes over DDS (lock-step or real time)",
+                       description="Start plant_node and controller_node as separate processes on the ROS 2 graph "
+                                   "and stop them together at the end of --duration or on Ctrl-C.")
+    p.add_argument("--controller", choices=CONTROLLERS, default="stiff",
+                   help="top-drive controller; 'none' leaves the slot to an external one (default stiff)")
+    p.add_argument("--mode", choices=MODES, default="lockstep",
+                   help="lockstep: sim time, plant waits for each reply (default); realtime: wall-clock timer")
+    p.add_argument("--duration", type=float, default=None,
+                   help="run this long [s] (sim time in lock-step), then stop everything; default: until Ctrl-C")
+    p.add_argument("--params-file", default=None, help="ROS 2 params file for both nodes (default config/twin.yaml values)")
+    p.add_argument("--record", metavar="DIR", default=None, help="record a bag into DIR (recorder_node)")
+    p.add_argument("--topics", nargs="+", default=None, help="topics to record (default: the recorder's)")
+    p.add_argument("--namespace", default=None, help="run the twin under this namespace, e.g. /rig1")
+    p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
+                   help="parameter for both nodes, e.g. -p wob_kn:=191.0 (repeatable)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .common import parse_ros_style
+
+    return run_closed_loop(controller=args.controller, mode=args.mode, duration_s=args.duration,
+                           params_file=args.params_file, overrides=parse_ros_style(args.params),
+                           record_dir=args.record, namespace=args.namespace, record_topics=args.topics)

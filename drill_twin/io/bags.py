@@ -366,10 +366,7 @@ def _storage_of(p: Path) -> str:
 
 # --------------------------------------------------------------------------- topics
 def _listing(topics: Iterable[TopicInfo | _Acc]) -> str:
-    parts = []
-    for t in topics:
-        count = t.count
-        parts.append(f"{t.name} ({t.msgtype}, {count} msgs)")
+    parts = [f"{t.name} ({t.msgtype}, {t.count} msgs)" for t in sorted(topics, key=lambda t: t.name)]
     return ", ".join(parts) if parts else "no topics at all"
 
 

@@ -56,6 +56,8 @@ __all__ = [
     "fit_stochastic",
     "calibrate",
     "bit_speed_stats",
+    "ValidationRun",
+    "validation_runs",
 ]
 
 #: Eq. 19: 0 <= a0 <= 10, 0 <= a1 <= 5, 0 <= a2 <= 15, 0 <= a3 <= 10.
@@ -507,3 +509,59 @@ def bit_speed_stats(w: FloatArray, omega_rad_s: float) -> dict[str, float]:
         "max_rpm": float(w.max() * k),
         "stick_fraction": float(np.mean(w < STICK_FRACTION * omega_rad_s)),
     }
+
+
+# --------------------------------------------------------------------------- validation
+@dataclass(frozen=True)
+class ValidationRun:
+    """The calibrated twin simulated at one log's operating point, next to the log.
+
+    ``twin_stats`` are the means over ``realizations`` seeded runs (one realization's
+    bit-speed spread scatters by tens of percent), ``twin_stats_std`` their spread.
+    """
+
+    name: str
+    rpm: float
+    wob_kn: float
+    duration_s: float
+    realizations: int
+    log_stats: dict[str, float]
+    twin_stats: dict[str, float]
+    twin_stats_std: dict[str, float]
+    t_s: FloatArray  # the twin's sample times [s]
+    w_bit_rad_s: FloatArray  # the twin's bit speed [rad/s], shape (realizations, samples)
+
+
+def validation_runs(result: CalibrationResult, base_params: dict[str, object] | None = None, *,
+                    which: tuple[str, ...] = ("stick_slip", "steady"), duration_s: float | None = None,
+                    seed: int = 0, realizations: int = 3) -> tuple[ValidationRun, ...]:
+    """Simulate the calibrated (stochastic) twin at each log's nominal speed and mean WOB
+    with the paper's continuous controller, sampled at the log's rate, as long as the log
+    (or ``duration_s``): one deterministic spin-up run, then ``realizations`` stochastic
+    runs from its end state (the paper's start) with seeds ``seed, seed + 1, ...``."""
+    from dataclasses import replace
+
+    from ..config import twin_config
+    from .simulate import simulate
+
+    if realizations < 1:
+        raise CalibrationError(f"need at least one validation realization, got {realizations}")
+    out = []
+    for key in which:
+        log: LogData = getattr(result, key)
+        params = dict(base_params or {})
+        params.update({k: v for k, v in result.to_params().items() if not k.startswith("calibration.")})
+        params.update({"set_speed_rpm": result.rpm, "wob_kn": log.wob_n / 1e3})
+        cfg = twin_config(params, continuous=True)
+        dur = float(duration_s if duration_s is not None else log.duration_s)
+        dt_rec = max(cfg.dt_s, round(log.dt_s / cfg.dt_s) * cfg.dt_s)
+        x0 = simulate(replace(cfg, stochastic=None), dur, start="spinup", record_period_s=dt_rec).x_final
+        sims = [simulate(cfg, dur, x0=x0, seed=seed + k, record_period_s=dt_rec) for k in range(realizations)]
+        stats = [bit_speed_stats(sm.w_bit, result.omega_rad_s) for sm in sims]
+        out.append(ValidationRun(
+            name=log.name, rpm=result.rpm, wob_kn=log.wob_n / 1e3, duration_s=dur, realizations=realizations,
+            log_stats=bit_speed_stats(log.bit_speed_rad_s, result.omega_rad_s),
+            twin_stats={k: float(np.mean([st[k] for st in stats])) for k in stats[0]},
+            twin_stats_std={k: float(np.std([st[k] for st in stats])) for k in stats[0]},
+            t_s=sims[0].t, w_bit_rad_s=np.stack([sm.w_bit for sm in sims])))
+    return tuple(out)

@@ -80,6 +80,9 @@ def scan_mcap(path: Path, on_message: Callable[[McapChannel, int, bytes], None] 
                     if chan is None:
                         damage = f"message on unknown channel {rec.channel_id} at byte {fh.tell()}"
                         break
+                    if not 0 <= rec.log_time < 2**63:
+                        damage = f"message with an out-of-range log time {rec.log_time} at byte {fh.tell()}"
+                        break
                     count += 1
                     if on_message is not None:
                         on_message(chan, rec.log_time, rec.data)

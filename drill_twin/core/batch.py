@@ -13,6 +13,11 @@ Differences to the plain path are floating-point only:
   ``A @ x`` adds the same products in BLAS order, so results agree to rounding
   (checked by ``test/test_batch.py``: severity to 1e-9 relative, deterministic and
   stochastic with the same draws).
+- ``tanh`` is evaluated by a vectorisable expm1-based formula within 3 ulp of libm's
+  (``_tanh_into``), and the controller law with selects instead of early returns (the
+  same results: the branches pick the same values). Kernels use ``error_model="numpy"``
+  (no Python ZeroDivisionError checks, which would stop vectorisation; no divisor here
+  can be zero).
 - The random numbers are drawn by NumPy, per realization, in exactly the order
   :class:`TwinPlant` draws them (one ``standard_normal()`` for the H burn-in, then
   ``sqrt(dt) * standard_normal(n_sub)`` per chunk), and handed to the kernel.
@@ -131,7 +136,47 @@ def kernel_setup(cfg: TwinConfig, record_period_s: float = 0.01) -> KernelSetup:
 
 
 # --------------------------------------------------------------------------- the kernel
-@njit(cache=True, inline="always")
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e+00
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _tanh_into(y, out, bits):
+    """out = tanh(y) elementwise, written so that LLVM vectorises it (no libm call).
+
+    tanh|y| = -m / (2 + m) with m = expm1(-2|y|): Cody-Waite reduction by ln 2, the
+    Taylor series of expm1 to degree 14 on |r| <= ln2/2, and 2^n built from its bits.
+    Within 3 ulp of ``math.tanh`` over the whole line (``test_batch.py`` checks it);
+    saturates to +-1 for |y| >= 20 exactly as the libm tanh does in double precision.
+    """
+    R = y.size
+    scale = bits.view(np.float64)
+    for r in range(R):
+        x = -2.0 * min(abs(y[r]), 20.0)
+        n = math.floor(x * _INV_LN2 + 0.5)
+        q = (x - n * _LN2_HI) - n * _LN2_LO
+        out[r] = q * (1.0 + q * (1 / 2 + q * (1 / 6 + q * (1 / 24 + q * (1 / 120 + q * (1 / 720 + q * (
+            1 / 5040 + q * (1 / 40320 + q * (1 / 362880 + q * (1 / 3628800 + q * (1 / 39916800 + q * (
+                1 / 479001600 + q * (1 / 6227020800 + q * (1 / 87178291200))))))))))))))
+        bits[r] = (np.int64(n) + 1023) << 52
+    for r in range(R):
+        sc = scale[r]
+        m = sc * out[r] + (sc - 1.0)
+        t = -m / (2.0 + m)
+        out[r] = t if y[r] >= 0 else -t
+
+
+@njit(cache=True, error_model="numpy")
+def tanh_array(y):
+    """:func:`_tanh_into` on a 1-D array (for tests)."""
+    out = np.empty_like(y)
+    bits = np.empty(y.size, dtype=np.int64)
+    _tanh_into(y, out, bits)
+    return out
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _law(p, w_top, t_hat, z, lp):
     """PIController.law, the same operations in the same order."""
     e = p[_P_OMEGA] - w_top
@@ -148,8 +193,8 @@ def _law(p, w_top, t_hat, z, lp):
     return u, e, dlp
 
 
-@njit(cache=True, inline="always")
-def _eval(p, cphi, cw, x, held, out, n, R):
+@njit(cache=True, inline="always", error_model="numpy")
+def _eval(p, cphi, cw, x, held, out, n, R, yb, tb, bits):
     """Plant._eval for all realizations: drift dx/dt of x (S, R) into out (S, R)."""
     it = n
     ib = 2 * n - 1
@@ -179,16 +224,37 @@ def _eval(p, cphi, cw, x, held, out, n, R):
             out[it, r] += held[r] * inv_top
             out[iz, r] = 0.0
             out[ilp, r] = 0.0
-    else:
+    else:  # PIController.law, written with selects so that the loop vectorises
         mir = -p[_P_IR]
-        for r in range(R):
-            torque, dz, dlp = _law(p, x[it, r], mir * out[it, r], x[iz, r], x[ilp, r])
-            out[iz, r] = dz
-            out[ilp, r] = dlp
-            out[it, r] += torque * inv_top
+        omega, kp, ki, lim = p[_P_OMEGA], p[_P_KP], p[_P_KI], p[_P_LIM]
+        if p[_P_ZT] != 0.0:
+            mob, zimp, tau = p[_P_MOB], p[_P_Z], p[_P_TAU]
+            for r in range(R):
+                t_hat = mir * out[it, r]
+                lp = x[ilp, r]
+                e = omega - x[it, r]
+                e -= mob * (t_hat - lp) / zimp
+                out[ilp, r] = (t_hat - lp) / tau
+                u = kp * e + ki * x[iz, r]
+                hi = u > lim
+                lo = u < -lim
+                out[iz, r] = (0.0 if e > 0 else e) if hi else ((0.0 if e < 0 else e) if lo else e)
+                out[it, r] += (lim if hi else (-lim if lo else u)) * inv_top
+        else:
+            for r in range(R):
+                e = omega - x[it, r]
+                u = kp * e + ki * x[iz, r]
+                hi = u > lim
+                lo = u < -lim
+                out[iz, r] = (0.0 if e > 0 else e) if hi else ((0.0 if e < 0 else e) if lo else e)
+                out[ilp, r] = 0.0
+                out[it, r] += (lim if hi else (-lim if lo else u)) * inv_top
     wr = p[_P_WR]
     inv_bit = p[_P_INVBIT]
     a1, a2, a3 = p[_P_A1], p[_P_A2], p[_P_A3]
+    for r in range(R):
+        yb[r] = a1 * x[ib, r]
+    _tanh_into(yb, tb, bits)
     if p[_P_STOCH] != 0.0:
         a0m, h, mnu1 = p[_P_A0M], p[_P_H], -p[_P_NU1]
         for r in range(R):
@@ -197,17 +263,40 @@ def _eval(p, cphi, cw, x, held, out, n, R):
             hh = h + H
             a0 = a0m * (hh * hh)
             out[ih, r] = mnu1 * w * w * H
-            out[ib, r] -= wr * a0 * (math.tanh(a1 * w) + a2 * w / (1.0 + a3 * w * w)) * inv_bit
+            out[ib, r] -= wr * a0 * (tb[r] + a2 * w / (1.0 + a3 * w * w)) * inv_bit
     else:
         a0 = p[_P_A0]
         for r in range(R):
             w = x[ib, r]
             out[ih, r] = 0.0
-            out[ib, r] -= wr * a0 * (math.tanh(a1 * w) + a2 * w / (1.0 + a3 * w * w)) * inv_bit
+            out[ib, r] -= wr * a0 * (tb[r] + a2 * w / (1.0 + a3 * w * w)) * inv_bit
 
 
-@njit(cache=True)
+BLOCK = 32  # realizations per cache block: 4 working arrays of (2n+3) x 32 doubles fit in L1
+
+
+@njit(cache=True, error_model="numpy")
 def _kernel(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, blow):
+    """Run :func:`_kernel_block` on cache-sized blocks of realizations (same arguments)."""
+    R = x.shape[1]
+    for b0 in range(0, R, BLOCK):
+        b1 = min(R, b0 + BLOCK)
+        xb = np.ascontiguousarray(x[:, b0:b1])
+        cb = np.ascontiguousarray(ctrl[:, b0:b1])
+        hi = np.ascontiguousarray(wmax[b0:b1])
+        lo = np.ascontiguousarray(wmin[b0:b1])
+        bl = np.ascontiguousarray(blow[b0:b1])
+        _kernel_block(p, cphi, cw, xb, np.ascontiguousarray(dW[:, b0:b1]), n_chunks, n_sub, rec0, i_win,
+                      cb, hi, lo, bl)
+        x[:, b0:b1] = xb
+        ctrl[:, b0:b1] = cb
+        wmax[b0:b1] = hi
+        wmin[b0:b1] = lo
+        blow[b0:b1] = bl
+
+
+@njit(cache=True, error_model="numpy")
+def _kernel_block(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, blow):
     """Advance ``n_chunks`` chunks of ``n_sub`` Heun steps for every realization.
 
     ``x`` (S, R) is advanced in place. ``dW`` (n_chunks * n_sub, R) holds the Wiener
@@ -234,6 +323,9 @@ def _kernel(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, 
     k2 = np.zeros((S, R))
     xp = np.empty((S, R))
     g1 = np.empty(R)
+    yb = np.empty(R)
+    tb = np.empty(R)
+    bits = np.empty(R, dtype=np.int64)
     held = ctrl[3]
     for c in range(n_chunks):
         if sampled:  # PIController.update at the start of each control period
@@ -256,7 +348,7 @@ def _kernel(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, 
                 held[r] = torque
         for s in range(n_sub):
             k = c * n_sub + s
-            _eval(p, cphi, cw, x, held, k1, n, R)
+            _eval(p, cphi, cw, x, held, k1, n, R, yb, tb, bits)
             for r in range(R):
                 g1[r] = nu2 * x[ib, r]
             for i in range(S):
@@ -264,7 +356,7 @@ def _kernel(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, 
                     xp[i, r] = k1[i, r] * dt + x[i, r]
             for r in range(R):
                 xp[ih, r] += g1[r] * dW[k, r]
-            _eval(p, cphi, cw, xp, held, k2, n, R)
+            _eval(p, cphi, cw, xp, held, k2, n, R, yb, tb, bits)
             for i in range(S):  # (sampled: dz = dlp = 0, so z and lp stay exactly)
                 for r in range(R):
                     x[i, r] += (k1[i, r] + k2[i, r]) * hdt

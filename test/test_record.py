@@ -1,0 +1,155 @@
+"""The recorder as a real process over real DDS (loopback): SIGINT, SIGTERM, kill -9, sim time.
+
+The publishers live on a probe node in the test process (test/rosutil.py); the recorder
+is ``python -m drill_twin.ros.recorder_node`` (or ``drill-twin record``) in its own
+process. Bags are checked with drill_twin's reader and, independently, rosbags' AnyReader.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rosutil import NodeProcess, RosProbe, loopback_env
+
+pytestmark = pytest.mark.ros
+
+
+def _publishers(probe: RosProbe, rate_hz: float = 100.0):
+    """top_drive/speed = wall time [s] (Float64) and custom/count = 0, 1, 2... (Int32), both at rate_hz."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64, Int32
+
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    speed = probe.node.create_publisher(Float64, "top_drive/speed", qos)
+    count = probe.node.create_publisher(Int32, "custom/count", qos)
+    state = {"i": 0, "last": 0.0}
+
+    def tick() -> None:
+        now = time.time()
+        speed.publish(Float64(data=now))
+        count.publish(Int32(data=state["i"]))
+        state["i"] += 1
+        state["last"] = now
+
+    probe.node.create_timer(1.0 / rate_hz, tick)
+    return state
+
+
+def _anyreader_counts(bag: Path) -> dict[str, int]:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        out: dict[str, int] = {}
+        for conn, _, _ in reader.messages(connections=reader.connections):
+            out[conn.topic] = out.get(conn.topic, 0) + 1
+        return out
+
+
+def test_sigint_closes_a_readable_bag_and_discovers_user_types(tmp_path: Path) -> None:
+    from drill_twin.io import bag_info, read_float_series
+
+    out = tmp_path / "bag"
+    with RosProbe("rec_probe_a") as probe, NodeProcess(
+        "drill_twin.ros.recorder_node", args=["--out", str(out), "--topics", "top_drive/speed", "custom/count"],
+        name="recorder",
+    ) as rec:
+        _publishers(probe)
+        # the recorder knows top_drive/speed's type; custom/count's type it must find in the graph
+        probe.wait_for_subscribers("/top_drive/speed", timeout=30)
+        probe.wait_for_subscribers("/custom/count", timeout=30)
+        probe.spin_for(1.5)
+        assert rec.stop(signal.SIGINT) == 0, rec.output()
+        log = rec.output()
+    assert "Traceback" not in log and "recorded" in log
+    assert (out / "metadata.yaml").is_file()
+    info = bag_info(out)
+    assert info.damage is None
+    types = {t.name: t.msgtype for t in info.topics}
+    assert types == {"/top_drive/speed": "std_msgs/msg/Float64", "/custom/count": "std_msgs/msg/Int32"}
+    got = read_float_series(out, ["top_drive/speed", "custom/count"])
+    counter = got["custom/count"].values
+    assert len(counter) > 20
+    np.testing.assert_array_equal(np.diff(counter), 1.0)  # reliable, nothing dropped between first and last
+    speed = got["top_drive/speed"]
+    lag_s = speed.t_ns * 1e-9 - speed.values  # stamp = node (wall) clock at reception, after publishing
+    assert np.all(lag_s > -1e-3) and np.median(lag_s) < 0.5
+    assert _anyreader_counts(out) == {t.name: t.count for t in info.topics}
+
+
+@pytest.mark.slow
+def test_kill_9_loses_at_most_the_last_second_and_repair_restores_metadata(tmp_path: Path) -> None:
+    from drill_twin.cli import main as cli_main
+    from drill_twin.io import bag_info, read_float_series
+
+    out = tmp_path / "bag"
+    with RosProbe("rec_probe_b") as probe, NodeProcess(
+        "drill_twin.ros.recorder_node", {"flush_period_s": 0.5},
+        args=["--out", str(out), "--topics", "top_drive/speed"], name="recorder",
+    ) as rec:
+        state = _publishers(probe)
+        probe.wait_for_subscribers("/top_drive/speed", timeout=30)
+        probe.spin_for(2.5)
+        rec.kill()
+        t_kill = state["last"]  # the last value published before the kill
+    assert not (out / "metadata.yaml").exists()
+    fs = read_float_series(out, ["top_drive/speed"])["top_drive/speed"]
+    assert len(fs) > 50
+    lost_s = t_kill - fs.values[-1]
+    assert 0.0 <= lost_s <= 1.0, f"lost the last {lost_s:.3f} s"
+    assert np.all(np.diff(fs.values) > 0)
+    info = bag_info(out)
+    assert info.damage and "metadata.yaml missing" in info.damage
+    assert info.message_count == len(fs)
+    assert cli_main(["bag", "repair", str(out)]) == 0
+    assert (out / "metadata.yaml").is_file() and bag_info(out).damage is None
+    assert _anyreader_counts(out) == {"/top_drive/speed": len(fs)}
+
+
+def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    from drill_twin.io import read_float_series
+
+    out = tmp_path / "bag"
+    exe = Path(sys.executable).with_name("drill-twin")
+    proc = subprocess.Popen([str(exe), "record", "--out", str(out), "--topics", "top_drive/speed", "/clock",
+                             "--use-sim-time"], env=loopback_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    try:
+        with RosProbe("rec_probe_c") as probe:
+            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+            speed = probe.node.create_publisher(Float64, "top_drive/speed", qos)
+            clock = probe.node.create_publisher(Clock, "/clock", qos)
+            probe.wait_for_subscribers("/top_drive/speed", timeout=30)
+            probe.wait_for_subscribers("/clock", timeout=30)
+            t0_ns = 500 * 10**9
+            n = 200
+            for k in range(n):  # sim time advances 10 ms per sample, much faster than wall time
+                msg = Clock()
+                msg.clock.sec, msg.clock.nanosec = divmod(t0_ns + k * 10_000_000, 10**9)
+                clock.publish(msg)
+                speed.publish(Float64(data=float(k)))
+                probe.spin_for(0.002)
+            probe.spin_for(0.5)
+        proc.send_signal(signal.SIGTERM)
+        output, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    assert proc.returncode == 0, output
+    assert "Traceback" not in output
+    got = read_float_series(out, ["top_drive/speed"])["top_drive/speed"]
+    np.testing.assert_array_equal(got.values, np.arange(float(n)))  # reliable: every sample
+    # stamps are sim time (the node clock follows /clock), not wall time
+    assert got.t_ns.min() >= t0_ns and got.t_ns.max() <= t0_ns + n * 10_000_000
+    assert np.all(np.diff(got.t_ns) >= 0)

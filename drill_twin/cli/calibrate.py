@@ -62,6 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="nominal top-drive speed [rpm] (default: the steady log's mean bit speed)")
     p.add_argument("--nan", choices=("refuse", "skip"), default="refuse",
                    help="NaN/inf samples: refuse the log (default) or drop them")
+    p.add_argument("--skip-s", type=float, default=0.0, metavar="S",
+                   help="ignore the first S seconds of each log (start-up transients; default 0)")
     p.add_argument("--config", default=None, metavar="FILE",
                    help="twin params file for the drill string (bit radius) and the validation runs "
                         "(default config/twin.yaml)")
@@ -101,14 +103,19 @@ def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | Non
     bit, tob = series[args.bit_speed_topic], series[args.tob_topic]
     wob = series.get(wob_topic) if wob_topic else None
     t0 = min(int(s.t_ns[0]) for s in (bit, tob, wob) if s is not None and len(s))
+
+    def cut(s: Any, unit: float) -> tuple[np.ndarray, np.ndarray]:
+        t = _t_seconds(s.t_ns, t0)
+        keep = t >= args.skip_s
+        return t[keep], s.values[keep] * unit
+
     kw: dict[str, Any] = {}
     if wob is not None:
-        kw = {"t_wob_s": _t_seconds(wob.t_ns, t0), "wob_series_n": wob.values * UNITS["WOB"][args.wob_unit]}
+        kw = dict(zip(("t_wob_s", "wob_series_n"), cut(wob, UNITS["WOB"][args.wob_unit])))
     else:
         kw = {"wob_n": float(wob_kn) * 1e3}  # type: ignore[arg-type]
-    return prepare_log(f"{name} log {path}", _t_seconds(bit.t_ns, t0), bit.values * UNITS["bit speed"][args.bit_speed_unit],
-                       _t_seconds(tob.t_ns, t0), tob.values * UNITS["TOB"][args.tob_unit], nan=args.nan,
-                       min_samples=args.min_samples, **kw)
+    return prepare_log(f"{name} log {path}", *cut(bit, UNITS["bit speed"][args.bit_speed_unit]),
+                       *cut(tob, UNITS["TOB"][args.tob_unit]), nan=args.nan, min_samples=args.min_samples, **kw)
 
 
 def _yaml_value(v: object) -> object:
@@ -175,6 +182,8 @@ def run(args: argparse.Namespace) -> int:
         if not all(math.isfinite(x) and x > 0 for x in args.wob_kn):
             raise ConfigError(f"--wob-kn must be positive [kN], got {' '.join(map(str, args.wob_kn))}")
         wob_ss, wob_st = args.wob_kn[0], args.wob_kn[-1]
+    if not (math.isfinite(args.skip_s) and args.skip_s >= 0):
+        raise ConfigError(f"--skip-s must be >= 0 seconds, got {args.skip_s}")
     if args.min_samples < 100:
         raise ConfigError(f"--min-samples must be >= 100, got {args.min_samples}")
     if args.max_iterations < 1 or args.max_nfev < 1:

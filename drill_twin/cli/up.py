@@ -203,6 +203,9 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
         remap = ["-r", f"__ns:={ns}"] if ns else []
         plant_args = ["-p", f"mode:={mode}", "-p", f"summary_path:={summary}",
                       "-p", f"startup_timeout_s:={float(startup_timeout_s)!r}"]
+        if record_dir is not None and (not record_topics or any(t.strip("/").endswith("dmm/bit_speed")
+                                                                  for t in record_topics)):
+            plant_args += ["-p", "min_dmm_subscribers:=1"]  # the recorder's reader matched before step 0
         if duration_s is not None:
             plant_args += ["-p", f"duration_s:={float(duration_s)!r}"]
 

@@ -88,6 +88,9 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("duration_s", 0.0, "sim time to run, then exit 0; 0 = until stopped", "s", 0.0, 1e9, read_only=True),
     NodeParam("startup_timeout_s", 60.0, "wait this long for a controller before starting on the fallback; 0 = forever",
               "s", 0.0, 1e6, read_only=True),
+    NodeParam("min_dmm_subscribers", 0, "before the first step, wait until dmm/bit_speed has this many matched "
+              "subscriptions (a recorder, a test probe) besides matching every subscriber already on the graph",
+              "-", 0, 1000, read_only=True),
     NodeParam("summary_path", "", "write the run's final report (JSON) here on exit; '' = don't", read_only=True),
     NodeParam("severity_window_s", 60.0, "stick-slip severity (Eq. 33) over the last window of the run", "s",
               0.01, 1e6, read_only=True),
@@ -377,6 +380,8 @@ class PlantNode(Node):
 
     def _controller_matched(self) -> bool:
         if self.pub_speed.get_subscription_count() < 1 or self.sub_cmd.get_publisher_count() < 1:
+            return False
+        if self.pub_bit.get_subscription_count() < self.get_parameter("min_dmm_subscribers").value:
             return False
         # every subscriber the graph knows of is matched, so the first samples reach it
         return all(p.get_subscription_count() >= self.count_subscribers(p.topic_name) for p in self._outputs)

@@ -1,0 +1,142 @@
+"""Lock-step over real DDS between real processes reproduces the offline core exactly.
+
+The ROS layer adds no physics: the same case and seed (stochastic bit-rock on) give the
+same bit-speed trace as :func:`drill_twin.core.simulate.simulate` with the sampled
+controller. Float64 crosses DDS bit for bit, so the stated tolerance is 1e-12 rad/s.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from drill_twin.config import load_twin_config
+from drill_twin.core.plant import TwinPlant
+from drill_twin.core.simulate import make_controller, simulate
+from rosutil import ExternalController, RosProbe, finite, start_controller, start_plant
+
+pytestmark = pytest.mark.ros
+TOL = 1e-12  # [rad/s]: DDS carries the doubles unchanged and the loop is the same
+
+
+def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
+    case = {"stochastic": True, "seed": 7, "wob_kn": 245.0}
+    duration = 3.0
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        bit = probe.collect("dmm/bit_speed")
+        top = probe.collect("top_drive/speed")
+        cmd = probe.collect("top_drive/torque_cmd")
+        with start_controller(case) as ctrl:
+            probe.wait_for_publishers("top_drive/torque_cmd")  # discovery can be slow: see the controller first
+            plant = start_plant({**case, "duration_s": duration, "summary_path": str(summary), "min_dmm_subscribers": 1})
+            probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish its duration")
+            probe.spin_until(lambda: len(bit) >= 151, 10.0, "the last DMM sample")
+            with plant:
+                assert plant.wait(5) == 0, plant.output()
+            assert ctrl.alive(), ctrl.output()
+    res = simulate(load_twin_config(overrides=case), duration, start="spinup", seed=7)
+    ref_bit = res.w_bit[::2]  # DMM at 50 Hz = every second 100 Hz control period
+    assert len(bit) == len(ref_bit) == 151
+    np.testing.assert_allclose(bit.data, ref_bit, rtol=0, atol=TOL)
+    np.testing.assert_allclose(top.data, res.w_top[:-1], rtol=0, atol=TOL)
+    np.testing.assert_allclose(cmd.data, res.torque_top[1:], rtol=0, atol=1e-6)  # [N m]
+    rep = json.loads(summary.read_text())
+    assert rep["complete"] and rep["fault"] is None and rep["watchdog_trips"] == 0
+    assert rep["steps"] == 300 and math.isclose(rep["sim_time_s"], duration)
+    w = res.w_bit
+    assert math.isclose(rep["severity"], (w.max() - w.min()) / (2 * res.omega_set), rel_tol=1e-12)
+
+
+def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
+    """`up --controller none` + a third-party PI in the test process; NaN/inf replies are rejected and counted."""
+    from drill_twin.cli.up import closed_loop
+
+    cfg = load_twin_config(overrides={"wob_kn": 200.0})
+    kp, ki, dt, omega = 120e3, 120e3, 0.01, cfg.omega_set
+    state = {"z": 0.0, "k": 0}
+    bad_at = {150: math.nan, 200: math.inf, 250: -math.nan}
+
+    def pi_law(w: float) -> float:  # an independent PI, not drill_twin's
+        k = state["k"]
+        state["k"] += 1
+        if k in bad_at:
+            return bad_at[k]
+        e = omega - w
+        u = kp * e + ki * state["z"]
+        state["z"] += dt * e
+        return u
+
+    out: dict = {}
+    with RosProbe() as probe:
+        ExternalController(probe, pi_law)
+        bit = probe.collect("dmm/bit_speed")
+        th = threading.Thread(target=lambda: out.update(r=closed_loop(
+            "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, "min_dmm_subscribers": 1}, env=ros_env)), daemon=True)
+        th.start()
+        probe.spin_until(lambda: not th.is_alive(), 90.0, "drill-twin up to finish")
+        probe.spin_for(0.2)
+    r = out["r"]
+    assert r.exit_code == 0, r
+    rep = r.report
+    assert rep["complete"] and rep["rejected_commands"] == 3 and rep["watchdog_trips"] == 0
+    assert finite(bit.data) and len(bit) == 151
+    # up to the first bad reply (step 150) the trace is the core's sampled simulation, bit for bit
+    ref = simulate(cfg, 3.0, start="spinup").w_bit[::2]
+    np.testing.assert_allclose(bit.data[:76], ref[:76], rtol=0, atol=TOL)
+
+
+def _offline_with_wob_schedule(cfg, n_steps, changes):
+    """TwinPlant + the sampled PI, WOB changed before the step of each (step, wob_kn) in ``changes``."""
+    tw = TwinPlant(cfg, cfg.controller.control_period_s)
+    ctrl = make_controller(cfg)
+    sched = dict(changes)
+    w = [tw.bit_speed]
+    for k in range(n_steps):
+        u = ctrl.update(tw.top_speed, tw.period_s)
+        if k in sched:
+            tw.wob_n = sched[k] * 1e3
+        tw.step(u)
+        w.append(tw.bit_speed)
+    return np.array(w)
+
+
+@pytest.mark.slow
+def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
+    """A driller's WOB changes over the parameter service: the plant follows them, physics unchanged."""
+    plan = [(10.0, 245.0), (30.0, 100.0)]  # at sim time [s] -> WOB [kN]; start at 191 kN
+    end = 50.0
+    case = {"wob_kn": 191.0}
+    with RosProbe() as probe:
+        bit = probe.collect("dmm/bit_speed")
+        wob = probe.collect("dmm/wob")
+        results = []
+        with start_controller(case), start_plant({**case, "duration_s": end, "min_dmm_subscribers": 1}) as plant:
+            for t_change, kn in plan:
+                probe.spin_until(lambda: len(bit) * 0.02 >= t_change, 120.0, f"sim time {t_change} s")
+                results += probe.set_params("/plant_node", {"wob_kn": kn})
+            probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish")
+            probe.spin_until(lambda: len(bit) >= 2501, 10.0, "the last DMM sample")
+            assert plant.wait(5) == 0
+    assert all(r.successful for r in results), results
+    w = np.array(bit.data)
+    wobs = np.array(wob.data)
+    # each change shows in the DMM stream; it took effect one or two control steps before that sample
+    firsts = [int(np.argmax(np.isclose(wobs, kn * 1e3))) for _, kn in plan]
+    cfg = load_twin_config(overrides=case)
+    best = None
+    for d0 in (1, 2):
+        for d1 in (1, 2):
+            steps = [2 * firsts[0] - d0, 2 * firsts[1] - d1]
+            ref = _offline_with_wob_schedule(cfg, 5000, list(zip(steps, [kn for _, kn in plan])))[::2]
+            err = np.max(np.abs(ref - w))
+            best = err if best is None else min(best, err)
+    assert best <= TOL, f"DDS trace differs from the core by {best} rad/s"
+    sss = lambda a, b: np.ptp(w[int(a * 50):int(b * 50)]) / (2 * cfg.omega_set)  # noqa: E731
+    assert sss(12.0, 30.0) > 0.8  # into stick-slip at 245 kN
+    assert w[int(12 * 50):int(30 * 50)].min() < 0.5  # the bit (nearly) sticks
+    assert sss(45.0, 50.0) < 0.5  # and out of it again at 100 kN

@@ -108,13 +108,17 @@ def plot_map(res: "MapResult", path: str | os.PathLike) -> None:
         ax = axes[2]
         _contours(ax, res, res.det, "solid", "tab:blue", "deterministic")
         _contours(ax, res, pct, "dashed", "tab:red", f"stochastic P{res.percentile:g}")
-        ax.set_xlim(res.rpm.min(), res.rpm.max())
-        ax.set_ylim(res.wob_kn.min(), res.wob_kn.max())
+        if _grid_ok(res):
+            ax.set_xlim(res.rpm.min(), res.rpm.max())
+            ax.set_ylim(res.wob_kn.min(), res.wob_kn.max())
+        else:
+            ax.text(0.5, 0.5, "contours need a grid of at least 2 x 2 points", ha="center", transform=ax.transAxes)
         ax.set_xlabel("top speed [rpm]")
         ax.set_ylabel("WOB [kN]")
         ax.set_title(f"{ctrl}: severity contours", fontsize=9)
         _field_points(ax, res)
-        ax.legend(fontsize=7, loc="upper left")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="upper left")
     fig.colorbar(cs, ax=list(axes[:2] if stoch else axes), label="stick-slip severity [-]", shrink=0.9)
     if res.blowups:
         fig.text(0.01, 0.01, f"{len(res.blowups)} blown-up realization(s) excluded", fontsize=7, color="r")
@@ -143,6 +147,7 @@ def plot_compare(a: "MapResult", b: "MapResult", path: str | os.PathLike, label_
     ax.set_xlabel("top speed [rpm]")
     ax.set_ylabel("WOB [kN]")
     ax.set_title("severity contours: A solid, B dashed (0.8 bold)", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="upper left")
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -275,7 +275,7 @@ def _eval(p, cphi, cw, x, held, out, n, R, yb, tb, bits):
 BLOCK = 32  # realizations per cache block: 4 working arrays of (2n+3) x 32 doubles fit in L1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _kernel(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, blow):
     """Run :func:`_kernel_block` on cache-sized blocks of realizations (same arguments)."""
     R = x.shape[1]
@@ -295,7 +295,7 @@ def _kernel(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, 
         blow[b0:b1] = bl
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _kernel_block(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, blow):
     """Advance ``n_chunks`` chunks of ``n_sub`` Heun steps for every realization.
 

@@ -21,7 +21,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -46,6 +46,7 @@ __all__ = [
     "PeriodStats",
     "diag_status",
     "diag_array",
+    "spin_once",
     "run_node",
 ]
 
@@ -209,12 +210,30 @@ def diag_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> DiagnosticAr
 
 
 # --------------------------------------------------------------------------- entry point
-def run_node(factory: Callable[[], Node], body: Callable[[Node], None] | None = None,
-             on_exit: Callable[[Node], None] | None = None, args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin (or run ``body(node)``), and exit cleanly.
+def spin_once(node: Node, executor: Executor, timeout_sec: float) -> None:
+    """``executor.spin_once`` that turns a shutdown (SIGTERM, Ctrl-C) mid-wait into ExternalShutdownException.
 
-    Ctrl-C (KeyboardInterrupt) and SIGTERM (rclpy shuts the context down, spin raises
-    ExternalShutdownException) both end in ``on_exit(node)``, ``destroy_node()``,
+    rclpy's signal handler shuts the context down; a wait set then fails to build with an
+    RCLError ("context is not valid") instead of raising ExternalShutdownException.
+    """
+    if not rclpy.ok(context=node.context):
+        raise ExternalShutdownException()
+    try:
+        executor.spin_once(timeout_sec=timeout_sec)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        raise
+    except Exception:
+        if not rclpy.ok(context=node.context):
+            raise ExternalShutdownException() from None
+        raise
+
+
+def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] | None = None,
+             on_exit: Callable[[Node], None] | None = None, args: list[str] | None = None) -> int:
+    """Init rclpy, build the node, spin it (or run ``body(node, executor)``), and exit cleanly.
+
+    Ctrl-C (KeyboardInterrupt) and SIGTERM (rclpy shuts the context down, see
+    :func:`spin_once`) both end in ``on_exit(node)``, ``destroy_node()``,
     ``rclpy.try_shutdown()`` and exit code 0. A configuration error at start-up is one
     ``error: ...`` line and exit code 2. The return value is the node's own exit code
     when ``body`` returns one (an int), else 0.
@@ -224,16 +243,24 @@ def run_node(factory: Callable[[], Node], body: Callable[[Node], None] | None = 
     code = 0
     try:
         node = factory()
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(node)
         if body is None:
-            rclpy.spin(node)
+            while True:
+                spin_once(node, executor, 0.5)
         else:
-            r = body(node)
+            r = body(node, executor)
             code = int(r) if isinstance(r, int) else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except DrillTwinError as err:
         sys.stderr.write(f"error: {err}\n")
         code = 2
+    except Exception:
+        # a publish or wait racing the signal handler's shutdown is still a clean stop
+        if node is None or rclpy.ok(context=node.context):
+            raise
+        code = 0
     finally:
         # a second Ctrl-C during the clean-up must not turn into a traceback
         signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -44,7 +44,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
@@ -59,7 +59,7 @@ from ..params import PARAMS
 from .. import topics
 from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, OK, WARN, NodeParam, PeriodStats,
                      accept, build_config, declare_node_params, declare_schema_params, diag_array, diag_status,
-                     finite_float, live_values, reject, run_node)
+                     finite_float, live_values, reject, run_node, spin_once)
 
 __all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES", "main"]
 
@@ -367,15 +367,13 @@ class PlantNode(Node):
         self._write_summary()
 
     # ------------------------------------------------------------------ running
-    def _spin_until(self, ex: SingleThreadedExecutor, done, deadline: float | None, step_s: float = 0.05) -> bool:
+    def _spin_until(self, ex: Executor, done, deadline: float | None, step_s: float = 0.05) -> bool:
         """Spin until ``done()`` or the wall ``deadline``; True when done."""
         while not done():
-            if not rclpy.ok(context=self.context):
-                raise ExternalShutdownException()
             rem = None if deadline is None else deadline - time.monotonic()
             if rem is not None and rem <= 0:
                 return False
-            ex.spin_once(timeout_sec=step_s if rem is None else min(rem, step_s))
+            spin_once(self, ex, step_s if rem is None else min(rem, step_s))
         return True
 
     def _controller_matched(self) -> bool:
@@ -386,7 +384,7 @@ class PlantNode(Node):
         # every subscriber the graph knows of is matched, so the first samples reach it
         return all(p.get_subscription_count() >= self.count_subscribers(p.topic_name) for p in self._outputs)
 
-    def handshake(self, ex: SingleThreadedExecutor) -> bool:
+    def handshake(self, ex: Executor) -> bool:
         """Wait for a controller (matched both ways) and for every known subscriber."""
         timeout = self.get_parameter("startup_timeout_s").value
         deadline = time.monotonic() + timeout if timeout > 0 else None
@@ -412,7 +410,7 @@ class PlantNode(Node):
         self._wall0 = time.monotonic()
         return ok
 
-    def run(self, ex: SingleThreadedExecutor) -> int:
+    def run(self, ex: Executor) -> int:
         matched = self.handshake(ex)
         if self.mode == "lockstep":
             return self._run_lockstep(ex, matched)
@@ -421,7 +419,7 @@ class PlantNode(Node):
     def _done(self) -> bool:
         return self.duration_steps is not None and self.twin.steps >= self.duration_steps
 
-    def _run_lockstep(self, ex: SingleThreadedExecutor, matched: bool) -> int:
+    def _run_lockstep(self, ex: Executor, matched: bool) -> int:
         if not matched:
             self.fallback_active = True
         first = True
@@ -456,7 +454,7 @@ class PlantNode(Node):
         self._publish_outputs(final=True)
         return 0
 
-    def _run_realtime(self, ex: SingleThreadedExecutor, matched: bool) -> int:
+    def _run_realtime(self, ex: Executor, matched: bool) -> int:
         self._last_cmd_wall = time.monotonic()
         self._publish_outputs()
         self._replies = []
@@ -493,7 +491,7 @@ class PlantNode(Node):
             return
         self._publish_outputs()
 
-    def _hold(self, ex: SingleThreadedExecutor) -> int:
+    def _hold(self, ex: Executor) -> int:
         """After a fault: exit 1 for a bounded run, else hold (diagnostics only) until stopped."""
         if self.duration_steps is not None:
             return 1
@@ -502,15 +500,7 @@ class PlantNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    holder: dict[str, Any] = {}
-
-    def factory() -> PlantNode:
-        node = PlantNode()
-        holder["ex"] = SingleThreadedExecutor()
-        holder["ex"].add_node(node)
-        return node
-
-    return run_node(factory, body=lambda n: n.run(holder["ex"]), on_exit=lambda n: n.on_exit(), args=args)
+    return run_node(PlantNode, body=lambda node, ex: node.run(ex), on_exit=lambda node: node.on_exit(), args=args)
 
 
 if __name__ == "__main__":

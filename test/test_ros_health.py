@@ -1,0 +1,96 @@
+"""Health of the node suite over real DDS: watchdog fallback, restart, bad parameters, clean exits, faults."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+
+from rosutil import RosProbe, diagnostics_values, start_controller, start_plant
+
+pytestmark = pytest.mark.ros
+
+
+def _sim_time(clock) -> float:
+    c = clock.msgs[-1].clock
+    return c.sec + 1e-9 * c.nanosec
+
+
+def test_controller_killed_watchdog_fallback_then_restart_resumes(tmp_path, ros_env):
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        diag = probe.collect("/diagnostics", DiagnosticArray, depth=1000)
+        clock = probe.collect("/clock", Clock, depth=10)
+        top = probe.collect("top_drive/speed", depth=100000)
+        plant_diag = lambda: diagnostics_values(diag, "plant")  # noqa: E731
+        with start_plant({"wob_kn": 191.0, "reply_timeout_s": 0.3, "summary_path": str(summary)}) as plant:
+            ctrl = start_controller({"wob_kn": 191.0})
+            probe.spin_until(lambda: len(clock) and _sim_time(clock) > 2.0, 60.0, "2 s of sim time")
+            ctrl.kill()  # SIGKILL: no goodbye on the graph
+            probe.spin_until(lambda: any(d["fallback_active"] == "True" for d in plant_diag()), 30.0,
+                             "the plant's watchdog to trip")
+            tripped = [d for d in plant_diag() if d["fallback_active"] == "True"][0]
+            assert int(tripped["watchdog_trips"]) == 1 and tripped["level"] == "1"  # WARN
+            t_trip = _sim_time(clock)
+            probe.spin_until(lambda: _sim_time(clock) > t_trip + 0.5, 30.0, "sim time to go on in the fallback")
+            n_fallback = len(top)
+            with start_controller({"wob_kn": 191.0}) as ctrl2:
+                probe.spin_until(lambda: plant_diag()[-1]["fallback_active"] == "False", 60.0,
+                                 "the plant to resume closed loop with the restarted controller")
+                t_resume = _sim_time(clock)
+                probe.spin_until(lambda: _sim_time(clock) > t_resume + 1.0, 30.0, "1 s of lock-step after resuming")
+                assert plant.alive() and ctrl2.alive()
+                assert plant.stop(signal.SIGTERM) == 0, plant.output()  # SIGTERM: clean exit 0
+                assert ctrl2.stop(signal.SIGINT) == 0, ctrl2.output()  # Ctrl-C: clean exit 0
+    rep = json.loads(summary.read_text())  # the plant's final report, written on SIGTERM
+    assert rep["watchdog_trips"] == 1 and not rep["fallback_active"] and rep["fault"] is None
+    speeds = top.data
+    assert all(math.isfinite(w) for w in speeds) and len(speeds) > n_fallback
+    # the internal speed loop kept the top drive near the set speed while the controller was away
+    omega = 120 * math.pi / 30
+    assert abs(sum(speeds[-50:]) / 50 - omega) < 0.2 * omega
+
+
+def test_bad_parameters_rejected_with_a_reason_nodes_survive(ros_env):
+    with RosProbe() as probe:
+        top = probe.collect("top_drive/speed", depth=100000)
+        with start_plant({"wob_kn": 191.0}) as plant, start_controller({"wob_kn": 191.0}) as ctrl:
+            probe.spin_until(lambda: len(top) > 10, 60.0, "the closed loop to run")
+            (r,) = probe.set_params("/plant_node", {"stochastic": True})  # rock turns stochastic while running
+            assert r.successful, r.reason
+            bad_plant = [({"wob_kn": -5.0}, ""), ({"nu2": 1.0}, "nu2"), ({"seed": 3}, "read-only"),
+                         ({"fallback": "bogus"}, "fallback"), ({"wob_kn": 200}, "type"),
+                         ({"ir_kg_m2": 1000.0}, "read-only")]
+            for values, why in bad_plant:
+                (r,) = probe.set_params("/plant_node", values)
+                assert not r.successful and r.reason, (values, r)
+                assert why.lower() in r.reason.lower(), (values, r.reason)
+            for values, why in [({"set_speed_rpm": math.nan}, "range"), ({"strategy": "bogus"}, "stiff"),
+                                ({"stiff.kp": -1.0}, "")]:
+                (r,) = probe.set_params("/controller_node", values)
+                assert not r.successful and r.reason, (values, r)
+                assert why in r.reason, (values, r.reason)
+            assert probe.get_params("/plant_node", ["wob_kn", "seed"]) == {"wob_kn": 191.0, "seed": 0}
+            # a good change still works: set speed 120 -> 90 rpm, bumpless, and the drive follows
+            (r,) = probe.set_params("/controller_node", {"set_speed_rpm": 90.0})
+            assert r.successful, r.reason
+            n = len(top)
+            probe.spin_until(lambda: len(top) > n + 800, 60.0, "8 s more sim time")
+            tail = top.data[-100:]
+            assert abs(sum(tail) / len(tail) - 90 * math.pi / 30) < 0.5
+            assert plant.alive() and ctrl.alive()
+            assert plant.stop(signal.SIGINT) == 0 and ctrl.stop(signal.SIGTERM) == 0
+
+
+def test_blow_up_is_a_fault_the_plant_holds_and_reports(ros_env, capsys):
+    """50 Hz control is unstable for the stiff gains (KP dt / Ir = 2.67 > 2): the plant must fault cleanly."""
+    from drill_twin.cli.up import run_closed_loop
+
+    code = run_closed_loop("stiff", "lockstep", 60.0, overrides={"control_rate_hz": 50.0}, env=ros_env)
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "FAULT" in out and "non-finite" in out

@@ -188,16 +188,29 @@ def test_prepare_log_too_few_samples() -> None:
         prepare_log("x", t, w, t, tob, wob_n=1e5)
 
 
-def test_prepare_log_time_backwards_and_repeats() -> None:
+def test_prepare_log_time_backwards() -> None:
     t, w, tob = _series()
     tb = t.copy()
     tb[500] = tb[498]
     with pytest.raises(CalibrationError, match="time goes backwards in TOB at sample 500"):
         prepare_log("x", t, w, tb, tob, wob_n=1e5)
-    tr = t.copy()
-    tr[10] = tr[9]
-    with pytest.raises(CalibrationError, match="time repeats in bit speed"):
-        prepare_log("x", tr, w, t, tob, wob_n=1e5)
+
+
+def test_prepare_log_receive_time_jitter_pairs_by_index() -> None:
+    """Receive stamps quantised to a 30 ms clock (what a recorder under sim time logs):
+    repeats and jitter, so samples are paired by index at the mean (or given) rate."""
+    t, w, tob = _series()
+    w = w + np.arange(t.size)  # identifiable samples
+    jit = np.floor(t / 0.03) * 0.03
+    log = prepare_log("x", jit, w, jit, tob, wob_n=1e5)
+    assert any("not a sampling clock" in n for n in log.notes)
+    np.testing.assert_allclose(np.diff(log.t_s), (jit[-1] - jit[0]) / (t.size - 1))
+    np.testing.assert_array_equal(log.bit_speed_rad_s, w)
+    exact = prepare_log("x", jit, w, jit, tob, wob_n=1e5, rate_hz=50.0)
+    np.testing.assert_allclose(exact.t_s - exact.t_s[0], t)
+    assert not exact.notes
+    with pytest.raises(CalibrationError, match="cannot pair bit speed and TOB: 999 and 1000"):
+        prepare_log("x", jit[:-1], w[:-1], jit, tob, wob_n=1e5)
 
 
 def test_prepare_log_nan_refuse_counts_and_skip_drops() -> None:

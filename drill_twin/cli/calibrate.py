@@ -62,6 +62,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="nominal top-drive speed [rpm] (default: the steady log's mean bit speed)")
     p.add_argument("--nan", choices=("refuse", "skip"), default="refuse",
                    help="NaN/inf samples: refuse the log (default) or drop them")
+    p.add_argument("--sample-rate-hz", type=float, default=None, metavar="HZ",
+                   help="the sensor's fixed sample rate: pair bit speed and TOB by index at this rate instead of "
+                        "trusting the bag's log (receive) times (default: the stamps, or the mean rate when they "
+                        "jitter)")
     p.add_argument("--skip-s", type=float, default=0.0, metavar="S",
                    help="ignore the first S seconds of each log (start-up transients; default 0)")
     p.add_argument("--config", default=None, metavar="FILE",
@@ -105,9 +109,7 @@ def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | Non
     t0 = min(int(s.t_ns[0]) for s in (bit, tob, wob) if s is not None and len(s))
 
     def cut(s: Any, unit: float) -> tuple[np.ndarray, np.ndarray]:
-        t = _t_seconds(s.t_ns, t0)
-        keep = t >= args.skip_s
-        return t[keep], s.values[keep] * unit
+        return _t_seconds(s.t_ns, t0), s.values * unit
 
     kw: dict[str, Any] = {}
     if wob is not None:
@@ -115,7 +117,8 @@ def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | Non
     else:
         kw = {"wob_n": float(wob_kn) * 1e3}  # type: ignore[arg-type]
     return prepare_log(f"{name} log {path}", *cut(bit, UNITS["bit speed"][args.bit_speed_unit]),
-                       *cut(tob, UNITS["TOB"][args.tob_unit]), nan=args.nan, min_samples=args.min_samples, **kw)
+                       *cut(tob, UNITS["TOB"][args.tob_unit]), nan=args.nan, min_samples=args.min_samples,
+                       rate_hz=args.sample_rate_hz, skip_s=args.skip_s, **kw)
 
 
 def _yaml_value(v: object) -> object:
@@ -182,6 +185,8 @@ def run(args: argparse.Namespace) -> int:
         if not all(math.isfinite(x) and x > 0 for x in args.wob_kn):
             raise ConfigError(f"--wob-kn must be positive [kN], got {' '.join(map(str, args.wob_kn))}")
         wob_ss, wob_st = args.wob_kn[0], args.wob_kn[-1]
+    if args.sample_rate_hz is not None and not (math.isfinite(args.sample_rate_hz) and args.sample_rate_hz > 0):
+        raise ConfigError(f"--sample-rate-hz must be positive [Hz], got {args.sample_rate_hz}")
     if not (math.isfinite(args.skip_s) and args.skip_s >= 0):
         raise ConfigError(f"--skip-s must be >= 0 seconds, got {args.skip_s}")
     if args.min_samples < 100:

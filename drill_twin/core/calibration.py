@@ -81,7 +81,8 @@ class LogData:
 
     ``t_s`` [s] strictly increasing, ``bit_speed_rad_s`` [rad/s], ``tob_nm`` [N m];
     ``wob_n`` [N] is the log's mean weight on bit; ``n_dropped`` counts the TOB stamps
-    left out (NaN/inf under ``nan="skip"``, or outside the bit-speed/WOB span).
+    left out (NaN/inf under ``nan="skip"``, or outside the bit-speed/WOB span), not
+    counting those skipped at the start on purpose.
     """
 
     name: str
@@ -90,6 +91,7 @@ class LogData:
     tob_nm: FloatArray
     wob_n: float
     n_dropped: int = 0
+    notes: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -106,18 +108,32 @@ class LogData:
 
 
 def _check_time(name: str, what: str, t: FloatArray) -> None:
+    """Refuse non-finite stamps and time going backwards (repeats are judged by :func:`_irregular`)."""
     if t.size and not np.all(np.isfinite(t)):
         raise CalibrationError(f"{name}: {what} has non-finite time stamps")
     d = np.diff(t)
-    bad = np.flatnonzero(d <= 0)
+    bad = np.flatnonzero(d < 0)
     if bad.size:
         i = int(bad[0])
-        kind = "goes backwards" if d[i] < 0 else "repeats"
         raise CalibrationError(
-            f"{name}: time {kind} in {what} at sample {i + 1} "
+            f"{name}: time goes backwards in {what} at sample {i + 1} "
             f"({t[i + 1] - t[0]:.6g} s after the start, previous sample at {t[i] - t[0]:.6g} s; "
             f"{bad.size} such place(s)); the log's time stamps must increase"
         )
+
+
+def _irregular(t: FloatArray) -> str | None:
+    """Why the stamps are not a sampling clock (repeats, or > 1 % of intervals under 3/4 of
+    the median: receive-time jitter), or None. Longer gaps (dropouts) are fine."""
+    d = np.diff(t)
+    med = float(np.median(d)) if d.size else 0.0
+    if not med > 0:
+        return f"{int(np.count_nonzero(d == 0))} repeated stamps"
+    short = int(np.count_nonzero(d < 0.75 * med))
+    if short > 0.01 * d.size:
+        return (f"{int(np.count_nonzero(d == 0))} repeated stamps, {short} intervals under 3/4 of the median "
+                f"{med * 1e3:.3g} ms, gaps up to {float(d.max()):.3g} s")
+    return None
 
 
 def align_to(t_ref: FloatArray, t: FloatArray, values: FloatArray) -> FloatArray:
@@ -138,11 +154,16 @@ def align_to(t_ref: FloatArray, t: FloatArray, values: FloatArray) -> FloatArray
 def prepare_log(name: str, t_bit_s: FloatArray, bit_speed_rad_s: FloatArray, t_tob_s: FloatArray,
                 tob_nm: FloatArray, *, wob_n: float | None = None, t_wob_s: FloatArray | None = None,
                 wob_series_n: FloatArray | None = None, nan: NanPolicy = "refuse",
-                min_samples: int = MIN_SAMPLES) -> LogData:
+                min_samples: int = MIN_SAMPLES, rate_hz: float | None = None, skip_s: float = 0.0) -> LogData:
     """Check, align and clean one log (SI inputs, time in seconds).
 
-    Time must increase in every series. Bit speed (and a logged WOB) are brought onto the
-    TOB time stamps. NaN/inf samples are counted per series; ``nan="refuse"`` raises,
+    Time must never go backwards. Sample times: with ``rate_hz``, sample i of bit speed
+    and TOB (paired by index; equal counts needed) is at i / rate_hz (a fixed-rate sensor
+    whose messages carry no stamp of their own); without it, the stamps themselves when
+    they are a clean sampling clock, else (receive-time jitter, repeats; a recorder's log
+    time under sim time looks like that) index pairing at the mean rate, with a note.
+    Bit speed (and a logged WOB) are brought onto the TOB time stamps. The first
+    ``skip_s`` seconds (after the first TOB sample) are left out (start-up transients). NaN/inf samples are counted per series; ``nan="refuse"`` raises,
     ``nan="skip"`` drops them. The WOB is either the constant ``wob_n`` or the mean of
     the logged WOB series.
     """
@@ -167,6 +188,31 @@ def prepare_log(name: str, t_bit_s: FloatArray, bit_speed_rad_s: FloatArray, t_t
     if n_bad and nan == "refuse":
         detail = ", ".join(f"{k}: {c} of {series[k][1].size}" for k, c in bad_counts.items() if c)
         raise CalibrationError(f"{name}: {n_bad} NaN/inf samples ({detail}); pass --nan skip to drop them")
+    notes: list[str] = []
+    nb, nt = series["bit speed"][0].size, series["TOB"][0].size
+    why = None if rate_hz is not None else (_irregular(series["TOB"][0]) or _irregular(series["bit speed"][0]))
+    if rate_hz is not None or why is not None:
+        if nb != nt:
+            raise CalibrationError(
+                f"{name}: cannot pair bit speed and TOB: {nb} and {nt} samples, and "
+                + (f"the time stamps are not a sampling clock ({why})" if why else f"--sample-rate-hz pairs by index"))
+        tt = series["TOB"][0]
+        if rate_hz is None:
+            rate = (nt - 1) / float(tt[-1] - tt[0]) if tt[-1] > tt[0] else 0.0
+            if not rate > 0:
+                raise CalibrationError(f"{name}: all time stamps are equal: give the sample rate (--sample-rate-hz)")
+            notes.append(f"{name}: time stamps are not a sampling clock ({why}); samples taken as evenly spaced at "
+                         f"the mean rate {rate:.4g} Hz (give --sample-rate-hz to set it)")
+        else:
+            if not (math.isfinite(rate_hz) and rate_hz > 0):
+                raise CalibrationError(f"sample rate must be positive [Hz], got {rate_hz!r}")
+            rate = float(rate_hz)
+        t_idx = tt[0] + np.arange(nt) / rate
+        series["bit speed"] = (t_idx, series["bit speed"][1])
+        series["TOB"] = (t_idx, series["TOB"][1])
+        if "WOB" in series:  # only its mean is used: any finite sample counts
+            series["WOB"] = (t_idx[[0, -1]], np.full(2, np.mean(series["WOB"][1][np.isfinite(series["WOB"][1])])
+                                                     if np.isfinite(series["WOB"][1]).any() else np.nan))
     # align with the bad samples still in: a TOB stamp next to a bad bit-speed sample
     # interpolates to NaN and is dropped with it, never bridged over
     t_ref, tob = series["TOB"]
@@ -176,6 +222,8 @@ def prepare_log(name: str, t_bit_s: FloatArray, bit_speed_rad_s: FloatArray, t_t
         if "WOB" in series:
             wob_al = align_to(t_ref, *series["WOB"])
             keep &= np.isfinite(wob_al)
+    n_skipped = int(np.count_nonzero(keep & (t_ref - t_ref[0] < skip_s)))
+    keep &= t_ref - t_ref[0] >= skip_s
     n_keep = int(np.count_nonzero(keep))
     if n_keep < min_samples:
         raise CalibrationError(
@@ -185,9 +233,9 @@ def prepare_log(name: str, t_bit_s: FloatArray, bit_speed_rad_s: FloatArray, t_t
         wob_n = float(np.mean(wob_al[keep]))
         if not wob_n > 0:
             raise CalibrationError(f"{name}: the logged WOB averages {wob_n:.6g} N; it must be positive")
-    n_dropped = int(tob.size - n_keep)
+    n_dropped = int(tob.size - n_keep - n_skipped)
     return LogData(name=name, t_s=t_ref[keep], bit_speed_rad_s=w[keep], tob_nm=tob[keep], wob_n=float(wob_n),
-                   n_dropped=n_dropped)
+                   n_dropped=n_dropped, notes=tuple(notes))
 
 
 def log_severity(w: FloatArray, omega: float) -> float:
@@ -471,7 +519,7 @@ def calibrate(stick_slip: LogData, steady: LogData, r_bit_m: float, *, omega_rad
     """Both calibration steps. ``omega_rad_s`` is the nominal (top-drive) speed; default
     the steady log's mean bit speed. Refuses a stick-slip log whose bit never sticks and
     a steady log whose bit does."""
-    notes: list[str] = []
+    notes: list[str] = [*stick_slip.notes, *steady.notes]
     if omega_rad_s is None:
         omega_rad_s = float(np.mean(steady.bit_speed_rad_s))
         notes.append(f"nominal speed taken as the steady log's mean bit speed, {omega_rad_s * 30 / math.pi:.2f} rpm")

@@ -512,7 +512,7 @@ def read_raw(path: str | os.PathLike[str], topics: Sequence[str] | None = None) 
             raws.extend(a.raw)
         else:
             try:
-                raws.extend(c.typestore.serialize_cdr(c.typestore.deserialize_ros1(r, a.msgtype), a.msgtype)
+                raws.extend(bytes(c.typestore.serialize_cdr(c.typestore.deserialize_ros1(r, a.msgtype), a.msgtype))
                             for r in a.raw)
             except Exception as err:  # noqa: BLE001 - rosbags raises several types
                 raise BagError(f"topic {a.name} in {c.path}: cannot convert ROS 1 {a.msgtype} to ROS 2 ({err})") from err

@@ -177,13 +177,13 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    from rclpy.utilities import remove_ros_args
-
     argv = list(sys.argv if args is None else args)
-    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    # split by hand: rclpy's remove_ros_args would also eat our OLD:=NEW arguments (legacy remaps)
+    own, ros_args = argv[1:cut], argv[cut:]
     p = argparse.ArgumentParser(prog="player_node", description="republish a bag with its original timing")
     add_play_args(p)
-    ns = p.parse_args(remove_ros_args(argv)[1:])
+    ns = p.parse_args(own)
     try:
         return run(ns, ros_args)
     except DrillTwinError as err:

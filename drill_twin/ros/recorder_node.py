@@ -268,11 +268,11 @@ def run(out: str, topics: Sequence[str] | None, ros_args: Sequence[str]) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    from rclpy.utilities import remove_ros_args
-
     argv = list(sys.argv if args is None else args)
-    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    ns = build_arg_parser().parse_args(remove_ros_args(argv)[1:])
+    cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    # split by hand: rclpy's remove_ros_args would also eat our OLD:=NEW arguments (legacy remaps)
+    own, ros_args = argv[1:cut], argv[cut:]
+    ns = build_arg_parser().parse_args(own)
     return run(ns.out, ns.topics, ros_args)
 
 

@@ -1,0 +1,102 @@
+"""The player as a real process over real DDS: timing, values, --remap, --clock, --loop,
+ROS 1 logs, and a field log driving the real controller_node."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drill_twin.cli import main as cli_main
+from drill_twin.io import write_float_bag, write_float_bag1
+from rosutil import NodeProcess, RosProbe, start_controller
+
+pytestmark = pytest.mark.ros
+T0_NS = 1_600_000_000_000_000_000
+
+
+def _speed_log(n: int, rate_hz: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    t = T0_NS + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
+    return {"top_drive/speed": (t, 12.0 + 0.01 * np.arange(n))}
+
+
+def test_play_keeps_values_order_and_timing_with_remap_and_clock(tmp_path: Path) -> None:
+    from rosgraph_msgs.msg import Clock
+
+    log = _speed_log(100, 50.0)
+    bag = write_float_bag(tmp_path / "field", log)
+    with RosProbe("play_probe_a") as probe:
+        got = probe.collect("/field/speed")
+        clock = probe.collect("/clock", Clock)
+        with NodeProcess("drill_twin.ros.player_node", name="player",
+                         args=[str(bag), "--rate", "2", "--remap", "top_drive/speed:=/field/speed", "--clock",
+                               "--wait-s", "30"]) as player:
+            probe.spin_until(lambda: len(got) >= 100 and len(clock) >= 100, 60, "100 played samples and clocks")
+            assert player.wait(30) == 0, player.output()
+            assert "played 100 messages" in player.output()
+    np.testing.assert_array_equal(got.data, log["top_drive/speed"][1])
+    stamps = [m.clock.sec * 10**9 + m.clock.nanosec for m in clock.msgs]
+    assert stamps == list(log["top_drive/speed"][0])  # /clock = the bag time of each message
+    # original timing at --rate 2: 20 ms apart in the log -> 10 ms apart on the wire
+    span = got.t[-1] - got.t[0]
+    assert span >= 0.8 * 99 * 0.010  # never earlier than scheduled (minus delivery of the first)
+    assert 0.005 <= float(np.median(np.diff(got.t))) <= 0.02
+
+
+def test_loop_repeats_until_sigint(tmp_path: Path) -> None:
+    log = _speed_log(10, 100.0)
+    bag = write_float_bag(tmp_path / "short", log)
+    with RosProbe("play_probe_b") as probe:
+        got = probe.collect("/top_drive/speed")
+        with NodeProcess("drill_twin.ros.player_node", name="player",
+                         args=[str(bag), "--loop", "--wait-s", "30"]) as player:
+            probe.spin_until(lambda: len(got) >= 25, 60, "25 samples of a looped 10-sample log")
+            assert player.stop(signal.SIGINT) == 0, player.output()
+    vals = np.asarray(got.data[:20])
+    np.testing.assert_array_equal(vals, np.tile(log["top_drive/speed"][1], 2))
+
+
+def test_ros1_field_log_drives_the_controller_node(tmp_path: Path) -> None:
+    n = 60
+    log = _speed_log(n, 50.0)
+    bag = write_float_bag1(tmp_path / "field.bag", log)  # a ROS 1 log: converted to CDR on playback
+    with RosProbe("play_probe_c") as probe, start_controller(lockstep=False) as ctrl:
+        cmd = probe.collect("/top_drive/torque_cmd")
+        probe.wait_for_publishers("/top_drive/torque_cmd", timeout=30)
+        with NodeProcess("drill_twin.ros.player_node", name="player", args=[str(bag), "--wait-s", "30"]) as player:
+            probe.spin_until(lambda: len(cmd) >= n, 60, f"{n} torque commands from the controller")
+            assert player.wait(30) == 0, player.output()
+        probe.spin_for(0.3)
+        assert ctrl.alive(), ctrl.output()
+    torque = np.asarray(cmd.data)
+    assert len(torque) == n  # one command per played speed sample
+    assert np.all(np.isfinite(torque)) and np.ptp(torque) > 0.0  # it reacts to the log's speed
+
+
+@pytest.mark.parametrize(
+    ("argv", "pattern"),
+    [
+        (["play", "{tmp}/missing"], "error: no such bag"),
+        (["play", "{bag}", "--rate", "0"], "error: --rate must be > 0"),
+        (["play", "{bag}", "--remap", "top_drive/speed"], "error: --remap 'top_drive/speed' must look like OLD:=NEW"),
+        (["play", "{bag}", "--topics", "dmm/tob"], "error: topic 'dmm/tob' not in"),
+    ],
+    ids=["missing", "rate", "remap", "topic"],
+)
+def test_play_bad_input_is_one_line(tmp_path: Path, argv: list[str], pattern: str,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    bag = write_float_bag(tmp_path / "b", _speed_log(5, 50.0))
+    args = [a.format(tmp=tmp_path, bag=bag) for a in argv]
+    assert cli_main(args) == 2  # fails before any ROS start
+    err = capsys.readouterr().err
+    assert err.startswith(pattern) and err.count("\n") == 1
+
+
+def test_player_console_error_exit(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "drill_twin.ros.player_node", str(tmp_path / "nope")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.startswith("error: no such bag") and "Traceback" not in r.stderr

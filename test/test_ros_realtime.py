@@ -1,0 +1,66 @@
+"""Real-time mode and `drill-twin up`: closed loop on a wall-clock timer, watchdog, clean exits, recording."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+
+from rosutil import PY, RosProbe, diagnostics_values, start_controller, start_plant
+
+pytestmark = pytest.mark.ros
+
+
+def test_up_realtime_closed_loop_prints_severity(ros_env):
+    r = subprocess.run([PY, "-m", "drill_twin", "up", "--mode", "realtime", "--duration", "2",
+                        "--controller", "softspeed", "-p", "wob_kn:=191"],
+                       env=ros_env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "severity" in r.stdout and "realtime" in r.stdout, r.stdout
+    assert "watchdog trips 0" in r.stdout, r.stdout
+
+
+def test_realtime_watchdog_and_clean_exit_on_sigterm_and_sigint(tmp_path, ros_env):
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        bit = probe.collect("dmm/bit_speed")
+        diag = probe.collect("/diagnostics", DiagnosticArray, depth=1000)
+        with start_plant({"mode": "realtime", "summary_path": str(summary), "fallback": "hold"}) as plant:
+            ctrl = start_controller(lockstep=False)
+            probe.spin_until(lambda: len(bit) > 25, 60.0, "0.5 s of the DMM stream")
+            assert ctrl.stop(signal.SIGTERM) == 0, ctrl.output()  # SIGTERM: exit 0
+            probe.spin_until(lambda: any(d["fallback_active"] == "True" for d in diagnostics_values(diag, "plant")),
+                             30.0, "the real-time watchdog to trip")
+            n = len(bit)
+            probe.spin_until(lambda: len(bit) > n + 10, 30.0, "the plant to keep publishing on the fallback")
+            assert plant.stop(signal.SIGINT) == 0, plant.output()  # Ctrl-C: exit 0
+    rep = json.loads(summary.read_text())
+    assert rep["mode"] == "realtime" and rep["watchdog_trips"] == 1 and rep["fallback_active"]
+    assert rep["fault"] is None and all(math.isfinite(w) for w in bit.data)
+
+
+def test_up_record_spawns_the_recorder_first_and_stops_it_last(tmp_path, ros_env):
+    from drill_twin.cli.up import closed_loop
+
+    bag = tmp_path / "bag"
+    r = closed_loop("stiff", "lockstep", 1.0, record_dir=str(bag), env=ros_env,
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    assert r.exit_code == 0 and r.returncodes.get("recorder") == 0, r
+    from drill_twin.io.bags import bag_info
+
+    counts = {t.name: t.count for t in bag_info(bag).topics}
+    # every sample of the run, from step 0 to the final state, is in the bag
+    assert counts["/dmm/bit_speed"] == 51 and counts["/top_drive/speed"] == 100
+    assert counts["/top_drive/torque_cmd"] == 100
+
+
+def test_up_rejects_bad_input_with_one_line(ros_env):
+    r = subprocess.run([PY, "-m", "drill_twin", "up", "--duration", "1", "-p", "wob_kn:=-3"],
+                       env=ros_env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.startswith("error: ") and r.stderr.count("\n") == 1, r.stderr
+    assert "wob_kn" in r.stderr

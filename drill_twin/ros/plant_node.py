@@ -11,9 +11,9 @@ std_msgs/Float64 in SI units on relative topics (``-r __ns:=/rig1`` namespaces a
 
 Modes (parameter ``mode``, read-only):
 
-- ``lockstep``: publish ``/clock``, ``top_drive/torque``, the DMM sample and
-  ``top_drive/speed`` of step k, wait for exactly one ``top_drive/torque_cmd`` reply, then
-  step. A reply that does not come within ``reply_timeout_s`` trips the watchdog: the
+- ``lockstep``: publish ``/clock``, ``top_drive/torque`` and ``top_drive/speed`` of step k
+  (then the DMM sample, while the controller computes), wait for exactly one
+  ``top_drive/torque_cmd`` reply, then step. A reply that does not come within ``reply_timeout_s`` trips the watchdog: the
   step takes the ``fallback`` torque and the plant paces itself at real time until the
   controller answers every sample again (three in a row), then lock-step resumes.
   Replies received before the sample they would answer was published are discarded.
@@ -270,6 +270,11 @@ class PlantNode(Node):
             c.clock.sec, c.clock.nanosec = divmod(ns, 1_000_000_000)
             self.pub_clock.publish(c)
         self.pub_torque.publish(Float64(data=tw.torque_nm))
+        if not final:  # the controller's input goes first; the DMM sample overlaps its reply
+            self._t_pub_ns = time.time_ns()
+            self._t_pub_wall = time.monotonic()
+            self._replies = []
+            self.pub_speed.publish(Float64(data=tw.top_speed))
         if k % self.dmm_every == 0:
             self.pub_bit.publish(Float64(data=tw.bit_speed))
             self.pub_tob.publish(Float64(data=tw.tob))
@@ -278,11 +283,6 @@ class PlantNode(Node):
                 self.dmm_stats.mark(time.monotonic())
         if k and k % self.diag_every == 0:
             self._publish_diagnostics()
-        if not final:
-            self._t_pub_ns = time.time_ns()
-            self._t_pub_wall = time.monotonic()
-            self._replies = []
-            self.pub_speed.publish(Float64(data=tw.top_speed))
 
     def _step(self, torque: float) -> bool:
         try:

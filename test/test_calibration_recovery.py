@@ -122,3 +122,7 @@ def test_recovery_through_the_real_recorder(tmp_path: Path, ros_env: dict[str, s
     check_recovery(p, a0_tol=0.03)
     assert p["calibration.samples_steady"] >= 2900
     assert math.isclose(p["calibration.dt_s"], 0.02, rel_tol=1e-9)
+    # plant_node and controller_node take the calibrated file as --params-file (extra
+    # calibration.* keys included) and run the calibrated twin
+    res = closed_loop("stiff", "lockstep", 5.0, str(tmp_path / "calibrated.yaml"), {"wob_kn": 191.0}, None, env=ros_env)
+    assert res.exit_code == 0 and res.report is not None and res.report["complete"], res

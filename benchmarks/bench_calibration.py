@@ -1,0 +1,96 @@
+"""Speed of calibrating a 10-minute 50 Hz log pair end to end.
+
+Run: ``.venv/bin/python benchmarks/bench_calibration.py [--minutes 10] [--repeat 3]``.
+
+The log pair is made first (not timed) the way bags/make_sample_bags.py makes the sample
+logs (stochastic twin, Tables 2 and 3, 120 rpm, 245 / 191 kN, sensor noise), written as
+rosbag2 MCAP. Then, best of ``--repeat``, side by side in this one process (the machines
+are shared and noisy):
+
+* ``drill-twin calibrate`` end to end (in-process ``main``: read both bags, check, fit,
+  write the params file), and with ``--report`` (three figures + summary);
+* its parts: reading the two bags (``read_float_series``) and the calibration math
+  (``calibrate`` on arrays already in memory), with each part's share of the total.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.util
+import io
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _best(fn, repeat: int) -> tuple[float, object]:
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+
+    from drill_twin import topics
+    from drill_twin.cli import main as cli
+    from drill_twin.cli.calibrate import read_log
+    from drill_twin.core.calibration import calibrate
+    from drill_twin.io.bags import read_float_series, write_float_bag
+
+    spec = importlib.util.spec_from_file_location("make_sample_bags", ROOT / "bags" / "make_sample_bags.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)  # type: ignore[union-attr]
+
+    dur = args.minutes * 60.0
+    with tempfile.TemporaryDirectory(prefix="bench_cal_") as tmpd:
+        tmp = Path(tmpd)
+        t0 = time.perf_counter()
+        ss = write_float_bag(tmp / "ss", gen.make_log(245.0, 31, dur))
+        st = write_float_bag(tmp / "st", gen.make_log(191.0, 32, dur))
+        n_msgs = sum(len(s) for b in (ss, st) for s in read_float_series(b).values())
+        size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
+        print(f"log pair: 2 x {args.minutes:g} min at 50 Hz, {n_msgs} messages, {size / 1e6:.1f} MB "
+              f"(made in {time.perf_counter() - t0:.1f} s, not timed)")
+
+        argv = ["calibrate", "--stick-slip", str(ss), "--steady", str(st), "--out", str(tmp / "c.yaml")]
+
+        def run(extra: list[str]) -> int:
+            with contextlib.redirect_stdout(io.StringIO()):
+                return cli(argv + extra)
+
+        t_cli, rc = _best(lambda: run([]), args.repeat)
+        assert rc == 0
+        t_rep, rc = _best(lambda: run(["--report", str(tmp / "report")]), args.repeat)
+        assert rc == 0
+        names = [topics.BIT_SPEED, topics.TOB, topics.WOB]
+        t_read, _ = _best(lambda: [read_float_series(b, names) for b in (ss, st)], args.repeat)
+
+        class A:  # the CLI's defaults
+            bit_speed_topic, tob_topic, wob_topic = topics.BIT_SPEED, topics.TOB, None
+            bit_speed_unit, tob_unit, wob_unit = "rad/s", "N.m", "N"
+            nan, min_samples, sample_rate_hz, skip_s = "refuse", 500, None, 0.0
+
+        logs = [read_log(str(b), k, A, None) for b, k in ((ss, "stick-slip"), (st, "steady"))]
+        t_fit, res = _best(lambda: calibrate(*logs, 0.108), args.repeat)
+
+    print(f"{'calibrate end to end (read, check, fit, write yaml)':55s}{t_cli:8.3f} s   "
+          f"{n_msgs / t_cli:10.0f} msgs/s")
+    print(f"{'  ... with --report (3 figures + summary)':55s}{t_rep:8.3f} s   ({t_rep / t_cli:.1f}x)")
+    print(f"{'  part: read both bags (read_float_series)':55s}{t_read:8.3f} s   ({100 * t_read / t_cli:.0f} %)")
+    print(f"{'  part: calibration math (calibrate on arrays)':55s}{t_fit:8.3f} s   ({100 * t_fit / t_cli:.0f} %)")
+    sp = res.stochastic.params  # type: ignore[union-attr]
+    print(f"result: a0 {res.deterministic.bitrock.a0:.4f}, nu1 {sp.nu1:.4f}, nu2 {sp.nu2:.5f}, a0m {sp.a0m:.4f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -294,32 +294,28 @@ def _open(path: str | os.PathLike[str], keep: Callable[[str], bool] | None) -> _
 def _open_mcap(kind: str, p: Path, files: tuple[Path, ...], note: str | None,
                keep: Callable[[str], bool] | None) -> _Contents:
     topics: dict[str, _Acc] = {}
-    by_chan: dict[int, _Acc] = {}
     all_channels: list[McapChannel] = []
     damages = [note] if note else []
-
-    def on_message(ch: McapChannel, t: int, data: bytes) -> None:
-        acc = by_chan.get(ch.id)
-        if acc is None:
+    for f in files:
+        scan: McapScan = scan_mcap(f, None if keep is None else (lambda ch: keep(ch.topic)))
+        if scan.profile not in ("ros2", ""):
+            raise BagError(f"{f}: MCAP profile is {scan.profile!r}, not a ROS 2 bag (profile 'ros2')")
+        for cid, ch in scan.channels.items():
+            all_channels.append(ch)
+            md = scan.messages[cid]
             acc = topics.get(ch.topic)
             if acc is None:
                 acc = topics[ch.topic] = _Acc(ch.topic, ch.msgtype, keep=keep is None or keep(ch.topic))
-            elif acc.msgtype != ch.msgtype:
+            elif acc.msgtype != ch.msgtype and md.count:
                 acc.extra_types.add(ch.msgtype)
-            by_chan[ch.id] = acc
-        acc.add(t, data)
-
-    for f in files:
-        by_chan.clear()
-        scan: McapScan = scan_mcap(f, on_message)
-        for ch in scan.channels.values():
-            all_channels.append(ch)
-            if ch.topic not in topics:  # a channel with no messages still lists its topic
-                topics[ch.topic] = _Acc(ch.topic, ch.msgtype, keep=keep is None or keep(ch.topic))
+            if md.count:
+                acc.count += md.count
+                acc.start = min(acc.start, md.start)
+                acc.end = max(acc.end, md.end)
+                acc.t.extend(md.times)
+                acc.raw.extend(md.data)
         if scan.damage:
             damages.append(f"{f.name}: {scan.damage}" if kind != "mcap" else scan.damage)
-        if scan.profile not in ("ros2", ""):
-            raise BagError(f"{f}: MCAP profile is {scan.profile!r}, not a ROS 2 bag (profile 'ros2')")
     store = _typestore_from_mcap(all_channels)
     for acc in topics.values():
         acc.fielddefs = store.fielddefs.get(acc.msgtype)
@@ -703,30 +699,19 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
     file_rows: list[tuple[str, int, int, int]] = []
     per_topic: dict[str, list[Any]] = {}
     for f in files:
-        scan = scan_mcap(f)
+        scan = scan_mcap(f, lambda _ch: False)
         if scan.damage:
             kept = _rewrite_mcap(f, f.with_name(f.name + ".damaged"))
             actions.append(f"rewrote {f.name} with {kept} messages read before the damage ({scan.damage}); "
                            f"original kept as {f.name}.damaged")
-        counts: dict[str, list[Any]] = {}
-
-        def tally(ch: McapChannel, t: int, _d: bytes, counts: dict[str, list[Any]] = counts) -> None:
-            row = counts.setdefault(ch.topic, [ch, 0, 2**63 - 1, 0])
-            row[1] += 1
-            row[2] = min(row[2], t)
-            row[3] = max(row[3], t)
-
-        rescan = scan_mcap(f, tally)
-        for ch in rescan.channels.values():
-            counts.setdefault(ch.topic, [ch, 0, 2**63 - 1, 0])
-        n = sum(r[1] for r in counts.values())
-        starts = [r[2] for r in counts.values() if r[1]]
-        ends = [r[3] for r in counts.values() if r[1]]
+            scan = scan_mcap(f, lambda _ch: False)
+        used = [scan.messages[c] for c in scan.channels if scan.messages[c].count]
         file_rows.append((f.relative_to(p).as_posix() if kind != "mcap" else f.name,
-                          min(starts) if starts else 0, max(ends) if ends else 0, n))
-        for topic, row in counts.items():
-            agg = per_topic.setdefault(topic, [row[0], 0])
-            agg[1] += row[1]
+                          min((m.start for m in used), default=0), max((m.end for m in used), default=0),
+                          scan.message_count))
+        for cid, ch in scan.channels.items():
+            agg = per_topic.setdefault(ch.topic, [ch, 0])
+            agg[1] += scan.messages[cid].count
     if kind == "rosbag2/mcap":
         if note is not None or actions:
             store = _typestore_from_mcap([row[0] for row in per_topic.values()])
@@ -745,30 +730,25 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
 
 
 def _rewrite_mcap(f: Path, backup: Path) -> int:
-    """Copy the readable part of ``f`` into a complete MCAP file; keep the original as ``backup``."""
+    """Copy the readable part of ``f`` into a complete MCAP file (messages in log-time order);
+    keep the original as ``backup``."""
     if backup.exists():
         raise BagError(f"{backup} exists already (an earlier repair?); move it away first")
+    scan = scan_mcap(f)
     tmp = f.with_name(f.name + ".repairing")
     tmp.unlink(missing_ok=True)
     w = McapStreamWriter(tmp)
-    ids: dict[int, int] = {}
-
-    def copy(ch: McapChannel, t: int, data: bytes) -> None:
-        cid = ids.get(ch.id)
-        if cid is None:
-            digest = ""
-            cid = ids[ch.id] = w.add_channel(ch.topic, ch.msgtype, schema_text=ch.schema_text,
-                                             schema_encoding=ch.schema_encoding or "ros2msg", type_hash=digest,
-                                             qos=qos_from_text(ch.metadata.get("offered_qos_profiles", "")))
-        w.write(cid, t, data)
-
     try:
-        scan = scan_mcap(f, copy)
-        for ch in scan.channels.values():  # channels without messages
-            if ch.id not in ids:
-                ids[ch.id] = w.add_channel(ch.topic, ch.msgtype, schema_text=ch.schema_text,
-                                           schema_encoding=ch.schema_encoding or "ros2msg", type_hash="",
-                                           qos=qos_from_text(ch.metadata.get("offered_qos_profiles", "")))
+        rows: list[tuple[int, int, int, bytes]] = []
+        for cid, ch in scan.channels.items():
+            new = w.add_channel(ch.topic, ch.msgtype, schema_text=ch.schema_text,
+                                schema_encoding=ch.schema_encoding or "ros2msg", type_hash="",
+                                qos=qos_from_text(ch.metadata.get("offered_qos_profiles", "")))
+            md = scan.messages[cid]
+            rows.extend((t, len(rows) + i, new, d) for i, (t, d) in enumerate(zip(md.times, md.data)))
+        rows.sort(key=lambda r: (r[0], r[1]))
+        for t, _i, new, d in rows:
+            w.write(new, t, d)
         w.close()
         os.replace(f, backup)
         os.replace(tmp, f)
@@ -777,4 +757,3 @@ def _rewrite_mcap(f: Path, backup: Path) -> int:
         tmp.unlink(missing_ok=True)
         raise
     return w.message_count
-

@@ -1,27 +1,42 @@
-"""Tolerant sequential reading of ROS 2 MCAP files, with the ``mcap`` library.
+"""Tolerant sequential reading of ROS 2 MCAP files.
 
 A recorder killed with ``kill -9`` leaves an MCAP file with no summary, no footer and
-possibly a half-written last chunk. :func:`scan_mcap` reads records in file order and
-stops at the first damage, keeping everything before it and saying where it stopped.
-No rclpy here.
+possibly a half-written last chunk. :func:`scan_mcap` walks the records in file order
+(the MCAP spec's record layout; chunks decompressed with zstandard/lz4 as the ``mcap``
+library does, chunk CRCs checked) and stops at the first damage, keeping every message
+before it and saying where it stopped. It reads the whole file once with bounds-checked
+slicing, which makes it faster than a record-object reader; only message times and
+payload bytes of the channels asked for are kept. No rclpy here.
 """
 
 from __future__ import annotations
 
-import os
+import struct
+import zlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-
-from mcap.exceptions import EndOfFile
-from mcap.records import Channel, Footer, Message, Schema
-from mcap.stream_reader import StreamReader
 
 from ..errors import BagError
 
 __all__ = ["MCAP_MAGIC", "McapChannel", "McapScan", "scan_mcap"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+_MAX_CHUNK = 1 << 30  # refuse to inflate a (corrupt) chunk that claims more than 1 GiB
+
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+_OP_DATA_END = 0x0F
+
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_CHUNK = struct.Struct("<QQQI")  # start, end, uncompressed size, uncompressed crc
+
+
+class _Damage(Exception):
+    """Internal: the file is damaged here."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +52,17 @@ class McapChannel:
     metadata: dict[str, str]
 
 
+@dataclass
+class ChannelData:
+    """Messages of one channel: count, first/last log time [ns], and (if kept) times and payloads."""
+
+    count: int = 0
+    start: int = 2**63 - 1
+    end: int = 0
+    times: list[int] = field(default_factory=list)
+    data: list[bytes] = field(default_factory=list)
+
+
 @dataclass(frozen=True)
 class McapScan:
     """What a scan found. ``damage`` is None for an intact, closed file."""
@@ -44,73 +70,187 @@ class McapScan:
     path: Path
     profile: str
     channels: dict[int, McapChannel]
-    message_count: int
+    messages: dict[int, ChannelData]
     damage: str | None
 
+    @property
+    def message_count(self) -> int:
+        return sum(m.count for m in self.messages.values())
 
-def scan_mcap(path: Path, on_message: Callable[[McapChannel, int, bytes], None] | None = None) -> McapScan:
-    """Read ``path`` record by record; call ``on_message(channel, log_time_ns, data)`` per message.
 
-    Raises :class:`BagError` when the file is not an MCAP file at all (bad magic or no header).
-    A file damaged later (truncated, corrupt chunk, no footer) is read up to the damage and
-    the damage is described in ``McapScan.damage``.
+def _str(buf: memoryview, pos: int, end: int) -> tuple[str, int]:
+    if pos + 4 > end:
+        raise _Damage("string length beyond its record")
+    (n,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    if pos + n > end:
+        raise _Damage("string beyond its record")
+    return bytes(buf[pos : pos + n]).decode("utf-8"), pos + n
+
+
+def _bytes(buf: memoryview, pos: int, end: int, width: struct.Struct = _U32) -> tuple[bytes, int]:
+    if pos + width.size > end:
+        raise _Damage("byte-array length beyond its record")
+    (n,) = width.unpack_from(buf, pos)
+    pos += width.size
+    if pos + n > end:
+        raise _Damage("byte array beyond its record")
+    return bytes(buf[pos : pos + n]), pos + n
+
+
+def _inflate(compression: str, data: bytes, size: int) -> bytes:
+    if size > _MAX_CHUNK:
+        raise _Damage(f"chunk claims {size} bytes uncompressed")
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    raise _Damage(f"unsupported chunk compression {compression!r}")
+
+
+class _Scanner:
+    def __init__(self, keep: Callable[[McapChannel], bool] | None) -> None:
+        self.keep = keep
+        self.schemas: dict[int, tuple[str, str, str]] = {}
+        self.channels: dict[int, McapChannel] = {}
+        self.messages: dict[int, ChannelData] = {}
+        self.kept: dict[int, bool] = {}
+        self.profile: str | None = None
+        self.footer = False
+
+    def records(self, buf: memoryview, pos: int, end: int, top: bool) -> int:
+        """Parse records in buf[pos:end]; returns where it stopped (raises _Damage with the position)."""
+        unpack_rec, unpack_msg = _REC.unpack_from, _MSG.unpack_from
+        messages, kept = self.messages, self.kept
+        while pos < end:
+            if pos + 9 > end:
+                raise _Damage("a record header is cut off")
+            op, length = unpack_rec(buf, pos)
+            body = pos + 9
+            rend = body + length
+            if rend > end:
+                raise _Damage(f"record (opcode 0x{op:02x}) of {length} bytes is cut off")
+            if op == _OP_MESSAGE:
+                if length < 22:
+                    raise _Damage(f"message record of {length} bytes")
+                cid, _seq, log_time, _pub = unpack_msg(buf, body)
+                md = messages.get(cid)
+                if md is None:
+                    raise _Damage(f"message on unknown channel {cid}")
+                if log_time >= 2**63:
+                    raise _Damage(f"message with an out-of-range log time {log_time}")
+                md.count += 1
+                if log_time < md.start:
+                    md.start = log_time
+                if log_time > md.end:
+                    md.end = log_time
+                if kept[cid]:
+                    md.times.append(log_time)
+                    md.data.append(bytes(buf[body + 22 : rend]))
+            elif op == _OP_CHUNK:
+                if not top:
+                    raise _Damage("nested chunk")
+                if length < 28 + 4 + 8:
+                    raise _Damage(f"chunk record of {length} bytes")
+                _s, _e, usize, crc = _CHUNK.unpack_from(buf, body)
+                comp, p = _str(buf, body + 28, rend)
+                data, p = _bytes(buf, p, rend, _U64)
+                inner = _inflate(comp, data, usize)
+                if len(inner) != usize:
+                    raise _Damage(f"chunk inflates to {len(inner)} bytes, not {usize}")
+                if crc and zlib.crc32(inner) != crc:
+                    raise _Damage("chunk CRC mismatch")
+                try:
+                    self.records(memoryview(inner), 0, len(inner), False)
+                except _Damage as err:
+                    raise _Damage(f"inside a chunk: {err}") from None
+            elif op == _OP_CHANNEL:
+                self._channel(buf, body, rend)
+            elif op == _OP_SCHEMA:
+                if length < 2:
+                    raise _Damage("schema record too short")
+                (sid,) = _U16.unpack_from(buf, body)
+                name, p = _str(buf, body + 2, rend)
+                enc, p = _str(buf, p, rend)
+                data, p = _bytes(buf, p, rend)
+                self.schemas.setdefault(sid, (name, enc, data.decode("utf-8", "replace")))
+            elif op == _OP_HEADER:
+                if self.profile is None:
+                    self.profile, _ = _str(buf, body, rend)
+            elif op == _OP_FOOTER:
+                self.footer = True
+                return rend
+            pos = rend
+        return pos
+
+    def _channel(self, buf: memoryview, body: int, rend: int) -> None:
+        if rend - body < 4:
+            raise _Damage("channel record too short")
+        cid, sid = struct.unpack_from("<HH", buf, body)
+        topic, p = _str(buf, body + 4, rend)
+        menc, p = _str(buf, p, rend)
+        if p + 4 > rend:
+            raise _Damage("channel metadata cut off")
+        (mlen,) = _U32.unpack_from(buf, p)
+        p += 4
+        mend = p + mlen
+        if mend > rend:
+            raise _Damage("channel metadata beyond its record")
+        meta: dict[str, str] = {}
+        while p < mend:
+            k, p = _str(buf, p, mend)
+            v, p = _str(buf, p, mend)
+            meta[k] = v
+        if cid in self.channels:
+            return
+        name, senc, text = self.schemas.get(sid, ("", "", ""))
+        ch = McapChannel(cid, topic, name, menc, senc, text, meta)
+        self.channels[cid] = ch
+        self.messages[cid] = ChannelData()
+        self.kept[cid] = bool(self.keep is None or self.keep(ch))
+
+
+def scan_mcap(path: Path, keep: Callable[[McapChannel], bool] | None = None) -> McapScan:
+    """Read ``path`` up to its end or its first damage.
+
+    ``keep(channel)`` says whether to keep the times and payloads of a channel's messages
+    (default: all); counts and first/last times are always collected.
+    Raises :class:`BagError` when the file is not an MCAP file at all (bad magic, no
+    header). A file damaged later (truncated, corrupt chunk, no footer) is read up to the
+    damage, described in ``McapScan.damage``.
     """
     try:
-        size = os.path.getsize(path)
-        fh = open(path, "rb")  # noqa: SIM115 - closed below
+        with open(path, "rb") as fh:
+            raw = fh.read()
     except OSError as err:
         raise BagError(f"cannot open {path}: {err.strerror}") from err
-    with fh:
-        magic = fh.read(len(MCAP_MAGIC))
-        if magic != MCAP_MAGIC:
-            raise BagError(f"not an MCAP file: {path} (bad magic bytes)")
-        fh.seek(0)
-        # a record can never be larger than the file: bounds allocations on corrupt lengths
-        reader = StreamReader(fh, validate_crcs=True, record_size_limit=max(size, 64))
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, McapChannel] = {}
-        profile: str | None = None
-        count = 0
-        damage: str | None = None
-        footer = False
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Message):
-                    chan = channels.get(rec.channel_id)
-                    if chan is None:
-                        damage = f"message on unknown channel {rec.channel_id} at byte {fh.tell()}"
-                        break
-                    if not 0 <= rec.log_time < 2**63:
-                        damage = f"message with an out-of-range log time {rec.log_time} at byte {fh.tell()}"
-                        break
-                    count += 1
-                    if on_message is not None:
-                        on_message(chan, rec.log_time, rec.data)
-                elif isinstance(rec, Channel):
-                    if rec.id not in channels:
-                        sch = schemas.get(rec.schema_id)
-                        channels[rec.id] = McapChannel(
-                            id=rec.id,
-                            topic=rec.topic,
-                            msgtype=sch.name if sch else "",
-                            message_encoding=rec.message_encoding,
-                            schema_encoding=sch.encoding if sch else "",
-                            schema_text=sch.data.decode("utf-8", "replace") if sch else "",
-                            metadata=dict(rec.metadata),
-                        )
-                elif isinstance(rec, Schema):
-                    schemas.setdefault(rec.id, rec)
-                elif isinstance(rec, Footer):
-                    footer = True
-                elif profile is None and hasattr(rec, "profile"):
-                    profile = rec.profile
-        except EndOfFile:
-            damage = f"file ends at byte {size} without a footer: its writer did not close it (a partial last record, if any, is lost)"
-        except Exception as err:  # noqa: BLE001 - any damage ends the scan, keeping what was read
-            damage = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
-            damage = f"stopped at damage near byte {fh.tell()} of {size} ({damage})"
-        if profile is None:
-            raise BagError(f"not a readable MCAP file: {path} (no header record)")
-        if damage is None and not footer:
-            damage = f"file ends at byte {size} without a footer (writer did not close it)"
-    return McapScan(path=Path(path), profile=profile, channels=channels, message_count=count, damage=damage)
+    if not raw.startswith(MCAP_MAGIC):
+        raise BagError(f"not an MCAP file: {path} (bad magic bytes)")
+    size = len(raw)
+    sc = _Scanner(keep)
+    damage: str | None = None
+    buf = memoryview(raw)
+    try:
+        stop = sc.records(buf, len(MCAP_MAGIC), size, True)
+        if sc.footer and raw[stop : stop + len(MCAP_MAGIC)] != MCAP_MAGIC:
+            damage = "the closing magic after the footer is missing or damaged (data before it is intact)"
+    except _Damage as err:
+        damage = f"stopped at damage: {err}"
+    except (struct.error, ValueError, UnicodeDecodeError, MemoryError, OverflowError) as err:
+        damage = f"stopped at damage: {type(err).__name__}: {err}"
+    except Exception as err:  # noqa: BLE001 - decompressors raise their own types; any is damage
+        damage = f"stopped at damage: {type(err).__name__}: {err}"
+    if sc.profile is None:
+        raise BagError(f"not a readable MCAP file: {path} (no header record)")
+    if damage is None and not sc.footer:
+        damage = f"file ends at byte {size} without a footer: its writer did not close it"
+    elif damage is not None and not sc.footer:
+        damage += " (the file has no footer: its writer did not close it)"
+    return McapScan(path=Path(path), profile=sc.profile, channels=sc.channels, messages=sc.messages, damage=damage)
+

@@ -201,9 +201,7 @@ def _eval(p, cphi, cw, x, held, out, n, R, yb, tb, bits):
     ih = 2 * n
     iz = 2 * n + 1
     ilp = 2 * n + 2
-    for i in range(n):
-        for r in range(R):
-            out[i, r] = x[n + i, r]
+    # twist rows: (A x)[i] = x[n + i] exactly; the caller reads x[n + i] instead of out[i]
     # velocity rows: the six nonzeros of A's row, in column order
     for r in range(R):
         out[n, r] = (cphi[0, 1] * x[0, r] + cphi[0, 2] * x[1, r]
@@ -276,18 +274,27 @@ BLOCK = 32  # realizations per cache block: 4 working arrays of (2n+3) x 32 doub
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _kernel(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, blow):
-    """Run :func:`_kernel_block` on cache-sized blocks of realizations (same arguments)."""
+def _kernel(p, cphi, cw, x, z, sqdt, n_chunks, n_sub, rec0, i_win, ctrl, wmax, wmin, blow):
+    """Run :func:`_kernel_block` on cache-sized blocks of realizations.
+
+    ``z`` (R, >= n_chunks * n_sub) holds each realization's standard normals in draw
+    order; the Wiener increments are ``sqdt * z`` (the product TwinPlant.draw forms).
+    """
     R = x.shape[1]
+    steps = n_chunks * n_sub
     for b0 in range(0, R, BLOCK):
         b1 = min(R, b0 + BLOCK)
+        nb = b1 - b0
+        dW = np.empty((steps, nb))
+        for r in range(nb):
+            for k in range(steps):
+                dW[k, r] = sqdt * z[b0 + r, k]
         xb = np.ascontiguousarray(x[:, b0:b1])
         cb = np.ascontiguousarray(ctrl[:, b0:b1])
         hi = np.ascontiguousarray(wmax[b0:b1])
         lo = np.ascontiguousarray(wmin[b0:b1])
         bl = np.ascontiguousarray(blow[b0:b1])
-        _kernel_block(p, cphi, cw, xb, np.ascontiguousarray(dW[:, b0:b1]), n_chunks, n_sub, rec0, i_win,
-                      cb, hi, lo, bl)
+        _kernel_block(p, cphi, cw, xb, dW, n_chunks, n_sub, rec0, i_win, cb, hi, lo, bl)
         x[:, b0:b1] = xb
         ctrl[:, b0:b1] = cb
         wmax[b0:b1] = hi
@@ -351,13 +358,19 @@ def _kernel_block(p, cphi, cw, x, dW, n_chunks, n_sub, rec0, i_win, ctrl, wmax, 
             _eval(p, cphi, cw, x, held, k1, n, R, yb, tb, bits)
             for r in range(R):
                 g1[r] = nu2 * x[ib, r]
-            for i in range(S):
+            for i in range(n):  # twist rows: k1[i] = x[n + i]
+                for r in range(R):
+                    xp[i, r] = x[n + i, r] * dt + x[i, r]
+            for i in range(n, S):
                 for r in range(R):
                     xp[i, r] = k1[i, r] * dt + x[i, r]
             for r in range(R):
                 xp[ih, r] += g1[r] * dW[k, r]
             _eval(p, cphi, cw, xp, held, k2, n, R, yb, tb, bits)
-            for i in range(S):  # (sampled: dz = dlp = 0, so z and lp stay exactly)
+            for i in range(n):  # twist rows first (k1 = x[n + i], k2 = xp[n + i]), then the rest
+                for r in range(R):
+                    x[i, r] += (x[n + i, r] + xp[n + i, r]) * hdt
+            for i in range(n, S):  # (sampled: dz = dlp = 0, so z and lp stay exactly)
                 for r in range(R):
                     x[i, r] += (k1[i, r] + k2[i, r]) * hdt
             for r in range(R):
@@ -443,16 +456,15 @@ def run_batch(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64],
     ctrl = np.zeros((4, R))
     chunk_records = max(1, int(round(time_chunk_s / ks.period_s)))
     sqdt = math.sqrt(cfg.dt_s)
-    buf = np.zeros((chunk_records * ks.n_sub, R))
+    buf = np.zeros((R, chunk_records * ks.n_sub))  # per realization, contiguous: draws stay fast
     done = 0
     while done < n_rec:
         m = min(chunk_records, n_rec - done)
         steps = m * ks.n_sub
-        dW = buf[:steps]
         if stochastic:
             for r, g in enumerate(rngs):
-                dW[:, r] = sqdt * g.standard_normal(steps)
-        _kernel(ks.params, ks.cphi, ks.cw, x, dW, m, ks.n_sub, done, i_win, ctrl, wmax, wmin, blow)
+                g.standard_normal(out=buf[r, :steps])
+        _kernel(ks.params, ks.cphi, ks.cw, x, buf, sqdt, m, ks.n_sub, done, i_win, ctrl, wmax, wmin, blow)
         done += m
     sev = np.asarray(severity_from_extrema(wmax, wmin, cfg.omega_set), dtype=float)
     sev[blow >= 0] = np.nan

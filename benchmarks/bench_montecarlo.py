@@ -1,0 +1,135 @@
+"""Monte Carlo throughput, side by side: LSODA, the plain core, the numba batch kernel.
+
+Throughput is trajectory-seconds simulated per wall-second (dt = 1 ms, the paper's
+continuous stiff controller, 120 rpm / 245 kN, stick-slip). Measured in one run:
+
+(a) scipy ``solve_ivp(method="LSODA")`` per trajectory (deterministic: LSODA cannot take
+    the Wiener increments; rtol 1e-6, atol 1e-9), the usual baseline;
+(b) the plain single-trajectory core (``simulate``, stochastic Table 3);
+(c) the batch kernel in one process (R realizations side by side);
+(d) the batch kernel in W processes at once (``--workers``, default: all cores);
+plus the kernel's compile cost (fresh numba cache) against a cached start, and the
+extrapolated wall time of a paper-scale stochastic map (17 x 21 grid, 400
+realizations, 150 s) from (d).
+
+    .venv/bin/python benchmarks/bench_montecarlo.py [--seconds 20] [--realizations 400] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from drill_twin.config import TABLE3, load_twin_config
+from drill_twin.core.batch import deterministic_run, realization_rng, run_batch
+from drill_twin.core.simulate import make_controller, simulate
+from drill_twin.core.plant import make_plant
+
+
+def _cfg():
+    return load_twin_config(overrides={"strategy": "stiff", "set_speed_rpm": 120.0, "wob_kn": 245.0}, continuous=True)
+
+
+def bench_lsoda(seconds: float) -> float:
+    from scipy.integrate import solve_ivp
+
+    cfg = _cfg()
+    plant = make_plant(cfg)
+    law = make_controller(cfg).law
+    x0 = plant.rest_state()
+    t0 = time.perf_counter()
+    sol = solve_ivp(lambda t, x: plant.rhs(x, cfg.wob_n, law=law), (0.0, seconds), x0, method="LSODA",
+                    rtol=1e-6, atol=1e-9)
+    wall = time.perf_counter() - t0
+    assert sol.success, sol.message
+    return seconds / wall
+
+
+def bench_plain(seconds: float) -> float:
+    cfg = replace(_cfg(), stochastic=TABLE3)
+    x0 = deterministic_run(cfg, 10.0).x_final[:, 0]
+    t0 = time.perf_counter()
+    simulate(cfg, seconds, x0=x0, seed=[0, 0, 0])
+    return seconds / (time.perf_counter() - t0)
+
+
+def _batch_job(args: tuple[float, int, int]) -> tuple[float, float]:
+    seconds, R, worker = args
+    cfg = replace(_cfg(), stochastic=TABLE3)
+    x0 = deterministic_run(cfg, 10.0).x_final[:, 0]
+    run_batch(cfg, 1.0, x0, [realization_rng(9, worker, r) for r in range(4)])  # load the cache
+    t0 = time.perf_counter()
+    run_batch(cfg, seconds, x0, [realization_rng(0, worker, r) for r in range(R)])
+    t1 = time.perf_counter()
+    return t0, t1
+
+
+def bench_batch(seconds: float, R: int, workers: int) -> float:
+    if workers == 1:
+        t0, t1 = _batch_job((seconds, R, 0))
+        return R * seconds / (t1 - t0)
+    with mp.get_context("spawn").Pool(workers) as pool:
+        spans = pool.map(_batch_job, [(seconds, R, w) for w in range(workers)])
+    # all the work over the span from the first start to the last end (conservative;
+    # perf_counter is the system-wide monotonic clock, so the spans are comparable)
+    return workers * R * seconds / (max(e for _, e in spans) - min(s for s, _ in spans))
+
+
+_COMPILE = """
+import time
+t0 = time.perf_counter()
+from drill_twin.config import load_twin_config
+from drill_twin.core.batch import deterministic_run
+cfg = load_twin_config(continuous=True)
+t1 = time.perf_counter()
+deterministic_run(cfg, 0.05)
+print(time.perf_counter() - t1)
+"""
+
+
+def bench_compile() -> tuple[float, float]:
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        first = float(subprocess.run([sys.executable, "-c", _COMPILE], env=env, capture_output=True, text=True,
+                                     check=True).stdout.split()[-1])
+        cached = float(subprocess.run([sys.executable, "-c", _COMPILE], env=env, capture_output=True, text=True,
+                                      check=True).stdout.split()[-1])
+    return first, cached
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per trajectory")
+    ap.add_argument("--realizations", type=int, default=400)
+    ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
+    args = ap.parse_args()
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+    lsoda = bench_lsoda(args.seconds)
+    print(f"(a) LSODA (deterministic), one trajectory  : {lsoda:10.1f} traj-s/s")
+    plain = bench_plain(args.seconds)
+    print(f"(b) plain core (stochastic), one trajectory: {plain:10.1f} traj-s/s")
+    one = bench_batch(args.seconds, args.realizations, 1)
+    print(f"(c) batch kernel, 1 process, R={args.realizations}     : {one:10.1f} traj-s/s")
+    many = bench_batch(args.seconds, args.realizations, args.workers)
+    print(f"(d) batch kernel, {args.workers} processes, R={args.realizations}   : {many:10.1f} traj-s/s")
+    print(f"    (d)/(a) = {many / lsoda:7.0f}x LSODA   (d)/(b) = {many / plain:7.0f}x plain core   "
+          f"(d)/(c) = {many / one:4.2f} from {args.workers} processes")
+    first, cached = bench_compile()
+    print(f"compile: first call {first:.2f} s with an empty numba cache, {cached:.2f} s cached")
+    traj_s = 17 * 21 * 400 * 150.0
+    print(f"paper-scale stochastic map (17 x 21 x 400 x 150 s = {traj_s:.3g} traj-s) at (d): "
+          f"~{traj_s / many / 60:.1f} min (extrapolated from this benchmark)")
+    print(f"load average {os.getloadavg()[0]:.2f} at end (other processes share these cores)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

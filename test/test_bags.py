@@ -277,3 +277,9 @@ def test_truncated_mcap_reads_up_to_the_damage(tmp_path: Path, cut: int) -> None
     assert n > 0 and n <= 2000
     np.testing.assert_array_equal(fs.values, np.arange(float(n)))  # a clean prefix, nothing invented
     assert bag_info(part).damage is not None
+
+
+def test_io_layer_imports_no_rclpy() -> None:
+    code = ("import sys, drill_twin.io, drill_twin.io.bags, drill_twin.io.mcapwrite, drill_twin.cli.bag; "
+            "sys.exit(1 if 'rclpy' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0

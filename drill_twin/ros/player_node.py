@@ -154,6 +154,13 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
         raise ConfigError(f"--rate must be > 0, got {ns.rate}")
     remap = parse_remaps(ns.remap)
     bag = read_raw(ns.bag, ns.topics)
+    if ns.clock and any(t.name == "/clock" for t in bag.topics):
+        # --clock publishes the bag's time itself: the recorded /clock would be a second clock
+        sys.stderr.write("note: --clock given; not replaying the bag's own /clock\n")
+        keep = [t.name for t in bag.topics if t.name != "/clock"]
+        if not keep:
+            raise DrillTwinError(f"bag {bag.path} has only /clock; nothing to play with --clock")
+        bag = read_raw(ns.bag, keep)
     rclpy.init(args=["player_node", *ros_args])
     node: PlayerNode | None = None
     code = 0

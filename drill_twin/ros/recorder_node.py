@@ -181,6 +181,13 @@ class RecorderNode(Node):
     def _on_raw(self, name: str, raw: bytes) -> None:
         if self._closed:
             return
+        try:
+            self._record(name, raw)
+        except (OSError, DrillTwinError, ValueError) as err:  # disk full, closed file...: report, never die
+            self.dropped += 1
+            self.get_logger().error(f"cannot write {name} to the bag: {err}", throttle_duration_sec=5.0)
+
+    def _record(self, name: str, raw: bytes) -> None:
         t = self.get_clock().now().nanoseconds
         cid = self._channels.get(name)
         if cid is None:
@@ -258,7 +265,7 @@ def run(out: str, topics: Sequence[str] | None, ros_args: Sequence[str]) -> int:
             try:
                 path = node.close()
                 sys.stderr.write(f"recorded {node.message_count} messages to {path}"
-                                 + (f" ({node.dropped} dropped waiting for /clock)" if node.dropped else "") + "\n")
+                                 + (f" ({node.dropped} dropped)" if node.dropped else "") + "\n")
             except DrillTwinError as err:
                 sys.stderr.write(f"error: {err}\n")
                 code = 2

@@ -273,7 +273,8 @@ def format_report(r: dict[str, Any]) -> str:
              f"deadline misses {r['deadline_misses']}"]
     if r["mode"] == "realtime":
         lines.append(f"DMM period jitter p50/p99/max {r['dmm_jitter_p50_ms']:.2f}/{r['dmm_jitter_p99_ms']:.2f}/"
-                     f"{r['dmm_jitter_max_ms']:.2f} ms, missed periods {r['dmm_missed_periods']}")
+                     f"{r['dmm_jitter_max_ms']:.2f} ms, missed periods {r['dmm_missed_periods']}, late commands "
+                     f"{r['late_commands']}, slipped periods {r.get('slipped_periods', 0)}")
     if r.get("fault"):
         lines.append(f"FAULT: {r['fault']}")
     return "\n".join(lines)

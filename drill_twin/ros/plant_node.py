@@ -18,7 +18,9 @@ Modes (parameter ``mode``, read-only):
   controller answers every sample again (three in a row), then lock-step resumes.
   Replies received before the sample they would answer was published are discarded.
 - ``realtime``: a steady-clock timer at the control rate steps with the latest command,
-  then publishes; no command for ``watchdog_timeout_s`` trips the fallback.
+  then publishes; no command for ``watchdog_timeout_s`` trips the fallback. A late tick
+  steps every period that is due (sim time stays on wall time; up to 5, beyond that sim
+  time slips and ``slipped_periods`` counts it); each such tick is a deadline miss.
 
 Fallbacks: ``hold`` (last applied torque), ``zero`` (drive torque off), ``internal``
 (the drive's own speed loop: the plant's ``strategy`` and gains at ``set_speed_rpm``,
@@ -99,6 +101,7 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
 )
 
 _SYNC_TO_RESUME = 3  # replies in a row, one per sample, before lock-step resumes
+_MAX_CATCH_UP = 5  # real time: periods stepped in one late tick before sim time is let slip
 
 
 class PlantNode(Node):
@@ -146,6 +149,7 @@ class PlantNode(Node):
         self.clamped_commands = 0
         self.late_commands = 0
         self.deadline_misses = 0
+        self.slipped_periods = 0
         self.fallback_active = False
         self.fault: str | None = None
         self.finished = False
@@ -329,6 +333,7 @@ class PlantNode(Node):
             "clamped_commands": self.clamped_commands,
             "late_commands": self.late_commands,
             "deadline_misses": self.deadline_misses,
+            "slipped_periods": self.slipped_periods,
             "dmm_jitter_p50_ms": p50,
             "dmm_jitter_p99_ms": p99,
             "dmm_jitter_max_ms": jmax,
@@ -456,8 +461,8 @@ class PlantNode(Node):
 
     def _run_realtime(self, ex: Executor, matched: bool) -> int:
         self._last_cmd_wall = time.monotonic()
+        self._rt_t0, self._rt_step0 = time.monotonic(), 0  # wall time of state 0 of this time base
         self._publish_outputs()
-        self._replies = []
         self._timer = self.create_timer(self.period_s, self._tick, clock=self._steady)
         self._spin_until(ex, lambda: self.finished or self.fault is not None, None, 0.1)
         if self.fault is not None:
@@ -465,31 +470,45 @@ class PlantNode(Node):
         return 0
 
     def _tick(self) -> None:
+        """Step as many periods as wall time says are due (catching up at most ``_MAX_CATCH_UP``)."""
         if self.finished or self.fault is not None:
             return
         now = time.monotonic()
         self.tick_stats.mark(now)
-        if self.tick_stats.count > 1 and self.tick_stats._iv and self.tick_stats._iv[-1] > 1.5 * self.period_s:
+        due = self._rt_step0 + int((now - self._rt_t0) / self.period_s + 0.05) - self.twin.steps
+        if due < 1:
+            return
+        if due > 1:
             self.deadline_misses += 1
+        if due > _MAX_CATCH_UP:  # too far behind: let sim time slip rather than race
+            self.slipped_periods += due - 1
+            self._rt_t0, self._rt_step0 = now, self.twin.steps + 1
+            due = 1
+        for i in range(due):
+            if not self._rt_step(now, first=i == 0):
+                return
+            if self._done():
+                self.finished = True
+                self._timer.cancel()
+                self._publish_outputs(final=True)
+                return
+            self._publish_outputs()
+
+    def _rt_step(self, now: float, first: bool) -> bool:
         good = [v for v in self._replies if v is not None]
         if good:
             if self.fallback_active:
                 self._resume()
             torque = good[-1]
         else:
-            if not self._replies:
+            if first and not self._replies:
                 self.late_commands += 1
             if not self.fallback_active and now - self._last_cmd_wall > self.get_parameter("watchdog_timeout_s").value:
                 self._trip(f"no torque_cmd for {now - self._last_cmd_wall:.3f} s")
             torque = self._fallback_torque() if self.fallback_active else self._last_good_cmd
-        if not self._step(torque):
-            return
-        if self._done():
-            self.finished = True
-            self._timer.cancel()
-            self._publish_outputs(final=True)
-            return
-        self._publish_outputs()
+        if good:
+            self._internal_live = False
+        return self._step(torque)
 
     def _hold(self, ex: Executor) -> int:
         """After a fault: exit 1 for a bounded run, else hold (diagnostics only) until stopped."""

@@ -153,3 +153,18 @@ def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path) -> None:
     # stamps are sim time (the node clock follows /clock), not wall time
     assert got.t_ns.min() >= t0_ns and got.t_ns.max() <= t0_ns + n * 10_000_000
     assert np.all(np.diff(got.t_ns) >= 0)
+
+
+@pytest.mark.parametrize("msgtype", ["diagnostic_msgs/msg/DiagnosticArray", "std_msgs/msg/Float64MultiArray",
+                                     "rosgraph_msgs/msg/Clock", "std_msgs/msg/Float64"])
+def test_definition_from_the_python_class_matches_rosbags(msgtype: str) -> None:
+    """The fallback for types rosbags does not know: same fields, same RIHS01 hash as rosbags' own store."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from drill_twin.ros.recorder_node import msgdef_from_class
+
+    ours = get_typestore(Stores.EMPTY)
+    ours.register(get_types_from_msg(msgdef_from_class(msgtype), msgtype))
+    ref = get_typestore(Stores.ROS2_KILTED)
+    assert ours.hash_rihs01(msgtype) == ref.hash_rihs01(msgtype)
+    assert ours.fielddefs[msgtype][1] == ref.fielddefs[msgtype][1]

@@ -10,6 +10,8 @@
 * Types: the twin's topics have known types and are subscribed at once. A topic given
   with ``--topics`` that is not one of them is looked up in the ROS graph every
   ``discovery_period_s`` until a publisher shows up (warning after ``discovery_warn_s``).
+  Definitions come from rosbags' typestore, or, for types it does not know, from the
+  installed Python class (:func:`msgdef_from_class`) with the publisher's RIHS01 hash.
 * Subscriptions are raw (``raw=True``): the CDR bytes go into the bag as they came.
   QoS: reliable, keep-last ``queue_depth``; best effort for a topic whose publishers are
   all best effort (a reliable reader would not match them).
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -43,7 +46,7 @@ from .. import topics as T
 from ..errors import DrillTwinError
 from ..io.mcapwrite import BagDirWriter, msgdef_for
 
-__all__ = ["RecorderNode", "DEFAULT_TOPICS", "KNOWN_TYPES", "main", "build_arg_parser"]
+__all__ = ["RecorderNode", "DEFAULT_TOPICS", "KNOWN_TYPES", "main", "build_arg_parser", "msgdef_from_class"]
 
 DEFAULT_TOPICS: tuple[str, ...] = (*T.PLANT_TOPICS, *T.CONTROLLER_TOPICS, T.CLOCK, T.DIAGNOSTICS)
 KNOWN_TYPES: dict[str, str] = {
@@ -61,6 +64,47 @@ def message_class(msgtype: str) -> Any:
         return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
     except (ValueError, ImportError, AttributeError) as err:
         raise DrillTwinError(f"message type {msgtype!r} is not installed in this Python environment") from err
+
+
+_IDL_TO_MSG = {"double": "float64", "float": "float32", "boolean": "bool", "octet": "byte"}
+
+
+def _msg_type(idl: str, deps: list[str]) -> str:
+    """One field type of ``get_fields_and_field_types()`` in .msg syntax; nested types go to ``deps``."""
+    if m := re.fullmatch(r"sequence<(.+?)(?:, ?(\d+))?>", idl):
+        inner = _msg_type(m.group(1), deps)
+        return f"{inner}[<={m.group(2)}]" if m.group(2) else f"{inner}[]"
+    if m := re.fullmatch(r"(.+)\[(\d+)\]", idl):
+        return f"{_msg_type(m.group(1), deps)}[{m.group(2)}]"
+    if m := re.fullmatch(r"(w?string)<(\d+)>", idl):
+        return f"{m.group(1)}<={m.group(2)}"
+    if "/" in idl:
+        if idl not in deps:
+            deps.append(idl)
+        return idl
+    return _IDL_TO_MSG.get(idl, idl)
+
+
+def msgdef_from_class(msgtype: str) -> str:
+    """A ros2msg definition (with its dependencies, rosbag2's concatenated form) built from the
+    installed Python message class, for types rosbags' typestore does not know. Constants are left
+    out (they are not needed to decode)."""
+    parts: list[str] = []
+    deps: list[str] = []
+    todo = [msgtype]
+    seen: set[str] = set()
+    while todo:
+        name = todo.pop(0)
+        pkg, *_, typ = name.split("/")
+        if (pkg, typ) in seen:
+            continue
+        seen.add((pkg, typ))
+        cls = message_class(f"{pkg}/msg/{typ}")
+        fields = cls.get_fields_and_field_types()
+        lines = [f"{_msg_type(t, deps)} {f}" for f, t in fields.items()]
+        parts.append("\n".join(lines) if name == msgtype else f"{'=' * 80}\nMSG: {pkg}/{typ}\n" + "\n".join(lines))
+        todo.extend(d for d in deps if tuple(d.split("/")[::2]) not in seen)
+    return "\n".join(parts) + "\n"
 
 
 def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
@@ -106,6 +150,7 @@ class RecorderNode(Node):
         self._held: list[tuple[int, bytes]] = []
         self._channels: dict[str, int] = {}
         self._types: dict[str, str] = {}
+        self._schemas: dict[str, tuple[str, str]] = {}
         self._subs: dict[str, Any] = {}
         self._pending: dict[str, str] = {}  # resolved name -> name as given
         self._warned: set[str] = set()
@@ -145,15 +190,19 @@ class RecorderNode(Node):
         return None
 
     def _subscribe(self, name: str, msgtype: str) -> None:
+        infos = self.get_publishers_info_by_topic(name)
         try:
             cls = message_class(msgtype)
-            msgdef_for(msgtype)  # the bag needs the definition: fail now, not at the first message
+            # the bag needs the definition: find it now, not at the first message
+            try:
+                self._schemas[name] = msgdef_for(msgtype)
+            except DrillTwinError:
+                self._schemas[name] = (self._checked_def(msgtype), self._publisher_hash(infos))
         except DrillTwinError as err:
             if name not in self._warned:
                 self._warned.add(name)
                 self.get_logger().error(f"cannot record {name}: {err}")
             return
-        infos = self.get_publishers_info_by_topic(name)
         best_effort = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.queue_depth,
                          reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
@@ -161,6 +210,27 @@ class RecorderNode(Node):
         self._types[name] = msgtype
         self._subs[name] = self.create_subscription(cls, name, lambda raw, n=name: self._on_raw(n, raw), qos,
                                                     raw=True)
+
+    @staticmethod
+    def _checked_def(msgtype: str) -> str:
+        """Definition from the Python class, checked to parse with rosbags (so readers can decode it)."""
+        from rosbags.typesys import get_types_from_msg
+
+        text = msgdef_from_class(msgtype)
+        try:
+            get_types_from_msg(text, msgtype)
+        except Exception as err:  # noqa: BLE001 - rosbags' parser errors
+            raise DrillTwinError(f"cannot build a message definition for {msgtype}: {err}") from err
+        return text
+
+    @staticmethod
+    def _publisher_hash(infos: Sequence[Any]) -> str:
+        for info in infos:
+            h = getattr(info, "topic_type_hash", None)
+            value = getattr(h, "value", b"")
+            if value:
+                return f"RIHS{int(getattr(h, 'version', 1)):02d}_{bytes(value).hex()}"
+        return ""
 
     def _discover(self) -> None:
         if not self._pending:
@@ -192,7 +262,9 @@ class RecorderNode(Node):
         cid = self._channels.get(name)
         if cid is None:
             pubs = self.get_publishers_info_by_topic(name)
-            cid = self._channels[name] = self.writer.add_topic(name, self._types[name],
+            text, digest = self._schemas[name]
+            cid = self._channels[name] = self.writer.add_topic(name, self._types[name], schema_text=text,
+                                                               type_hash=digest,
                                                                qos=[_qos_dict(p.qos_profile) for p in pubs[:1]])
         if self.sim_time and t == 0:
             if len(self._held) < _HELD_MAX:

@@ -283,3 +283,15 @@ def test_io_layer_imports_no_rclpy() -> None:
     code = ("import sys, drill_twin.io, drill_twin.io.bags, drill_twin.io.mcapwrite, drill_twin.cli.bag; "
             "sys.exit(1 if 'rclpy' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+
+
+def test_repair_rebuilds_an_unreadable_metadata_yaml(tmp_path: Path) -> None:
+    s = _series(n=30)
+    bag = write_float_bag(tmp_path / "b", s)
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [broken\n")
+    with pytest.raises(BagError, match="not valid YAML"):
+        read_float_series(bag, ["dmm/tob"])
+    res = repair_bag(bag)
+    assert any("metadata.yaml.bad" in a for a in res.actions) and (bag / "metadata.yaml.bad").exists()
+    np.testing.assert_array_equal(read_float_series(bag, ["dmm/tob"])["dmm/tob"].values, s["dmm/tob"][1])
+    assert res.info.message_count == 30 + 30 + 15 and res.info.damage is None

@@ -74,3 +74,38 @@ def test_fuzz_garbage_after_magic(tmp_path: Path, junk: bytes) -> None:
     f = tmp_path / "g.mcap"
     f.write_bytes(b"\x89MCAP0\r\n" + junk)
     _try_all(f)
+
+
+@pytest.fixture(scope="module")
+def other_seeds(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
+    from drill_twin.io import write_float_bag1
+
+    tmp = tmp_path_factory.mktemp("other")
+    t = 1_000_000_000 + np.arange(40, dtype=np.int64) * 20_000_000
+    s = {"dmm/bit_speed": (t, np.linspace(0.0, 12.0, 40))}
+    bag = write_float_bag(tmp / "mc", s)
+    return {"ros1": write_float_bag1(tmp / "x.bag", s).read_bytes(),
+            "metadata": (bag / "metadata.yaml").read_bytes(), "mcap": (bag / "mc.mcap").read_bytes()}
+
+
+@settings(max_examples=100, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(which=st.sampled_from(["ros1", "metadata"]), data=st.data())
+def test_fuzz_ros1_and_metadata_yaml(tmp_path: Path, other_seeds: dict[str, bytes], which: str,
+                                     data: st.DataObject) -> None:
+    raw = bytearray(other_seeds[which])
+    raw = raw[: data.draw(st.integers(0, len(raw)), label="keep")]
+    for pos, xor in data.draw(st.lists(st.tuples(st.integers(0, max(len(raw) - 1, 0)), st.integers(1, 255)),
+                                       max_size=4), label="flips"):
+        if raw:
+            raw[pos] ^= xor
+    if which == "ros1":
+        f = tmp_path / "x.bag"
+        f.write_bytes(bytes(raw))
+        _try_all(f)
+    else:  # a damaged metadata.yaml next to a good .mcap
+        d = tmp_path / "mc"
+        d.mkdir(exist_ok=True)
+        (d / "mc.mcap").write_bytes(other_seeds["mcap"])
+        (d / "metadata.yaml").write_bytes(bytes(raw))
+        _try_all(d)

@@ -220,7 +220,10 @@ def _resolve(path: str | os.PathLike[str]) -> tuple[str, Path, tuple[Path, ...],
             info = read_metadata(p)
             storage = str(info.get("storage_identifier", ""))
             rel = info.get("relative_file_paths") or []
-            files = tuple(p / str(x) for x in rel)
+            if not isinstance(rel, list) or not all(isinstance(x, str) and x for x in rel):
+                raise BagError(f"bag {p}: metadata.yaml has a malformed relative_file_paths ({rel!r}); "
+                               f"move it away (or run 'drill-twin bag repair {p}' for MCAP storage)")
+            files = tuple(p / Path(x).name for x in rel)
             missing = [f.name for f in files if not f.exists()]
             if missing:
                 raise BagError(f"bag {p}: metadata.yaml lists files that are missing: {', '.join(missing)}")
@@ -691,10 +694,20 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
     the files' contents. For a bare ``.mcap`` file the same rewrite is done in place.
     An intact bag is left untouched. Other formats raise :class:`BagError`.
     """
-    kind, p, files, note = _resolve(path)
+    actions: list[str] = []
+    try:
+        kind, p, files, note = _resolve(path)
+    except BagError:
+        d = Path(path).expanduser()
+        d = d.parent if d.name == METADATA else d
+        if not (d.is_dir() and (d / METADATA).is_file() and list(d.glob("*.mcap"))):
+            raise
+        bad = d / (METADATA + ".bad")
+        os.replace(d / METADATA, bad)  # unreadable metadata.yaml: rebuild it from the .mcap files
+        actions.append(f"moved the unreadable metadata.yaml to {bad.name}")
+        kind, p, files, note = _resolve(d)
     if kind not in ("mcap", "rosbag2/mcap"):
         raise BagError(f"repair handles MCAP bags only; {p} is {kind.replace('rosbag2/any', 'a rosbag2 sqlite3 bag')}")
-    actions: list[str] = []
     records: list[TopicRecord] = []
     file_rows: list[tuple[str, int, int, int]] = []
     per_topic: dict[str, list[Any]] = {}

@@ -16,8 +16,8 @@
   QoS: reliable, keep-last ``queue_depth``; best effort for a topic whose publishers are
   all best effort (a reliable reader would not match them).
 * Stamps: the node clock at reception [ns]: sim time with ``use_sim_time:=true`` (the
-  lock-step twin publishes ``/clock``); messages that arrive before the first ``/clock``
-  are held and stamped with it.
+  lock-step twin publishes ``/clock``); messages that arrive while the sim clock still
+  reads 0 before any ``/clock`` was seen are held and stamped with the first clock.
 * Bounded loss: the MCAP chunk is closed and flushed to the OS every ``flush_period_s``
   (wall clock, default 0.5 s), so ``kill -9`` loses at most that. SIGINT/SIGTERM close
   the bag (summary + ``metadata.yaml``) and exit 0. ``drill-twin bag repair DIR`` makes a
@@ -148,6 +148,7 @@ class RecorderNode(Node):
         self._t0 = time.monotonic()
         self._last_flush = time.monotonic()
         self._held: list[tuple[int, bytes]] = []
+        self._clock_seen = False  # a recorded /clock arrived (sim time may really be 0)
         self._channels: dict[str, int] = {}
         self._types: dict[str, str] = {}
         self._schemas: dict[str, tuple[str, str]] = {}
@@ -266,7 +267,9 @@ class RecorderNode(Node):
             cid = self._channels[name] = self.writer.add_topic(name, self._types[name], schema_text=text,
                                                                type_hash=digest,
                                                                qos=[_qos_dict(p.qos_profile) for p in pubs[:1]])
-        if self.sim_time and t == 0:
+        if name == "/clock":
+            self._clock_seen = True
+        if self.sim_time and t == 0 and not self._clock_seen:
             if len(self._held) < _HELD_MAX:
                 self._held.append((cid, bytes(raw)))
             else:

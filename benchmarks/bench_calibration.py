@@ -11,6 +11,11 @@ are shared and noisy):
   write the params file), and with ``--report`` (three figures + summary);
 * its parts: reading the two bags (``read_float_series``) and the calibration math
   (``calibrate`` on arrays already in memory), with each part's share of the total.
+
+``--scatter N`` instead runs the recovery study behind the tests' tolerances: N seeded
+log pairs of ``--minutes`` each (seeds 0..N-1 as in the tests' generator), calibrated,
+and each parameter's error against the truth (Tables 2 and 3; a0 against a0m) printed
+as min / mean / max, with the MLE's mean asymptotic 1 sigma for nu1 and nu2.
 """
 
 from __future__ import annotations
@@ -35,10 +40,43 @@ def _best(fn, repeat: int) -> tuple[float, object]:
     return best, out
 
 
+def scatter(gen, n: int, minutes: float) -> None:
+    import numpy as np
+
+    from drill_twin.config import TABLE3, BitRockParams
+    from drill_twin.core.bitrock import friction_shape
+    from drill_twin.core.calibration import calibrate, prepare_log
+
+    truth = {"a0": TABLE3.a0m, "a1": 0.4687, "a2": 8.0031, "a3": 4.2250, "nu1": TABLE3.nu1, "nu2": TABLE3.nu2,
+             "a0m": TABLE3.a0m}
+    rows: dict[str, list[float]] = {k: [] for k in (*truth, "curve_max", "curve_mean", "nu1_std", "nu2_std")}
+    w = np.linspace(1.0, 25.0, 300)
+    for seed in range(n):
+        logs = []
+        for name, wob, sd in (("stick-slip", 245.0, 2 * seed), ("steady", 191.0, 2 * seed + 1)):
+            s = gen.make_log(wob, sd, minutes * 60.0)
+            (t, bw), (_, tob) = s["dmm/bit_speed"], s["dmm/tob"]
+            logs.append(prepare_log(name, t * 1e-9, bw, t * 1e-9, tob, wob_n=wob * 1e3))
+        r = calibrate(*logs, 0.108, omega_rad_s=4 * np.pi)
+        b, sp = r.deterministic.bitrock, r.stochastic.params
+        got = {"a0": b.a0, "a1": b.a1, "a2": b.a2, "a3": b.a3, "nu1": sp.nu1, "nu2": sp.nu2, "a0m": sp.a0m}
+        for k, v in got.items():
+            rows[k].append(100 * (v / truth[k] - 1))
+        err = b.a0 * friction_shape(w, b) / (TABLE3.a0m * friction_shape(w, BitRockParams())) - 1
+        rows["curve_max"].append(100 * float(np.max(np.abs(err))))
+        rows["curve_mean"].append(100 * float(np.mean(err)))
+        rows["nu1_std"].append(100 * r.stochastic.nu1_std / sp.nu1)
+        rows["nu2_std"].append(100 * r.stochastic.nu2_std / sp.nu2)
+    print(f"recovery over {n} seeded log pairs of {minutes:g} min (error vs truth, %: min / mean / max)")
+    for k, v in rows.items():
+        print(f"  {k:11s} {min(v):7.2f} {np.mean(v):7.2f} {max(v):7.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--scatter", type=int, default=0, metavar="N", help="run the recovery study instead")
     args = ap.parse_args()
 
     from drill_twin import topics
@@ -50,6 +88,9 @@ def main() -> None:
     spec = importlib.util.spec_from_file_location("make_sample_bags", ROOT / "bags" / "make_sample_bags.py")
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)  # type: ignore[union-attr]
+    if args.scatter:
+        scatter(gen, args.scatter, args.minutes)
+        return
 
     dur = args.minutes * 60.0
     with tempfile.TemporaryDirectory(prefix="bench_cal_") as tmpd:
@@ -85,7 +126,7 @@ def main() -> None:
 
     print(f"{'calibrate end to end (read, check, fit, write yaml)':55s}{t_cli:8.3f} s   "
           f"{n_msgs / t_cli:10.0f} msgs/s")
-    print(f"{'  ... with --report (3 figures + summary)':55s}{t_rep:8.3f} s   ({t_rep / t_cli:.1f}x)")
+    print(f"{'  ... with --report (figures; simulates the twin 4 x the log)':55s}{t_rep:8.3f} s   ({t_rep / t_cli:.1f}x)")
     print(f"{'  part: read both bags (read_float_series)':55s}{t_read:8.3f} s   ({100 * t_read / t_cli:.0f} %)")
     print(f"{'  part: calibration math (calibrate on arrays)':55s}{t_fit:8.3f} s   ({100 * t_fit / t_cli:.0f} %)")
     sp = res.stochastic.params  # type: ignore[union-attr]

@@ -452,10 +452,13 @@ def fit_stochastic(log: LogData, bitrock: BitRockParams, r_bit_m: float, omega_r
             if abs(nu1 - p1) <= rel_tol * abs(p1) and abs(nu2 - p2) <= rel_tol * abs(p2):
                 break
     else:
-        p1, p2 = history[-2] if len(history) > 1 else (math.nan, math.nan)
-        ch = max(abs(nu1 - p1) / abs(p1), abs(nu2 - p2) / abs(p2)) if len(history) > 1 else math.nan
+        if len(history) < 2:
+            why = "a single pass cannot show convergence (the change is measured from the second pass on)"
+        else:
+            p1, p2 = history[-2]
+            why = f"last change of nu1/nu2 {100 * max(abs(nu1 - p1) / abs(p1), abs(nu2 - p2) / abs(p2)):.3g} %"
         raise CalibrationError(f"the stochastic fit (h iteration, Fig. 7) did not converge in {max_iterations} "
-                               f"iteration(s): last change of nu1/nu2 {100 * ch:.3g} % (need < {100 * rel_tol:g} %)")
+                               f"iteration(s): {why} (need < {100 * rel_tol:g} %)")
     try:
         params = StochasticParams(nu1=nu1, nu2=nu2, a0m=a0m)
     except Exception as err:  # ConfigError from validation

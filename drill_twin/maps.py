@@ -363,6 +363,7 @@ def prepare_out_dir(out: str | os.PathLike, spec: MapSpec, resume: bool) -> dict
         probe.unlink()
     except OSError as err:
         raise ConfigError(f"output directory {d} is not writable: {err.strerror or err}") from err
+    _lock(d)
     settings_path = d / SETTINGS_FILE
     points_path = d / POINTS_FILE
     fp = spec.fingerprint()
@@ -391,6 +392,31 @@ def prepare_out_dir(out: str | os.PathLike, spec: MapSpec, resume: bool) -> dict
             if 0 <= p.g < spec.n_points:
                 done[p.g] = p
     return done
+
+
+_LOCKS: dict[str, Any] = {}
+
+
+def _lock(d: Path) -> None:
+    """Hold an exclusive lock on ``d/.lock`` until :func:`_unlock`: one run per directory."""
+    import fcntl
+
+    key = str(d.resolve())
+    if key in _LOCKS:
+        return
+    fh = (d / ".lock").open("w")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise ConfigError(f"another severity-map run is using {d}; wait for it or choose another --out") from None
+    _LOCKS[key] = fh
+
+
+def _unlock(d: Path) -> None:
+    fh = _LOCKS.pop(str(d.resolve()), None)
+    if fh is not None:
+        fh.close()
 
 
 class _PointLog:
@@ -559,8 +585,16 @@ def run_map(spec: MapSpec, out_dir: str | os.PathLike, *, workers: int = 1, sche
     except KeyboardInterrupt:
         log.close()
         write_outputs(assemble(spec, done.values()), out, plot=False)
+        _unlock(out)
+        raise
+    except BaseException:
+        log.close()
+        _unlock(out)
         raise
     log.close()
-    result = assemble(spec, done.values())
-    write_outputs(result, out)
+    try:
+        result = assemble(spec, done.values())
+        write_outputs(result, out)
+    finally:
+        _unlock(out)
     return result

@@ -119,3 +119,16 @@ def test_deterministic_blowup_is_reported_not_averaged(tmp_path):
     assert res.blowups and res.blowups[0][:3] == (120.0, 245.0, -1)
     row = (tmp_path / "m" / "severity.csv").read_text().splitlines()[1].split(",")
     assert row[2] == "nan" and row[-2] == "0" and row[-1] == "4"
+
+
+def test_one_run_per_directory(tmp_path):
+    """A second run (e.g. a --resume started while the first still runs) is refused."""
+    import subprocess
+    import sys
+
+    spec = _spec(rpm=(120.0,), wob_kn=(245.0,))
+    prepare_out_dir(tmp_path / "m", spec, resume=False)  # holds the lock, as a running map does
+    code = ("import sys; from drill_twin.cli import main; sys.exit(main(['severity-map', '--rpm', '120', "
+            f"'--wob-kn', '245', '--duration', '6', '--window', '3', '--out', {str(tmp_path / 'm')!r}, '--resume']))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "another severity-map run" in r.stderr

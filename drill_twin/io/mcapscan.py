@@ -4,13 +4,14 @@ A recorder killed with ``kill -9`` leaves an MCAP file with no summary, no foote
 possibly a half-written last chunk. :func:`scan_mcap` walks the records in file order
 (the MCAP spec's record layout; chunks decompressed with zstandard/lz4 as the ``mcap``
 library does, chunk CRCs checked) and stops at the first damage, keeping every message
-before it and saying where it stopped. It reads the whole file once with bounds-checked
-slicing, which makes it faster than a record-object reader; only message times and
-payload bytes of the channels asked for are kept. No rclpy here.
+before it and saying where it stopped. It walks the memory-mapped file once with
+bounds-checked slicing, which makes it faster than a record-object reader; only message
+times and payload bytes of the channels asked for are kept. No rclpy here.
 """
 
 from __future__ import annotations
 
+import mmap
 import struct
 import zlib
 from collections.abc import Callable
@@ -226,26 +227,31 @@ def scan_mcap(path: Path, keep: Callable[[McapChannel], bool] | None = None) -> 
     damage, described in ``McapScan.damage``.
     """
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
+        fh = open(path, "rb")  # noqa: SIM115 - closed below
     except OSError as err:
         raise BagError(f"cannot open {path}: {err.strerror}") from err
-    if not raw.startswith(MCAP_MAGIC):
-        raise BagError(f"not an MCAP file: {path} (bad magic bytes)")
-    size = len(raw)
-    sc = _Scanner(keep)
-    damage: str | None = None
-    buf = memoryview(raw)
-    try:
-        stop = sc.records(buf, len(MCAP_MAGIC), size, True)
-        if sc.footer and raw[stop : stop + len(MCAP_MAGIC)] != MCAP_MAGIC:
-            damage = "the closing magic after the footer is missing or damaged (data before it is intact)"
-    except _Damage as err:
-        damage = f"stopped at damage: {err}"
-    except (struct.error, ValueError, UnicodeDecodeError, MemoryError, OverflowError) as err:
-        damage = f"stopped at damage: {type(err).__name__}: {err}"
-    except Exception as err:  # noqa: BLE001 - decompressors raise their own types; any is damage
-        damage = f"stopped at damage: {type(err).__name__}: {err}"
+    with fh:
+        if fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise BagError(f"not an MCAP file: {path} (bad magic bytes)")
+        try:  # mapped, not read: a big bag costs no memory beyond what is kept
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except (OSError, ValueError) as err:
+            raise BagError(f"cannot map {path}: {err}") from err
+        size = len(mm)
+        sc = _Scanner(keep)
+        damage: str | None = None
+        buf = memoryview(mm)
+        try:
+            stop = sc.records(buf, len(MCAP_MAGIC), size, True)
+            if sc.footer and mm[stop : stop + len(MCAP_MAGIC)] != MCAP_MAGIC:
+                damage = "the closing magic after the footer is missing or damaged (data before it is intact)"
+        except _Damage as err:
+            damage = f"stopped at damage: {err}"
+        except Exception as err:  # noqa: BLE001 - struct/unicode/decompressor errors: any is damage
+            damage = f"stopped at damage: {type(err).__name__}: {err}"
+        finally:
+            buf.release()
+            mm.close()
     if sc.profile is None:
         raise BagError(f"not a readable MCAP file: {path} (no header record)")
     if damage is None and not sc.footer:

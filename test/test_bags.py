@@ -295,3 +295,44 @@ def test_repair_rebuilds_an_unreadable_metadata_yaml(tmp_path: Path) -> None:
     assert any("metadata.yaml.bad" in a for a in res.actions) and (bag / "metadata.yaml.bad").exists()
     np.testing.assert_array_equal(read_float_series(bag, ["dmm/tob"])["dmm/tob"].values, s["dmm/tob"][1])
     assert res.info.message_count == 30 + 30 + 15 and res.info.damage is None
+
+
+def _shape(x: object) -> object:
+    """The structure of a YAML document: keys and value types, recursively."""
+    if isinstance(x, dict):
+        return {k: _shape(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_shape(x[0])] if x else []
+    return type(x).__name__
+
+
+def test_our_metadata_yaml_has_the_layout_rosbags_writes(tmp_path: Path) -> None:
+    """metadata.yaml of the recorder's writer vs rosbags' Writer (whose files rosbag2 reads): same keys, same types."""
+    import yaml
+
+    t = np.arange(5, dtype=np.int64) + T0_NS
+    ref = write_float_bag(tmp_path / "ref", {"dmm/tob": (t, t * 1.0)})
+    w = BagDirWriter(tmp_path / "ours")
+    cid = w.add_topic("/dmm/tob", "std_msgs/msg/Float64",
+                      qos=[{"history": "keep_last", "depth": 100, "reliability": "reliable", "durability": "volatile",
+                            "deadline": {"sec": 0, "nsec": 0}, "lifespan": {"sec": 0, "nsec": 0},
+                            "liveliness": "automatic", "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+                            "avoid_ros_namespace_conventions": False}])
+    for k, raw in enumerate(encode_scalar_only(np.arange(5.0), "float64")):
+        w.write(cid, int(t[k]), raw)
+    ours = w.close()
+    a = yaml.safe_load((ref / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    b = yaml.safe_load((ours / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    a.pop("custom_data"), b.pop("custom_data")
+    assert set(b) == set(a)
+    assert _shape({k: v for k, v in b.items() if k != "topics_with_message_count"}) == \
+        _shape({k: v for k, v in a.items() if k != "topics_with_message_count"})
+    ta, tb = a["topics_with_message_count"][0], b["topics_with_message_count"][0]
+    assert set(tb["topic_metadata"]) == set(ta["topic_metadata"])
+    assert tb["topic_metadata"]["type_description_hash"] == ta["topic_metadata"]["type_description_hash"]
+    assert tb["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([ours]) as reader:  # rosbags parses our QoS and counts
+        assert reader.connections[0].ext.offered_qos_profiles[0].depth == 100
+        assert reader.message_count == 5

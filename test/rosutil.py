@@ -118,9 +118,7 @@ class NodeProcess:
 
 def start_plant(params: Mapping[str, Any] | None = None, **kw: Any) -> NodeProcess:
     """plant_node in a process; lock-step unless ``params['mode']`` says otherwise."""
-    p = {"mode": "lockstep", **(params or {})}
-    if p["mode"] == "lockstep":
-        p.setdefault("use_sim_time", True)
+    p = {"mode": "lockstep", **(params or {})}  # lock-step: the plant drives its own clock (no use_sim_time)
     return NodeProcess("drill_twin.ros.plant_node", p, name="plant", **kw)
 
 

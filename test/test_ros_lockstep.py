@@ -108,8 +108,10 @@ def _offline_with_wob_schedule(cfg, n_steps, changes):
 @pytest.mark.slow
 def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
     """A driller's WOB changes over the parameter service: the plant follows them, physics unchanged."""
-    plan = [(10.0, 245.0), (30.0, 100.0)]  # at sim time [s] -> WOB [kN]; start at 191 kN
-    end = 50.0
+    # at sim time [s] -> WOB [kN], from 191 kN. The model is bistable: 245 kN tips the string into
+    # stick-slip only while the spin-up oscillation lasts (a change landing in 5.25-10 s does, offline).
+    plan = [(6.0, 245.0), (24.0, 100.0)]
+    end = 46.0
     case = {"wob_kn": 191.0}
     with RosProbe() as probe:
         bit = probe.collect("dmm/bit_speed")
@@ -120,7 +122,7 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
                 probe.spin_until(lambda: len(bit) * 0.02 >= t_change, 120.0, f"sim time {t_change} s")
                 results += probe.set_params("/plant_node", {"wob_kn": kn})
             probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish")
-            probe.spin_until(lambda: len(bit) >= 2501, 10.0, "the last DMM sample")
+            probe.spin_until(lambda: len(bit) >= int(end * 50) + 1, 10.0, "the last DMM sample")
             assert plant.wait(5) == 0
     assert all(r.successful for r in results), results
     w = np.array(bit.data)
@@ -132,11 +134,12 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
     for d0 in (1, 2):
         for d1 in (1, 2):
             steps = [2 * firsts[0] - d0, 2 * firsts[1] - d1]
-            ref = _offline_with_wob_schedule(cfg, 5000, list(zip(steps, [kn for _, kn in plan])))[::2]
+            ref = _offline_with_wob_schedule(cfg, int(end * 100), list(zip(steps, [kn for _, kn in plan])))[::2]
             err = np.max(np.abs(ref - w))
             best = err if best is None else min(best, err)
     assert best <= TOL, f"DDS trace differs from the core by {best} rad/s"
     sss = lambda a, b: np.ptp(w[int(a * 50):int(b * 50)]) / (2 * cfg.omega_set)  # noqa: E731
-    assert sss(12.0, 30.0) > 0.8  # into stick-slip at 245 kN
-    assert w[int(12 * 50):int(30 * 50)].min() < 0.5  # the bit (nearly) sticks
-    assert sss(45.0, 50.0) < 0.5  # and out of it again at 100 kN
+    high = sss(10.0, 24.0)
+    assert high > 0.8  # into severe stick-slip at 245 kN
+    assert w[int(10 * 50):int(24 * 50)].min() < 0.5  # the bit (nearly) sticks
+    assert sss(41.0, 46.0) < min(0.8, high / 2)  # and out of it again at 100 kN

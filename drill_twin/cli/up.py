@@ -198,8 +198,7 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             ov["strategy"] = controller
         for k, v in ov.items():
             common += ["-p", f"{k}:={ros_value(v)}"]
-        if mode == "lockstep":
-            common += ["-p", "use_sim_time:=true"]
+        ctrl_args = ["-p", "use_sim_time:=true"] if mode == "lockstep" else []  # the plant is the clock
         remap = ["-r", f"__ns:={ns}"] if ns else []
         plant_args = ["-p", f"mode:={mode}", "-p", f"summary_path:={summary}",
                       "-p", f"startup_timeout_s:={float(startup_timeout_s)!r}"]
@@ -229,7 +228,7 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                 _wait_for_recorder(ns, list(record_topics or PLANT_TOPICS), procs["recorder"], child_env, 30.0)
             if controller != "none":
                 procs["controller"] = _Proc("controller", [py, "-m", "drill_twin.ros.controller_node", "--ros-args",
-                                                           *common, *remap], child_env, stdout, stderr)
+                                                           *common, *ctrl_args, *remap], child_env, stdout, stderr)
             procs["plant"] = _Proc("plant", [py, "-m", "drill_twin.ros.plant_node", "--ros-args", *common,
                                              *plant_args, *remap], child_env, stdout, stderr)
             warned: set[str] = set()

@@ -11,7 +11,8 @@ std_msgs/Float64 in SI units on relative topics (``-r __ns:=/rig1`` namespaces a
 
 Modes (parameter ``mode``, read-only):
 
-- ``lockstep``: publish ``/clock``, ``top_drive/torque`` and ``top_drive/speed`` of step k
+- ``lockstep`` (sim time; the plant drives its own clock from it, other nodes take
+  ``use_sim_time:=true``): publish ``/clock``, ``top_drive/torque`` and ``top_drive/speed`` of step k
   (then the DMM sample, while the controller computes), wait for exactly one
   ``top_drive/torque_cmd`` reply, then step. A reply that does not come within ``reply_timeout_s`` trips the watchdog: the
   step takes the ``fallback`` torque and the plant paces itself at real time until the
@@ -46,6 +47,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.time import Time as RosTime
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -118,7 +120,12 @@ class PlantNode(Node):
         if g("fallback") not in FALLBACKS:
             raise ConfigError(f"plant_node: fallback '{g('fallback')}': choose one of {', '.join(FALLBACKS)}")
         if self.mode == "lockstep" and not g("use_sim_time"):
-            self.set_parameters([Parameter("use_sim_time", value=True)])
+            # The plant IS the clock: it drives its own ROS clock from the sim time it publishes
+            # (rather than subscribing to its own /clock, which costs a third of the step).
+            self.get_clock()._set_ros_time_is_active(True)
+            self._own_clock = True
+        else:
+            self._own_clock = False
         self.cfg: TwinConfig = build_config(live_values(self, PLANT_SCHEMA_PARAMS))
         self.twin = TwinPlant(self.cfg, self.cfg.controller.control_period_s)
         self.period_s = self.twin.period_s
@@ -272,6 +279,8 @@ class PlantNode(Node):
             ns = int(round(tw.t * 1e9))
             c = ClockMsg()
             c.clock.sec, c.clock.nanosec = divmod(ns, 1_000_000_000)
+            if self._own_clock:
+                self.get_clock().set_ros_time_override(RosTime(nanoseconds=ns))
             self.pub_clock.publish(c)
         self.pub_torque.publish(Float64(data=tw.torque_nm))
         if not final:  # the controller's input goes first; the DMM sample overlaps its reply

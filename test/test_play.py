@@ -100,3 +100,29 @@ def test_player_console_error_exit(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "drill_twin.ros.player_node", str(tmp_path / "nope")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.startswith("error: no such bag") and "Traceback" not in r.stderr
+
+
+def test_topics_of_types_not_installed_are_skipped_with_a_warning(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from drill_twin.io.numeric import encode_scalar_only
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    store.register(get_types_from_msg("float32 data\nstring unit\n", "rig_msgs/msg/Sample"))
+    sample = store.types["rig_msgs/msg/Sample"]
+    with Writer(tmp_path / "mixed", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        rig = w.add_connection("/rig/rpm", "rig_msgs/msg/Sample", typestore=store)
+        spd = w.add_connection("/top_drive/speed", "std_msgs/msg/Float64", typestore=store)
+        for k in range(5):
+            w.write(rig, T0_NS + k * 10**7, store.serialize_cdr(sample(data=float(k), unit="rpm"), "rig_msgs/msg/Sample"))
+            w.write(spd, T0_NS + k * 10**7 + 1, encode_scalar_only(np.array([float(k)]), "float64")[0])
+    with RosProbe("play_probe_d") as probe:
+        got = probe.collect("/top_drive/speed")
+        with NodeProcess("drill_twin.ros.player_node", name="player",
+                         args=[str(tmp_path / "mixed"), "--wait-s", "30"]) as player:
+            probe.spin_until(lambda: len(got) >= 5, 60, "5 played samples")
+            assert player.wait(30) == 0, player.output()
+            out = player.output()
+    assert got.data == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert "not playing /rig/rpm" in out and "played 5 messages" in out

@@ -82,10 +82,21 @@ class PlayerNode(Node):
                               f"played: {', '.join(t.name for t in bag.topics)}")
         self.pubs: list[Any] = []
         self.names: list[str] = []
+        skipped = []
         for t in bag.topics:
             name = remap.get(t.name.lstrip("/"), t.name)
             self.names.append(self.resolve_topic_name(name))
-            self.pubs.append(self.create_publisher(message_class(t.msgtype), name, _qos_for(t, queue_depth)))
+            try:
+                cls = message_class(t.msgtype)
+            except DrillTwinError as err:  # a field log's own type that this environment lacks
+                skipped.append(f"{t.name} ({err})")
+                self.pubs.append(None)
+                continue
+            self.pubs.append(self.create_publisher(cls, name, _qos_for(t, queue_depth)))
+        if skipped and all(p is None for p in self.pubs):
+            raise DrillTwinError(f"nothing to play from {bag.path}: {'; '.join(skipped)}")
+        for what in skipped:
+            self.get_logger().warning(f"not playing {what}")
         self.clock_pub = None
         if clock:
             self.clock_pub = self.create_publisher(message_class(_CLOCK_TYPE), "/clock",
@@ -96,7 +107,7 @@ class PlayerNode(Node):
         """Wait (up to wait_s) until every played topic has a subscriber; True if all have one."""
         deadline = time.monotonic() + self.wait_s
         while rclpy.ok(context=self.context):
-            if all(p.get_subscription_count() > 0 for p in self.pubs):
+            if all(p.get_subscription_count() > 0 for p in self.pubs if p is not None):
                 return True
             if time.monotonic() >= deadline:
                 return False
@@ -107,7 +118,7 @@ class PlayerNode(Node):
         """Play (and loop) the bag; returns the number of messages published."""
         bag = self.bag
         if not self.wait_for_subscribers():
-            lonely = [n for n, p in zip(self.names, self.pubs) if p.get_subscription_count() == 0]
+            lonely = [n for n, p in zip(self.names, self.pubs) if p is not None and p.get_subscription_count() == 0]
             if lonely:
                 self.get_logger().info(f"no subscriber yet on {', '.join(lonely)}; playing anyway")
         clock_cls = message_class(_CLOCK_TYPE) if self.clock_pub is not None else None
@@ -130,7 +141,10 @@ class PlayerNode(Node):
                     msg.clock.sec, msg.clock.nanosec = divmod(t, 1_000_000_000)
                     self.clock_pub.publish(msg)
                     last_clock = t
-                self.pubs[int(bag.topic_index[k])].publish(bag.data[k])
+                pub = self.pubs[int(bag.topic_index[k])]
+                if pub is None:
+                    continue
+                pub.publish(bag.data[k])
                 self.published += 1
             if not self.loop:
                 break

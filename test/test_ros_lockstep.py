@@ -52,6 +52,21 @@ def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
     assert math.isclose(rep["severity"], (w.max() - w.min()) / (2 * res.omega_set), rel_tol=1e-12)
 
 
+def test_lockstep_ztorque_in_a_namespace_matches_offline_core(ros_env):
+    """ZTorque reads top_drive/torque too; `-r __ns:=/rig1` moves the whole twin."""
+    case = {"strategy": "ztorque", "wob_kn": 230.0}
+    with RosProbe() as probe:
+        bit = probe.collect("/rig1/dmm/bit_speed")
+        with start_controller(case, namespace="/rig1"):
+            probe.wait_for_publishers("/rig1/top_drive/torque_cmd")
+            with start_plant({**case, "duration_s": 2.0, "min_dmm_subscribers": 1}, namespace="/rig1") as plant:
+                probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish")
+                probe.spin_until(lambda: len(bit) >= 101, 10.0, "the last DMM sample")
+                assert plant.wait(5) == 0, plant.output()
+    ref = simulate(load_twin_config(overrides=case), 2.0, start="spinup").w_bit[::2]
+    np.testing.assert_allclose(bit.data, ref, rtol=0, atol=TOL)
+
+
 def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
     """`up --controller none` + a third-party PI in the test process; NaN/inf replies are rejected and counted."""
     from drill_twin.cli.up import closed_loop

@@ -376,8 +376,12 @@ class PlantNode(Node):
         os.replace(tmp, p)
 
     def on_exit(self) -> None:
-        self.get_logger().info(f"plant done: t = {self.twin.t:.3f} s, severity {self.severity():.3f}, "
-                               f"watchdog trips {self.watchdog_trips}, rejected {self.rejected_commands}")
+        text = (f"plant done: t = {self.twin.t:.3f} s, severity {self.severity():.3f}, "
+                f"watchdog trips {self.watchdog_trips}, rejected {self.rejected_commands}")
+        if rclpy.ok(context=self.context):
+            self.get_logger().info(text)
+        else:  # after a signal the context is gone, and with it /rosout
+            sys.stderr.write(f"[{self.get_name()}] {text}\n")
         self._write_summary()
 
     # ------------------------------------------------------------------ running

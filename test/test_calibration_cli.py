@@ -123,11 +123,7 @@ def test_recovers_known_parameters_and_file_loads_everywhere(reference: dict) ->
     assert cfg.bitrock.a2 == pytest.approx(reference["a2"])
     assert cfg.stochastic is not None and cfg.stochastic.nu2 == pytest.approx(reference["nu2"])
     assert cfg.wob_kn == 245.0 and cfg.set_speed_rpm == 120.0  # the twin's defaults, not the data's
-    assert load_stochastic_from(reference).a0m == pytest.approx(reference["a0m"])
-
-
-def load_stochastic_from(params: dict):
-    return twin_config(params).stochastic
+    assert cfg.stochastic.a0m == pytest.approx(reference["a0m"])
 
 
 def test_stochastic_file_option_reads_output(reference: dict, good: dict, tmp_path: Path,
@@ -323,7 +319,8 @@ def test_failure_leaves_existing_output_untouched(good: dict, tmp_path: Path, ca
 
 @pytest.mark.parametrize("argv, match", [
     (("--rpm", "-5"), "--rpm"), (("--wob-kn", "1", "2", "3"), "--wob-kn"), (("--skip-s", "-1"), "--skip-s"),
-    (("--bit-speed-unit", "deg/s"), "invalid choice")])
+    (("--bit-speed-unit", "deg/s"), "invalid choice"), (("--sample-rate-hz", "0"), "--sample-rate-hz"),
+    (("--report", __file__), "not a directory")])
 def test_bad_options(argv: tuple[str, ...], match: str, good: dict, tmp_path: Path,
                      capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "c.yaml"

@@ -202,6 +202,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"cannot write {out}: directory {out.parent.resolve()} does not exist")
     if out.is_dir():
         raise ConfigError(f"--out {out} is a directory; give a file name such as calibrated.yaml")
+    if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
+        raise ConfigError(f"--report {args.report} exists and is not a directory")
     base = load_params(args.config or config_dir() / "twin.yaml")
     r_bit = twin_config(base).string.bit_radius_m
 

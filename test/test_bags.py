@@ -280,7 +280,10 @@ def test_truncated_mcap_reads_up_to_the_damage(tmp_path: Path, cut: int) -> None
 
 
 def test_io_layer_imports_no_rclpy() -> None:
-    code = ("import sys, drill_twin.io, drill_twin.io.bags, drill_twin.io.mcapwrite, drill_twin.cli.bag; "
+    code = ("import argparse, sys, drill_twin.io, drill_twin.io.bags, drill_twin.io.mcapwrite\n"
+            "from drill_twin.cli import bag, play, record\n"
+            "sub = argparse.ArgumentParser().add_subparsers()\n"
+            "for m in (bag, play, record): m.register(sub)  # building the CLI must not start ROS\n"
             "sys.exit(1 if 'rclpy' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
 

@@ -33,6 +33,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..errors import ConfigError, DrillTwinError
+from ..cli.play import add_play_args
 from ..io.bags import RawMessages, RawTopic, read_raw
 from .recorder_node import message_class
 
@@ -149,17 +150,6 @@ class PlayerNode(Node):
             if not self.loop:
                 break
         return self.published
-
-
-def add_play_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("bag", help="bag: rosbag2 directory, .mcap file or ROS 1 .bag")
-    p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
-    p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
-    p.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW", help="publish topic OLD as NEW")
-    p.add_argument("--loop", action="store_true", help="play again from the start at the end")
-    p.add_argument("--clock", action="store_true", help="also publish /clock with the bag's time")
-    p.add_argument("--wait-s", type=float, default=2.0,
-                   help="wait up to this for subscribers on every played topic before starting [s] (default 2)")
 
 
 def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:

@@ -342,3 +342,43 @@ def test_console_script_one_line_error(tmp_path: Path) -> None:
     assert p.returncode == 2
     assert p.stderr.strip().count("\n") == 0 and p.stderr.startswith("error: ") and "Traceback" not in p.stderr
     assert not (tmp_path / "c.yaml").exists()
+
+
+@pytest.mark.ros
+def test_plant_node_loads_the_calibrated_file(good: dict, tmp_path: Path, ros_env: dict[str, str],
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """A real plant_node process with ``--params-file calibrated.yaml``: its live parameters
+    (asked over DDS) are the file's, the calibration.* metadata is ignored, and the data's
+    WOB does not replace the node's."""
+    import rclpy
+    from rcl_interfaces.srv import GetParameters
+
+    out = tmp_path / "calibrated.yaml"
+    p = calibrate_ok(capsys, out, "--stick-slip", str(good["ss"]), "--steady", str(good["st"]), "--wob-kn", "300", "191")
+    proc = subprocess.Popen([sys.executable, "-m", "drill_twin.ros.plant_node", "--ros-args", "--params-file", str(out),
+                             "-p", "mode:=realtime"], env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("calibration_probe", context=ctx)
+        client = node.create_client(GetParameters, "/plant_node/get_parameters")
+        assert client.wait_for_service(timeout_sec=30.0), "plant_node did not come up"
+        names = ["stochastic", *REAL, "wob_kn"]
+        fut = client.call_async(GetParameters.Request(names=names))
+        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        executor.spin_until_future_complete(fut, timeout_sec=10.0)
+        values = fut.result().values
+        assert values[0].bool_value is True
+        for name, v in zip(REAL, values[1:]):
+            assert v.double_value == pytest.approx(p[name], rel=1e-12), name
+        assert values[-1].double_value == 245.0  # the node's default, not the data's 300 kN
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()

@@ -541,6 +541,9 @@ def calibrate(stick_slip: LogData, steady: LogData, r_bit_m: float, *, omega_rad
         raise CalibrationError(
             f"{steady.name}: the steady log shows stick-slip (severity {sss_st:.2f}, the bit comes to rest); the "
             "stochastic step needs a log without stick-slip, where the bit turns at ~Omega")
+    if sss_st > 0.3:
+        notes.append(f"{steady.name}: severity {sss_st:.2f}: the bit speed swings widely, so the OU simplification "
+                     "(w_b ~ Omega, Eq. 20) is rough; a steadier log gives better nu1, nu2")
     bins = bin_tob(stick_slip.bit_speed_rad_s, stick_slip.tob_nm, n_bins, drop_first)
     det = fit_bitrock(bins, stick_slip.wob_n, r_bit_m, max_nfev=max_nfev)
     sto = fit_stochastic(steady, det.bitrock, r_bit_m, omega_rad_s, rel_tol=rel_tol, max_iterations=max_iterations)

@@ -38,49 +38,58 @@ def _cfg():
     return load_twin_config(overrides={"strategy": "stiff", "set_speed_rpm": 120.0, "wob_kn": 245.0}, continuous=True)
 
 
-def bench_lsoda(seconds: float) -> float:
+def _timed(fn):
+    """(wall s, CPU s of this process) of fn()."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def bench_lsoda(seconds: float) -> tuple[float, float]:
     from scipy.integrate import solve_ivp
 
     cfg = _cfg()
     plant = make_plant(cfg)
     law = make_controller(cfg).law
     x0 = plant.rest_state()
-    t0 = time.perf_counter()
-    sol = solve_ivp(lambda t, x: plant.rhs(x, cfg.wob_n, law=law), (0.0, seconds), x0, method="LSODA",
-                    rtol=1e-6, atol=1e-9)
-    wall = time.perf_counter() - t0
-    assert sol.success, sol.message
-    return seconds / wall
+
+    def go():
+        sol = solve_ivp(lambda t, x: plant.rhs(x, cfg.wob_n, law=law), (0.0, seconds), x0, method="LSODA",
+                        rtol=1e-6, atol=1e-9)
+        assert sol.success, sol.message
+
+    wall, cpu = _timed(go)
+    return seconds / wall, seconds / cpu
 
 
-def bench_plain(seconds: float) -> float:
+def bench_plain(seconds: float) -> tuple[float, float]:
     cfg = replace(_cfg(), stochastic=TABLE3)
     x0 = deterministic_run(cfg, 10.0).x_final[:, 0]
-    t0 = time.perf_counter()
-    simulate(cfg, seconds, x0=x0, seed=[0, 0, 0])
-    return seconds / (time.perf_counter() - t0)
+    wall, cpu = _timed(lambda: simulate(cfg, seconds, x0=x0, seed=[0, 0, 0]))
+    return seconds / wall, seconds / cpu
 
 
-def _batch_job(args: tuple[float, int, int]) -> tuple[float, float]:
+def _batch_job(args: tuple[float, int, int]) -> tuple[float, float, float]:
     seconds, R, worker = args
     cfg = replace(_cfg(), stochastic=TABLE3)
     x0 = deterministic_run(cfg, 10.0).x_final[:, 0]
     run_batch(cfg, 1.0, x0, [realization_rng(9, worker, r) for r in range(4)])  # load the cache
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run_batch(cfg, seconds, x0, [realization_rng(0, worker, r) for r in range(R)])
-    t1 = time.perf_counter()
-    return t0, t1
+    return t0, time.perf_counter(), time.process_time() - c0
 
 
-def bench_batch(seconds: float, R: int, workers: int) -> float:
+def bench_batch(seconds: float, R: int, workers: int) -> tuple[float, float]:
+    """(traj-s per wall-second, traj-s per CPU-second) over all workers."""
     if workers == 1:
-        t0, t1 = _batch_job((seconds, R, 0))
-        return R * seconds / (t1 - t0)
+        t0, t1, cpu = _batch_job((seconds, R, 0))
+        return R * seconds / (t1 - t0), R * seconds / cpu
     with mp.get_context("spawn").Pool(workers) as pool:
         spans = pool.map(_batch_job, [(seconds, R, w) for w in range(workers)])
     # all the work over the span from the first start to the last end (conservative;
     # perf_counter is the system-wide monotonic clock, so the spans are comparable)
-    return workers * R * seconds / (max(e for _, e in spans) - min(s for s, _ in spans))
+    work = workers * R * seconds
+    return work / (max(s[1] for s in spans) - min(s[0] for s in spans)), work / sum(s[2] for s in spans)
 
 
 _COMPILE = """
@@ -111,22 +120,28 @@ def main() -> int:
     ap.add_argument("--realizations", type=int, default=400)
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     args = ap.parse_args()
-    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+    cores = len(os.sched_getaffinity(0))
+    print(f"machine: {cores} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+    print("                                              traj-s per wall-s   per CPU-s")
     lsoda = bench_lsoda(args.seconds)
-    print(f"(a) LSODA (deterministic), one trajectory  : {lsoda:10.1f} traj-s/s")
+    print(f"(a) LSODA (deterministic), one trajectory  : {lsoda[0]:12.1f} {lsoda[1]:14.1f}")
     plain = bench_plain(args.seconds)
-    print(f"(b) plain core (stochastic), one trajectory: {plain:10.1f} traj-s/s")
+    print(f"(b) plain core (stochastic), one trajectory: {plain[0]:12.1f} {plain[1]:14.1f}")
     one = bench_batch(args.seconds, args.realizations, 1)
-    print(f"(c) batch kernel, 1 process, R={args.realizations}     : {one:10.1f} traj-s/s")
+    print(f"(c) batch kernel, 1 process, R={args.realizations:<4d}       : {one[0]:12.1f} {one[1]:14.1f}")
     many = bench_batch(args.seconds, args.realizations, args.workers)
-    print(f"(d) batch kernel, {args.workers} processes, R={args.realizations}   : {many:10.1f} traj-s/s")
-    print(f"    (d)/(a) = {many / lsoda:7.0f}x LSODA   (d)/(b) = {many / plain:7.0f}x plain core   "
-          f"(d)/(c) = {many / one:4.2f} from {args.workers} processes")
+    print(f"(d) batch kernel, {args.workers} processes, R={args.realizations:<4d}     : {many[0]:12.1f} {many[1]:14.1f}")
+    idle = min(args.workers, cores) * many[1]
+    print(f"    wall:  (d)/(a) = {many[0] / lsoda[0]:5.0f}x LSODA, (d)/(b) = {many[0] / plain[0]:5.0f}x plain core, "
+          f"(d)/(c) = {many[0] / one[0]:4.2f} from {args.workers} processes")
+    print(f"    CPU:   (d)/(a) = {many[1] / lsoda[1]:5.0f}x LSODA, (d)/(b) = {many[1] / plain[1]:5.0f}x plain core per "
+          f"CPU-second; {min(args.workers, cores)} idle cores would give {idle:.0f} traj-s/s "
+          f"= {idle / lsoda[1]:.0f}x LSODA on one core")
     first, cached = bench_compile()
     print(f"compile: first call {first:.2f} s with an empty numba cache, {cached:.2f} s cached")
     traj_s = 17 * 21 * 400 * 150.0
-    print(f"paper-scale stochastic map (17 x 21 x 400 x 150 s = {traj_s:.3g} traj-s) at (d): "
-          f"~{traj_s / many / 60:.1f} min (extrapolated from this benchmark)")
+    print(f"paper-scale stochastic map (17 x 21 x 400 x 150 s = {traj_s:.3g} traj-s), extrapolated: "
+          f"{traj_s / many[0] / 60:.1f} min at (d)'s measured wall rate, {traj_s / idle / 60:.1f} min on idle cores")
     print(f"load average {os.getloadavg()[0]:.2f} at end (other processes share these cores)")
     return 0
 

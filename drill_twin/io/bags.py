@@ -26,8 +26,7 @@ from __future__ import annotations
 import logging
 import os
 import re
-import shutil
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,9 +36,9 @@ from numpy.typing import NDArray
 
 from ..errors import BagError
 from .mcapscan import MCAP_MAGIC, McapChannel, McapScan, scan_mcap
-from .mcapwrite import McapStreamWriter, msgdef_for
-from .numeric import data_field_kind, decode_scalar_only, encode_scalar_only
-from .rosbag2meta import METADATA, TopicRecord, qos_from_text, read_metadata, write_metadata
+from .numeric import data_field_kind, decode_scalar_only
+from .bagwrite import write_float_bag, write_float_bag1, write_float_mcap
+from .rosbag2meta import METADATA, qos_from_text, read_metadata
 
 __all__ = [
     "FloatSeries",
@@ -568,205 +567,9 @@ def format_info(info: BagInfo) -> str:
     return "\n".join(lines)
 
 
-# --------------------------------------------------------------------------- writing
-def _prepare(series: Mapping[str, tuple[Any, Any]], msgtype: str) -> tuple[str, list[tuple[str, NDArray[np.int64], NDArray[Any]]]]:
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_KILTED)
-    prim, only = data_field_kind(store.fielddefs.get(msgtype))
-    if prim is None or not only:
-        raise BagError(f"cannot write {msgtype}: writing supports types whose only field is a numeric 'data' "
-                       f"(std_msgs/msg/Float64, Float32, Int32, ...)")
-    if not series:
-        raise BagError("nothing to write: no series given")
-    prepared = []
-    for topic, pair in series.items():
-        try:
-            t_raw, v_raw = pair
-        except (TypeError, ValueError) as err:
-            raise BagError(f"series {topic!r}: expected a (t_ns, values) pair") from err
-        t = np.asarray(t_raw)
-        v = np.asarray(v_raw, dtype=np.float64)
-        if t.ndim != 1 or v.ndim != 1 or t.shape != v.shape:
-            raise BagError(f"series {topic!r}: t_ns and values must be 1-D of one length, got {t.shape} and {v.shape}")
-        if t.size and not np.issubdtype(t.dtype, np.integer):
-            raise BagError(f"series {topic!r}: t_ns must be integer nanoseconds, got dtype {t.dtype}")
-        if t.size and int(t.min()) < 0:
-            raise BagError(f"series {topic!r}: t_ns must be >= 0 ns, got {int(t.min())}")
-        name = "/" + topic.lstrip("/")
-        prepared.append((name, t.astype(np.int64), v))
-    return prim, prepared
-
-
-def _interleaved(prepared: list[tuple[str, NDArray[np.int64], NDArray[Any]]], prim: str, cdr: bool
-                 ) -> Iterable[tuple[int, int, bytes]]:
-    """(series index, t_ns, raw) merged by time, stable (ties keep series order)."""
-    idx = np.concatenate([np.full(len(t), i) for i, (_, t, _) in enumerate(prepared)]) if prepared else np.empty(0)
-    ts = np.concatenate([t for _, t, _ in prepared])
-    raws = [r for _, _, v in prepared for r in encode_scalar_only(v, prim, cdr=cdr)]
-    order = np.lexsort((idx, ts)) if len(ts) else np.empty(0, dtype=np.int64)
-    for k in order:
-        yield int(idx[k]), int(ts[k]), raws[k]
-
-
-def write_float_bag(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]], storage: str = "mcap",
-                    msgtype: str = "std_msgs/msg/Float64") -> Path:
-    """Write a rosbag2 bag (version 9) of numeric topics with rosbags' Writer; returns the bag dir.
-
-    ``series``: topic -> (t_ns int64 [ns], values [unit of the topic]); topics are stored
-    absolute (``/`` + name). ``storage``: ``mcap`` (what ``ros2 bag`` and Foxglove open)
-    or ``sqlite3``. ``out`` must not exist.
-    """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-    if storage not in plugins:
-        raise BagError(f"unknown storage {storage!r} (use mcap or sqlite3)")
-    out = Path(out)
-    if out.exists():
-        raise BagError(f"{out} exists already; not overwriting")
-    prim, prepared = _prepare(series, msgtype)
-    store = get_typestore(Stores.ROS2_KILTED)
-    writer = Writer(out, version=9, storage_plugin=plugins[storage])
-    try:
-        writer.open()
-        conns = [writer.add_connection(name, msgtype, typestore=store) for name, _, _ in prepared]
-        for i, t, raw in _interleaved(prepared, prim, cdr=True):
-            writer.write(conns[i], t, raw)
-        writer.close()
-    except BagError:
-        raise
-    except Exception as err:  # noqa: BLE001 - translate rosbags/OS errors
-        shutil.rmtree(out, ignore_errors=True)
-        raise BagError(f"cannot write bag {out}: {err}") from err
-    return out
-
-
-def write_float_mcap(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]],
-                     msgtype: str = "std_msgs/msg/Float64", compression: str = "none",
-                     chunk_size: int = 256 * 1024) -> Path:
-    """Write a bare ROS 2 ``.mcap`` file (mcap library) of numeric topics; returns its path."""
-    out = Path(out)
-    if out.exists():
-        raise BagError(f"{out} exists already; not overwriting")
-    prim, prepared = _prepare(series, msgtype)
-    text, digest = msgdef_for(msgtype)
-    w = McapStreamWriter(out, chunk_size=chunk_size, compression=compression)
-    try:
-        ids = [w.add_channel(name, msgtype, schema_text=text, type_hash=digest) for name, _, _ in prepared]
-        for i, t, raw in _interleaved(prepared, prim, cdr=True):
-            w.write(ids[i], t, raw)
-    finally:
-        w.close()
-    return out
-
-
-def write_float_bag1(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]],
-                     msgtype: str = "std_msgs/msg/Float64") -> Path:
-    """Write a ROS 1 ``.bag`` file (rosbags' rosbag1 Writer) of numeric topics; returns its path."""
-    from rosbags.rosbag1 import Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    out = Path(out)
-    if out.exists():
-        raise BagError(f"{out} exists already; not overwriting")
-    prim, prepared = _prepare(series, msgtype)
-    store = get_typestore(Stores.ROS1_NOETIC)
-    try:
-        with Writer(out) as writer:
-            conns = [writer.add_connection(name, msgtype, typestore=store) for name, _, _ in prepared]
-            for i, t, raw in _interleaved(prepared, prim, cdr=False):
-                writer.write(conns[i], t, raw)
-    except Exception as err:  # noqa: BLE001 - translate rosbags/OS errors
-        out.unlink(missing_ok=True)
-        raise BagError(f"cannot write ROS 1 bag {out}: {err}") from err
-    return out
-
-
 # --------------------------------------------------------------------------- repair
 def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
-    """Make a damaged MCAP bag whole again; returns what was done.
+    """Make a damaged MCAP bag whole again (see :func:`drill_twin.io.bagrepair.repair_bag`)."""
+    from .bagrepair import repair_bag as _repair
 
-    For a rosbag2 MCAP directory: every ``.mcap`` that was not closed (no footer, or a
-    truncated last chunk) is rewritten with everything readable up to the damage, the
-    original kept as ``<name>.mcap.damaged``; then ``metadata.yaml`` is (re)written from
-    the files' contents. For a bare ``.mcap`` file the same rewrite is done in place.
-    An intact bag is left untouched. Other formats raise :class:`BagError`.
-    """
-    actions: list[str] = []
-    try:
-        kind, p, files, note = _resolve(path)
-    except BagError:
-        d = Path(path).expanduser()
-        d = d.parent if d.name == METADATA else d
-        if not (d.is_dir() and (d / METADATA).is_file() and list(d.glob("*.mcap"))):
-            raise
-        bad = d / (METADATA + ".bad")
-        os.replace(d / METADATA, bad)  # unreadable metadata.yaml: rebuild it from the .mcap files
-        actions.append(f"moved the unreadable metadata.yaml to {bad.name}")
-        kind, p, files, note = _resolve(d)
-    if kind not in ("mcap", "rosbag2/mcap"):
-        raise BagError(f"repair handles MCAP bags only; {p} is {kind.replace('rosbag2/any', 'a rosbag2 sqlite3 bag')}")
-    records: list[TopicRecord] = []
-    file_rows: list[tuple[str, int, int, int]] = []
-    per_topic: dict[str, list[Any]] = {}
-    for f in files:
-        scan = scan_mcap(f, lambda _ch: False)
-        if scan.damage:
-            kept = _rewrite_mcap(f, f.with_name(f.name + ".damaged"))
-            actions.append(f"rewrote {f.name} with {kept} messages read before the damage ({scan.damage}); "
-                           f"original kept as {f.name}.damaged")
-            scan = scan_mcap(f, lambda _ch: False)
-        used = [scan.messages[c] for c in scan.channels if scan.messages[c].count]
-        file_rows.append((f.relative_to(p).as_posix() if kind != "mcap" else f.name,
-                          min((m.start for m in used), default=0), max((m.end for m in used), default=0),
-                          scan.message_count))
-        for cid, ch in scan.channels.items():
-            agg = per_topic.setdefault(ch.topic, [ch, 0])
-            agg[1] += scan.messages[cid].count
-    if kind == "rosbag2/mcap":
-        if note is not None or actions:
-            store = _typestore_from_mcap([row[0] for row in per_topic.values()])
-            for topic, (ch, n) in per_topic.items():
-                try:
-                    digest = store.hash_rihs01(ch.msgtype)
-                except Exception:  # noqa: BLE001 - unknown type: no hash
-                    digest = ""
-                records.append(TopicRecord(topic, ch.msgtype, n, digest,
-                                           offered_qos_profiles=qos_from_text(ch.metadata.get("offered_qos_profiles", ""))))
-            write_metadata(p, file_rows, records)
-            actions.append("wrote metadata.yaml" + (" (it was missing)" if note else ""))
-    if not actions:
-        actions.append("nothing to repair: the bag is intact")
-    return RepairResult(path=p, actions=tuple(actions), info=bag_info(p))
-
-
-def _rewrite_mcap(f: Path, backup: Path) -> int:
-    """Copy the readable part of ``f`` into a complete MCAP file (messages in log-time order);
-    keep the original as ``backup``."""
-    if backup.exists():
-        raise BagError(f"{backup} exists already (an earlier repair?); move it away first")
-    scan = scan_mcap(f)
-    tmp = f.with_name(f.name + ".repairing")
-    tmp.unlink(missing_ok=True)
-    w = McapStreamWriter(tmp)
-    try:
-        rows: list[tuple[int, int, int, bytes]] = []
-        for cid, ch in scan.channels.items():
-            new = w.add_channel(ch.topic, ch.msgtype, schema_text=ch.schema_text,
-                                schema_encoding=ch.schema_encoding or "ros2msg", type_hash="",
-                                qos=qos_from_text(ch.metadata.get("offered_qos_profiles", "")))
-            md = scan.messages[cid]
-            rows.extend((t, len(rows) + i, new, d) for i, (t, d) in enumerate(zip(md.times, md.data)))
-        rows.sort(key=lambda r: (r[0], r[1]))
-        for t, _i, new, d in rows:
-            w.write(new, t, d)
-        w.close()
-        os.replace(f, backup)
-        os.replace(tmp, f)
-    except BaseException:
-        w.close()
-        tmp.unlink(missing_ok=True)
-        raise
-    return w.message_count
+    return _repair(path)

@@ -269,3 +269,60 @@ def test_calibrate_refuses_swapped_logs() -> None:
         calibrate(steady, steady, R_BIT, omega_rad_s=OMEGA)
     with pytest.raises(CalibrationError, match="steady log shows stick-slip"):
         calibrate(ss, ss, R_BIT, omega_rad_s=OMEGA)
+
+
+# --------------------------------------------------------------------------- fuzz
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+_values = arrays(np.float64, st.integers(0, 700),
+                 elements=st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
+                                    st.floats(-30.0, 30.0)))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(w=_values, tob=_values, jitter=st.booleans(), nan=st.sampled_from(["refuse", "skip"]))
+def test_any_arrays_give_a_result_or_a_calibration_error(w: np.ndarray, tob: np.ndarray, jitter: bool, nan: str) -> None:
+    """Whatever the arrays hold (NaN, inf, any length, constant, negative), the calibration
+    either succeeds or raises CalibrationError: never another exception."""
+    n = min(w.size, tob.size)
+    t = np.arange(n) * 0.02
+    if jitter:
+        t = np.floor(t / 0.03) * 0.03
+    try:
+        log = prepare_log("fuzz", t, w[:n], t, tob[:n] * 1e3, wob_n=2e5, nan=nan, min_samples=100)  # type: ignore[arg-type]
+        calibrate(log, log, R_BIT, omega_rad_s=OMEGA)
+    except CalibrationError:
+        pass
+
+
+_BASE: dict[str, LogData] = {}
+
+
+def _base_logs() -> tuple[LogData, LogData]:
+    if not _BASE:
+        rng = np.random.default_rng(9)
+        _BASE["ss"], _BASE["st"] = stick_slip_log(2000, rng), steady_log(2000, TABLE3, rng)
+    return _BASE["ss"], _BASE["st"]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(which=st.sampled_from(["ss", "st"]), field=st.sampled_from(["w", "tob", "t"]),
+       idx=st.lists(st.integers(0, 1999), min_size=1, max_size=50),
+       value=st.sampled_from([np.nan, np.inf, -np.inf, 0.0, -1e6, 1e12, 1e-300]),
+       scale=st.floats(1e-6, 1e6), nan=st.sampled_from(["refuse", "skip"]))
+def test_corrupted_good_logs_give_a_result_or_a_calibration_error(which: str, field: str, idx: list[int], value: float,
+                                                                  scale: float, nan: str) -> None:
+    """Valid logs with corrupted samples (NaN, inf, zeros, spikes, a clock stepping back,
+    rescaled torque): a result or a CalibrationError, never another exception."""
+    logs = dict(zip(("ss", "st"), _base_logs()))
+    log = logs[which]
+    arrays_ = {"t": log.t_s.copy(), "w": log.bit_speed_rad_s.copy(), "tob": log.tob_nm.copy() * scale}
+    arrays_[field][idx] = value
+    try:
+        logs[which] = prepare_log(which, arrays_["t"], arrays_["w"], arrays_["t"], arrays_["tob"], wob_n=log.wob_n,
+                                  nan=nan)  # type: ignore[arg-type]
+        calibrate(logs["ss"], logs["st"], R_BIT, omega_rad_s=OMEGA)
+    except CalibrationError:
+        pass

@@ -13,6 +13,7 @@ extrapolated wall time of a paper-scale stochastic map (17 x 21 grid, 400
 realizations, 150 s) from (d).
 
     .venv/bin/python benchmarks/bench_montecarlo.py [--seconds 20] [--realizations 400] [--workers 2]
+    .venv/bin/python benchmarks/bench_montecarlo.py --accuracy   # fast vs plain differences
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from drill_twin.config import TABLE3, load_twin_config
+from drill_twin.config import TABLE3, TABLE4, load_twin_config
 from drill_twin.core.batch import deterministic_run, realization_rng, run_batch
 from drill_twin.core.simulate import make_controller, simulate
 from drill_twin.core.plant import make_plant
@@ -114,12 +115,46 @@ def bench_compile() -> tuple[float, float]:
     return first, cached
 
 
+def accuracy(seconds: float = 150.0) -> None:
+    """Fast kernel vs plain ``simulate`` per configuration: severity and final-state differences."""
+    cases = [("stiff", None, 0.0, 245.0), ("stiff", None, 0.0, 191.0), ("softspeed", None, 0.0, 245.0),
+             ("ztorque", None, 0.0, 245.0), ("stiff", None, 30e3, 245.0), ("stiff", 100.0, 0.0, 245.0),
+             ("ztorque", 100.0, 0.0, 245.0)]
+    print(f"fast vs plain, {seconds:g} s runs (severity: relative / absolute; state: max relative, scale >= 1)")
+    for strat, rate, lim, wob in cases:
+        over = {"strategy": strat, "wob_kn": wob, "torque_limit_nm": lim}
+        if rate:
+            over["control_rate_hz"] = rate
+        cfg = load_twin_config(overrides=over, continuous=rate is None)
+        p, f = simulate(cfg, seconds), deterministic_run(cfg, seconds)
+        _report(f"{strat:9s} {'continuous' if rate is None else f'{rate:g} Hz':10s} limit {lim:6g} {wob:g} kN",
+                p.severity, f.severity[0], p.x_final, f.x_final[:, 0])
+    cfg = _cfg()
+    x0 = deterministic_run(cfg, seconds).x_final[:, 0]
+    for name, tab in (("table3", TABLE3), ("table4", TABLE4)):
+        sc = replace(cfg, stochastic=tab)
+        f = run_batch(sc, seconds, x0, [realization_rng(0, 0, r) for r in range(3)])
+        for r in range(3):
+            p = simulate(sc, seconds, x0=x0, seed=[0, 0, r])
+            _report(f"stiff stochastic {name} realization {r}", p.severity, f.severity[r], p.x_final, f.x_final[:, r])
+
+
+def _report(label: str, sp: float, sf: float, xp: np.ndarray, xf: np.ndarray) -> None:
+    ds = abs(sf - sp)
+    dx = np.max(np.abs(xf - xp) / np.maximum(np.abs(xp), 1.0))
+    print(f"  {label:45s} SSS {sp:.6g}: {ds / abs(sp):.1e} / {ds:.1e}; state {dx:.1e}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per trajectory")
     ap.add_argument("--realizations", type=int, default=400)
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
+    ap.add_argument("--accuracy", action="store_true", help="only print fast-vs-plain differences (150 s runs)")
     args = ap.parse_args()
+    if args.accuracy:
+        accuracy()
+        return 0
     cores = len(os.sched_getaffinity(0))
     print(f"machine: {cores} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     print("                                              traj-s per wall-s   per CPU-s")

@@ -149,10 +149,10 @@ class MapSpec:
         """The deterministic twin config (validated; raises ConfigError on bad input)."""
         return _base_config(self.config_path, self.controller, self.control_rate_hz)
 
-    def point_config(self, g: int) -> TwinConfig:
-        """Deterministic config of grid point ``g``."""
+    def point_config(self, g: int, base: TwinConfig | None = None) -> TwinConfig:
+        """Deterministic config of grid point ``g`` (from ``base`` if given, else loaded)."""
         i, j = self.indices(g)
-        return replace(self.base_config(), set_speed_rpm=self.rpm[i], wob_kn=self.wob_kn[j])
+        return replace(base or self.base_config(), set_speed_rpm=self.rpm[i], wob_kn=self.wob_kn[j])
 
     def settings(self) -> dict[str, Any]:
         """JSON-able settings, including every parameter of the base config."""
@@ -232,10 +232,14 @@ def _det_start(spec: MapSpec, cfg: TwinConfig) -> NDArray[np.float64]:
     return plant.rest_state()
 
 
-def compute_point(spec: MapSpec, g: int) -> PointResult:
-    """Run grid point ``g`` with the batch kernel (what every executor calls)."""
+def compute_point(spec: MapSpec, g: int, base: TwinConfig | None = None) -> PointResult:
+    """Run grid point ``g`` with the batch kernel (what every executor calls).
+
+    ``base`` is the loaded base config; executors ship it with the task so that workers
+    (possibly on other machines) never need the config files.
+    """
     t0 = time.perf_counter()
-    cfg = spec.point_config(g)
+    cfg = spec.point_config(g, base)
     det = deterministic_run(cfg, spec.duration_s, window_s=spec.window_s, record_period_s=spec.record_period_s,
                             x0=_det_start(spec, cfg))
     blowups: list[tuple[int, float]] = []
@@ -483,8 +487,9 @@ def _fmt_s(s: float) -> str:
 
 # --------------------------------------------------------------------------- executors
 def _serial(spec: MapSpec, todo: list[int]) -> Iterator[PointResult]:
+    base = spec.base_config()
     for g in todo:
-        yield compute_point(spec, g)
+        yield compute_point(spec, g, base)
 
 
 def _init_worker() -> None:
@@ -499,7 +504,8 @@ def _pool(spec: MapSpec, todo: list[int], workers: int) -> Iterator[PointResult]
     ctx = mp.get_context("spawn")
     pool = ctx.Pool(workers, initializer=_init_worker)
     try:
-        results = [pool.apply_async(compute_point, (spec, g)) for g in todo]
+        base = spec.base_config()
+        results = [pool.apply_async(compute_point, (spec, g, base)) for g in todo]
         pending = list(results)
         while pending:
             for r in list(pending):
@@ -531,7 +537,8 @@ def _dask(spec: MapSpec, todo: list[int], scheduler: str, workers: int) -> Itera
     except (OSError, TimeoutError) as err:
         raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from err
     try:
-        futures = client.map(compute_point, [spec] * len(todo), todo, pure=False)
+        n = len(todo)
+        futures = client.map(compute_point, [spec] * n, todo, [spec.base_config()] * n, pure=False)
         try:
             for fut in as_completed(futures):
                 yield fut.result()

@@ -79,7 +79,12 @@ def _spec(args: argparse.Namespace):
                    percentile=args.percentile, duration_s=args.duration, window_s=args.window, seed=args.seed,
                    config_path=str(Path(args.config).resolve()) if args.config else None,
                    control_rate_hz=args.control_rate_hz, start=args.start)
-    spec.base_config()  # config errors surface now, before any work
+    base = spec.base_config()  # config errors surface now, before any work
+    from ..core.controllers import check_sampled_stability
+
+    warn = check_sampled_stability(base.controller, base.string.ir_kg_m2)
+    if warn:
+        sys.stderr.write(f"warning: {warn}\n")
     return spec
 
 

@@ -248,10 +248,13 @@ class RosProbe:
 class ExternalController:
     """A third-party controller on the probe: one ``torque_cmd`` per ``top_drive/speed``.
 
-    ``law(w_top) -> torque`` [rad/s -> N m] is called once per sample; ``replies`` counts.
+    ``law(w_top) -> torque`` [rad/s -> N m] is called once per sample (returning None sends
+    no reply, as if it were lost); ``replies`` counts. Replies are held until the writer
+    has matched a reader, so the first one isn't lost to discovery.
     """
 
     def __init__(self, probe: RosProbe, law: Callable[[float], float], namespace_prefix: str = "") -> None:
+        from rclpy.event_handler import PublisherEventCallbacks
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Float64
 
@@ -259,12 +262,29 @@ class ExternalController:
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.law = law
         self.replies = 0
-        self.pub = probe.node.create_publisher(Float64, f"{namespace_prefix}top_drive/torque_cmd", qos)
+        self._held: list[float] = []
+        self.pub = probe.node.create_publisher(Float64, f"{namespace_prefix}top_drive/torque_cmd", qos,
+                                               event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
         self.sub = probe.node.create_subscription(Float64, f"{namespace_prefix}top_drive/speed", self._on_speed, qos)
 
     def _on_speed(self, msg: Any) -> None:
-        self.pub.publish(self._Float64(data=float(self.law(msg.data))))
-        self.replies += 1
+        # hold replies until our writer has matched the plant's reader, so the first isn't lost
+        u = self.law(msg.data)
+        if u is None:  # the law chose not to answer (a test of a lost reply)
+            return
+        self._held.append(float(u))
+        if self.pub.get_subscription_count() > 0:
+            self._flush()
+
+    def _on_matched(self, info: Any) -> None:
+        if info.current_count > 0:
+            self._flush()
+
+    def _flush(self) -> None:
+        for u in self._held:
+            self.pub.publish(self._Float64(data=u))
+            self.replies += 1
+        self._held.clear()
 
 
 def diagnostics_values(collector: Collector, name_contains: str) -> list[dict[str, str]]:

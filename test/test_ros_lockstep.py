@@ -68,15 +68,22 @@ def test_lockstep_ztorque_in_a_namespace_matches_offline_core(ros_env):
 
 
 def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
-    """`up --controller none` + a third-party PI in the test process; NaN/inf replies are rejected and counted."""
+    """`up --controller none` + a third-party PI in the test process.
+
+    Its first reply is lost (the plant re-sends sample 0, no watchdog trip); NaN/inf replies
+    are rejected and counted, never integrated.
+    """
     from drill_twin.cli.up import closed_loop
 
     cfg = load_twin_config(overrides={"wob_kn": 200.0})
     kp, ki, dt, omega = 120e3, 120e3, 0.01, cfg.omega_set
-    state = {"z": 0.0, "k": 0}
+    state = {"z": 0.0, "k": 0, "dropped": False}
     bad_at = {150: math.nan, 200: math.inf, 250: -math.nan}
 
-    def pi_law(w: float) -> float:  # an independent PI, not drill_twin's
+    def pi_law(w: float) -> float | None:  # an independent PI, not drill_twin's
+        if not state["dropped"]:  # the first sample is "lost": the plant must re-send it
+            state["dropped"] = True
+            return None
         k = state["k"]
         state["k"] += 1
         if k in bad_at:
@@ -94,7 +101,7 @@ def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
             "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, "min_dmm_subscribers": 1}, env=ros_env)), daemon=True)
         th.start()
         probe.spin_until(lambda: not th.is_alive(), 90.0, "drill-twin up to finish")
-        probe.spin_for(0.2)
+        probe.spin_until(lambda: len(bit) >= 151, 10.0, "the last DMM sample")
     r = out["r"]
     assert r.exit_code == 0, r
     rep = r.report

@@ -47,6 +47,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration as RosDuration
 from rclpy.time import Time as RosTime
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -175,6 +176,7 @@ class PlantNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = None
         self._hold_timer = None
+        self._wall_end: float | None = None
 
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -321,7 +323,7 @@ class PlantNode(Node):
         return float((w.max() - w.min()) / (2.0 * self.cfg.omega_set)) if self.cfg.omega_set > 0 else float("nan")
 
     def report(self) -> dict[str, Any]:
-        wall = time.monotonic() - self._wall0
+        wall = (self._wall_end or time.monotonic()) - self._wall0
         p50, p99, jmax = self.dmm_stats.jitter_ms()
         rtt = np.asarray(self._rtt) * 1e3 if self._rtt else np.zeros(1)
         return {
@@ -447,7 +449,9 @@ class PlantNode(Node):
                 timeout = self.get_parameter("reply_timeout_s").value
                 if first:
                     timeout = max(timeout, 5.0)  # the controller may still be finishing its own matching
-                got = self._spin_until(ex, lambda: bool(self._replies), time.monotonic() + timeout, 0.1)
+                    got = self._first_reply(ex, timeout)
+                else:
+                    got = self._spin_until(ex, lambda: bool(self._replies), time.monotonic() + timeout, 0.1)
                 if got:
                     self._rtt.append(time.monotonic() - self._t_pub_wall)
                     v = self._replies[0]
@@ -470,7 +474,34 @@ class PlantNode(Node):
                 return self._hold(ex)
         self.finished = True
         self._publish_outputs(final=True)
+        self._flush_outputs()
         return 0
+
+    def _flush_outputs(self, budget_s: float = 0.3) -> None:
+        """At the end of a run, give reliable subscribers up to ``budget_s`` to ack the last samples.
+
+        Publication is asynchronous: a process that exits right after its last publish can
+        take that sample with it. Acks follow the writer's heartbeats, so this is bounded.
+        """
+        self._wall_end = time.monotonic()
+        end = time.monotonic() + budget_s
+        for p in self._outputs:
+            rem = end - time.monotonic()
+            if rem <= 0:
+                break
+            if p.get_subscription_count():
+                p.wait_for_all_acked(RosDuration(nanoseconds=int(rem * 1e9)))
+
+    def _first_reply(self, ex: Executor, timeout: float) -> bool:
+        """Wait for the reply to sample 0, re-sending the sample every 0.5 s if it got lost."""
+        deadline = time.monotonic() + timeout
+        while True:
+            if self._spin_until(ex, lambda: bool(self._replies), min(deadline, time.monotonic() + 0.5), 0.1):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            self.get_logger().warning("no reply to the first top_drive/speed sample yet: re-sending it")
+            self.pub_speed.publish(Float64(data=self.twin.top_speed))
 
     def _run_realtime(self, ex: Executor, matched: bool) -> int:
         self._last_cmd_wall = time.monotonic()
@@ -480,6 +511,7 @@ class PlantNode(Node):
         self._spin_until(ex, lambda: self.finished or self.fault is not None, None, 0.1)
         if self.fault is not None:
             return self._hold(ex)
+        self._flush_outputs()
         return 0
 
     def _tick(self) -> None:

@@ -132,3 +132,30 @@ def test_one_run_per_directory(tmp_path):
             f"'--wob-kn', '245', '--duration', '6', '--window', '3', '--out', {str(tmp_path / 'm')!r}, '--resume']))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "another severity-map run" in r.stderr
+
+
+def test_realization_blowup_reported_by_point_and_realization(tmp_path, monkeypatch, capsys):
+    """One realization starts non-finite (injected into the real kernel's start state): the
+    CLI names its grid point and realization, the statistics use the other three."""
+    import drill_twin.maps as maps
+    from drill_twin.cli import main
+
+    real = maps.run_batch
+
+    def poisoned(cfg, duration_s, x0, rngs, **kw):
+        x = np.repeat(np.asarray(x0, float)[:, None], len(rngs), axis=1)
+        if cfg.wob_kn == 245.0:
+            x[-4, 2] = np.inf  # bit speed (index 2n - 1) of realization 2
+        return real(cfg, duration_s, x, rngs, **kw)
+
+    monkeypatch.setattr(maps, "run_batch", poisoned)
+    args = ["severity-map", "--rpm", "120", "--wob-kn", "191:245:2", "--stochastic", "table3", "--realizations", "4",
+            "--duration", "6", "--window", "3", "--workers", "1", "--no-progress", "--out", str(tmp_path / "m")]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "blow-up (non-finite state) at rpm=120, wob_kn=245, realization 2, t=0.01 s" in err
+    res = read_map(tmp_path / "m")
+    st = res.stats()
+    assert st["n_blown_up"].tolist() == [[0.0, 1.0]]
+    assert st["mean"][0, 1] == pytest.approx(np.mean(res.sev[0, 1, [0, 1, 3]]))
+    assert res.blowups == ((120.0, 245.0, 2, 0.01),)

@@ -168,3 +168,21 @@ def test_definition_from_the_python_class_matches_rosbags(msgtype: str) -> None:
     ref = get_typestore(Stores.ROS2_KILTED)
     assert ours.hash_rihs01(msgtype) == ref.hash_rihs01(msgtype)
     assert ours.fielddefs[msgtype][1] == ref.fielddefs[msgtype][1]
+
+
+def test_duration_stops_by_itself_with_a_closed_bag(tmp_path: Path) -> None:
+    from drill_twin.io import bag_info
+
+    out = tmp_path / "bag"
+    with RosProbe("rec_probe_d") as probe, NodeProcess(
+        "drill_twin.ros.recorder_node", args=["--out", str(out), "--topics", "top_drive/speed", "--duration-s", "1.5"],
+        name="recorder",
+    ) as rec:
+        state = _publishers(probe)
+        # no handshake: the recorder may stop before discovery completes on a loaded machine
+        probe.spin_until(lambda: not rec.alive(), 30, "the recorder to stop after --duration-s")
+        assert rec.wait(5) == 0, rec.output()
+    info = bag_info(out)
+    assert info.damage is None and (out / "metadata.yaml").is_file()
+    assert info.message_count <= state["i"]
+

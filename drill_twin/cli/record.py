@@ -1,4 +1,4 @@
-"""``drill-twin record --out DIR [--topics T ...] [--use-sim-time] [--ros-args ...]``: record in the foreground.
+"""``drill-twin record --out DIR [--topics T ...] [--duration-s S] [--use-sim-time] [--ros-args ...]``: record in the foreground.
 
 The same code as ``recorder_node`` (:mod:`drill_twin.ros.recorder_node`): raw
 subscriptions into a rosbag2 MCAP bag, closed on Ctrl-C/SIGTERM.
@@ -17,6 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--out", "-o", required=True, help="bag directory to create (must not exist)")
     p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
                    help="topics to record (default: the plant's and controller's, /clock, /diagnostics)")
+    p.add_argument("--duration-s", type=float, default=None, metavar="S",
+                   help="stop by itself after S seconds of wall time (default: until Ctrl-C/SIGTERM)")
     p.add_argument("--use-sim-time", action="store_true", help="stamp with /clock (lock-step twin)")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    help="ROS arguments for the node (e.g. -r __ns:=/rig1)")
@@ -26,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ..errors import BagError
+    from ..errors import BagError, ConfigError
     from ..ros.recorder_node import run as record
 
     if Path(args.out).exists():
@@ -34,4 +36,6 @@ def run(args: argparse.Namespace) -> int:
     ros = ["--ros-args", *args.ros_args] if args.ros_args or args.use_sim_time else []
     if args.use_sim_time:
         ros += ["-p", "use_sim_time:=true"]
-    return record(args.out, args.topics, ros)
+    if args.duration_s is not None and not args.duration_s > 0:
+        raise ConfigError(f"--duration-s must be > 0 s, got {args.duration_s}")
+    return record(args.out, args.topics, ros, args.duration_s)

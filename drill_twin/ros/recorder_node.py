@@ -1,6 +1,6 @@
 """recorder_node: record topics, serialized as received, into a rosbag2 MCAP bag.
 
-``python -m drill_twin.ros.recorder_node --out DIR [--topics T ...] [--ros-args ...]``
+``python -m drill_twin.ros.recorder_node --out DIR [--topics T ...] [--duration-s S] [--ros-args ...]``
 (also the ``recorder_node`` console script and ``drill-twin record``).
 
 * Default topics: the plant's and controller's (:data:`drill_twin.topics.PLANT_TOPICS`,
@@ -317,16 +317,28 @@ def add_record_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", "-o", required=True, help="bag directory to create (must not exist)")
     p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
                    help="topics to record (default: the plant's and controller's, /clock, /diagnostics)")
+    p.add_argument("--duration-s", type=float, default=None, metavar="S",
+                   help="stop by itself after S seconds of wall time (default: until Ctrl-C/SIGTERM)")
 
 
-def run(out: str, topics: Sequence[str] | None, ros_args: Sequence[str]) -> int:
-    """Record until SIGINT/SIGTERM; returns the exit code (0 after a clean close)."""
+def run(out: str, topics: Sequence[str] | None, ros_args: Sequence[str], duration_s: float | None = None) -> int:
+    """Record until SIGINT/SIGTERM (or ``duration_s`` of wall time); the exit code (0 after a clean close)."""
+    if duration_s is not None and not duration_s > 0:
+        sys.stderr.write(f"error: --duration-s must be > 0 s, got {duration_s}\n")
+        return 2
     rclpy.init(args=["recorder_node", *ros_args])
     node: RecorderNode | None = None
     code = 0
     try:
         node = RecorderNode(Path(out), topics)
-        rclpy.spin(node)
+        if duration_s is None:
+            rclpy.spin(node)
+        else:
+            from rclpy.task import Future
+
+            done = Future()
+            node.create_timer(duration_s, lambda: done.set_result(True), clock=Clock(clock_type=ClockType.STEADY_TIME))
+            rclpy.spin_until_future_complete(node, done)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except DrillTwinError as err:
@@ -355,7 +367,7 @@ def main(args: list[str] | None = None) -> int:
     # split by hand: rclpy's remove_ros_args would also eat our OLD:=NEW arguments (legacy remaps)
     own, ros_args = argv[1:cut], argv[cut:]
     ns = build_arg_parser().parse_args(own)
-    return run(ns.out, ns.topics, ros_args)
+    return run(ns.out, ns.topics, ros_args, ns.duration_s)
 
 
 if __name__ == "__main__":

@@ -159,7 +159,7 @@ class RecorderNode(Node):
         self._closed = False
         for given in dict.fromkeys(topics or DEFAULT_TOPICS):
             name = self.resolve_topic_name(given)
-            known = KNOWN_TYPES.get(given) or KNOWN_TYPES.get("/" + given.lstrip("/"))
+            known = KNOWN_TYPES.get(given.lstrip("/")) or KNOWN_TYPES.get("/" + given.lstrip("/"))
             if known and (topics is None or self._graph_type(name) in (None, known)):
                 self._subscribe(name, known)
             else:

@@ -42,6 +42,9 @@ def test_controller_killed_watchdog_fallback_then_restart_resumes(tmp_path, ros_
                 probe.spin_until(lambda: plant_diag()[-1]["fallback_active"] == "False", 60.0,
                                  "the plant to resume closed loop with the restarted controller")
                 t_resume = _sim_time(clock)
+                probe.spin_until(lambda: any(int(d["replies"]) > 0 and d["strategy"] == "stiff"
+                                             for d in diagnostics_values(diag, "controller")), 30.0,
+                                 "the controller's diagnostics")
                 probe.spin_until(lambda: _sim_time(clock) > t_resume + 1.0, 30.0, "1 s of lock-step after resuming")
                 assert plant.alive() and ctrl2.alive()
                 assert plant.stop(signal.SIGTERM) == 0, plant.output()  # SIGTERM: clean exit 0
@@ -86,11 +89,12 @@ def test_bad_parameters_rejected_with_a_reason_nodes_survive(ros_env):
             assert plant.stop(signal.SIGINT) == 0 and ctrl.stop(signal.SIGTERM) == 0
 
 
-def test_blow_up_is_a_fault_the_plant_holds_and_reports(ros_env, capsys):
+def test_blow_up_is_a_fault_the_plant_holds_and_reports(ros_env, capfd):
     """50 Hz control is unstable for the stiff gains (KP dt / Ir = 2.67 > 2): the plant must fault cleanly."""
     from drill_twin.cli.up import run_closed_loop
 
     code = run_closed_loop("stiff", "lockstep", 60.0, overrides={"control_rate_hz": 50.0}, env=ros_env)
-    out = capsys.readouterr().out
+    out, err = capfd.readouterr()  # the children's logs too
     assert code == 1
     assert "FAULT" in out and "non-finite" in out
+    assert "UNSTABLE" in out + err  # controller_node warned at start: KP dt / Ir >= 2

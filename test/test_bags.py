@@ -339,3 +339,49 @@ def test_our_metadata_yaml_has_the_layout_rosbags_writes(tmp_path: Path) -> None
     with AnyReader([ours]) as reader:  # rosbags parses our QoS and counts
         assert reader.connections[0].ext.offered_qos_profiles[0].depth == 100
         assert reader.message_count == 5
+
+
+def test_csv_export_import_round_trip_is_exact(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    s = _series(n=40)
+    bag = write_float_bag(tmp_path / "b", s)
+    assert cli_main(["bag", "export", str(bag), "--out", str(tmp_path / "log.csv")]) == 0
+    header = (tmp_path / "log.csv").read_text().splitlines()[0]
+    assert header == "t_ns,/dmm/bit_speed,/dmm/tob,/dmm/wob"
+    assert cli_main(["bag", "import", str(tmp_path / "log.csv"), "--out", str(tmp_path / "back"),
+                     "--time-unit", "ns"]) == 0
+    back = read_float_series(tmp_path / "back", list(s))
+    for name, (t, v) in s.items():
+        np.testing.assert_array_equal(back[name].t_ns, t)
+        np.testing.assert_array_equal(back[name].values, v)
+
+
+@pytest.mark.parametrize(
+    ("text", "args", "pattern"),
+    [
+        ("t_s,rig/rpm\n0.0,120\n0.02,12O\n", [], r"field\.csv:3: column 'rig/rpm': '12O' is not a number"),
+        ("t_s,rig rpm\n0.0,120\n", [], r"column names 'rig rpm' are not valid ROS topic names"),
+        ("t_s,rpm\n0.0,120\n", ["--time-column", "time"], r"no time column 'time'; the header is t_s, rpm"),
+        ("t_s,rpm\n-1.0,120\n", [], r"before 0 \(give --t0-ns\)"),
+        ("t_s,rpm\n", [], r"no samples"),
+    ],
+    ids=["not-a-number", "bad-name", "no-time-column", "negative-time", "header-only"],
+)
+def test_csv_import_errors_name_the_line(tmp_path: Path, text: str, args: list[str], pattern: str,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import re
+
+    (tmp_path / "field.csv").write_text(text)
+    assert cli_main(["bag", "import", str(tmp_path / "field.csv"), "--out", str(tmp_path / "b"), *args]) == 2
+    err = capsys.readouterr().err
+    assert re.search(pattern, err) and err.count("\n") == 1
+    assert not (tmp_path / "b").exists()  # nothing written half-way
+
+
+def test_csv_import_relative_time_with_offset(tmp_path: Path) -> None:
+    from drill_twin.io.csvlog import import_csv
+
+    (tmp_path / "f.csv").write_text("time_ms,rig/rpm,rig/tob_knm\n0,120,5.5\n20,121,\n40,119.5,5.75\n")
+    bag = import_csv(tmp_path / "f.csv", tmp_path / "b", time_unit="ms", t0_ns=T0_NS)
+    got = read_float_series(bag, ["rig/rpm", "rig/tob_knm"])
+    np.testing.assert_array_equal(got["rig/rpm"].t_ns, T0_NS + np.array([0, 20, 40]) * 1_000_000)
+    np.testing.assert_array_equal(got["rig/tob_knm"].values, [5.5, 5.75])  # the empty cell is skipped

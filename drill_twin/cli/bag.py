@@ -5,6 +5,7 @@ mean rate and duration (``--json`` for a machine-readable form). Reports damage
 (a recording that was killed) without failing.
 ``repair``: rewrites a killed MCAP recording into a closed file and reconstructs its
 ``metadata.yaml``; an intact bag is left alone.
+``export``/``import``: numeric topics to and from a wide CSV (see :mod:`drill_twin.io.csvlog`).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 
-__all__ = ["register", "run_info", "run_repair"]
+__all__ = ["register", "run_info", "run_repair", "run_export", "run_import"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -29,6 +30,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pr = bsub.add_parser("repair", help="make a killed MCAP recording whole (metadata.yaml, footer)")
     pr.add_argument("bag", help="rosbag2 MCAP directory or .mcap file")
     pr.set_defaults(func=run_repair)
+    pe = bsub.add_parser("export", help="numeric topics to a wide CSV (t_ns, one column per topic)")
+    pe.add_argument("bag", help="any bag the reader reads")
+    pe.add_argument("--out", "-o", required=True, help="CSV file to create")
+    pe.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="default: every numeric topic")
+    pe.set_defaults(func=run_export)
+    pm = bsub.add_parser("import", help="a wide CSV (time + one column per topic) to a rosbag2 MCAP bag")
+    pm.add_argument("csv", help="CSV file with a header row")
+    pm.add_argument("--out", "-o", required=True, help="bag directory to create")
+    pm.add_argument("--time-column", default=None, help="header of the time column (default: the first)")
+    pm.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default="s", help="unit of the time column")
+    pm.add_argument("--t0-ns", type=int, default=0, help="add this to every time [ns] (e.g. the log's start)")
+    pm.set_defaults(func=run_import)
 
 
 def _info_dict(info: object) -> dict[str, object]:
@@ -64,4 +77,21 @@ def run_repair(args: argparse.Namespace) -> int:
     for a in res.actions:
         print(a)
     print(format_info(res.info))
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from ..io.csvlog import export_csv
+
+    n = export_csv(args.bag, args.out, args.topics)
+    print(f"wrote {n} rows to {args.out}")
+    return 0
+
+
+def run_import(args: argparse.Namespace) -> int:
+    from ..io.bags import format_info, bag_info
+    from ..io.csvlog import import_csv
+
+    bag = import_csv(args.csv, args.out, time_column=args.time_column, time_unit=args.time_unit, t0_ns=args.t0_ns)
+    print(format_info(bag_info(bag)))
     return 0

@@ -89,7 +89,11 @@ def _check_config(params_file: str | None, overrides: Mapping[str, Any], control
     params.update({k: v for k, v in overrides.items() if k not in _NODE_ONLY})
     if controller != "none":
         params["strategy"] = controller
-    twin_config(params)  # ConfigError -> one error line, before any process starts
+    cfg = twin_config(params)  # ConfigError -> one error line, before any process starts
+    ratio = cfg.dmm_rate_hz and (1.0 / cfg.dmm_rate_hz) / cfg.controller.control_period_s
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise ConfigError(f"dmm_rate_hz = {cfg.dmm_rate_hz:g} Hz must divide the control rate "
+                          f"{1.0 / cfg.controller.control_period_s:g} Hz (one DMM sample every whole number of periods)")
 
 
 def _params_file_arg(params_file: str | None, tmp: Path) -> list[str]:

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from .config import StochasticParams, TwinConfig, load_stochastic, load_twin_config
 from .core.batch import deterministic_run, realization_rng, run_batch
 from .core.plant import make_plant
-from .errors import ConfigError, DrillTwinError
+from .errors import ConfigError
 
 __all__ = [
     "parse_range",
@@ -46,6 +46,9 @@ __all__ = [
     "reference_point",
     "run_map",
     "prepare_out_dir",
+    "assemble",
+    "stochastic_from_arg",
+    "Progress",
     "POINTS_FILE",
     "SETTINGS_FILE",
     "FIELD_POINTS",

@@ -64,3 +64,25 @@ def test_up_rejects_bad_input_with_one_line(ros_env):
                        env=ros_env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.startswith("error: ") and r.stderr.count("\n") == 1, r.stderr
     assert "wob_kn" in r.stderr
+
+
+def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env):
+    """Ctrl-C on `up` (SIGINT to it alone: children live in their own sessions) stops all, bag closed."""
+    from drill_twin.io.bags import bag_info
+
+    bag = tmp_path / "bag"
+    up = subprocess.Popen([PY, "-m", "drill_twin", "up", "--mode", "realtime", "--record", str(bag)],
+                          env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        with RosProbe() as probe:
+            bit = probe.collect("dmm/bit_speed")
+            probe.spin_until(lambda: len(bit) > 25, 60.0, "the twin to run")
+        up.send_signal(signal.SIGINT)
+        out, _ = up.communicate(timeout=60)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert up.returncode == 0, out[-3000:]
+    assert "severity" in out and "recorded" in out, out[-3000:]
+    info = bag_info(bag)
+    assert info.damage is None and info.topic("/dmm/bit_speed").count > 25

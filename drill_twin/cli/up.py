@@ -140,8 +140,12 @@ class _Proc:
         return self.p.poll()
 
 
-def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: dict[str, str], timeout_s: float) -> None:
-    """Poll the graph until a node named like a recorder subscribes to one of the topics."""
+def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: dict[str, str], timeout_s: float) -> int:
+    """Poll the graph until a node named like a recorder subscribes to one of the topics.
+
+    Returns how many subscribers ``dmm/bit_speed`` then has (the recorder's and anyone
+    else's): the plant waits for that many matched readers before its first step.
+    """
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
     import rclpy
     from rclpy.context import Context
@@ -158,7 +162,7 @@ def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: di
                 raise DrillTwinError(f"the recorder exited with code {proc.p.returncode} before it was ready")
             for t in fq:
                 if any("recorder" in i.node_name for i in node.get_subscriptions_info_by_topic(t)):
-                    return
+                    return node.count_subscribers(f"{ns}/dmm/bit_speed")
             time.sleep(0.05)
         raise DrillTwinError(f"the recorder did not subscribe to {', '.join(fq)} within {timeout_s:g} s")
     finally:
@@ -206,9 +210,6 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
         remap = ["-r", f"__ns:={ns}"] if ns else []
         plant_args = ["-p", f"mode:={mode}", "-p", f"summary_path:={summary}",
                       "-p", f"startup_timeout_s:={float(startup_timeout_s)!r}"]
-        if record_dir is not None and (not record_topics or any(t.strip("/").endswith("dmm/bit_speed")
-                                                                  for t in record_topics)):
-            plant_args += ["-p", "min_dmm_subscribers:=1"]  # the recorder's reader matched before step 0
         if duration_s is not None:
             plant_args += ["-p", f"duration_s:={float(duration_s)!r}"]
 
@@ -229,7 +230,9 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                     rcmd += ["--topics", *record_topics]
                 rcmd += ["--ros-args"] + (["-p", "use_sim_time:=true"] if mode == "lockstep" else []) + remap
                 procs["recorder"] = _Proc("recorder", rcmd, child_env, stdout, stderr)
-                _wait_for_recorder(ns, list(record_topics or PLANT_TOPICS), procs["recorder"], child_env, 30.0)
+                n_dmm = _wait_for_recorder(ns, list(record_topics or PLANT_TOPICS), procs["recorder"], child_env, 30.0)
+                # discovery can be slow (seconds): the plant waits until the recorder's reader is matched
+                plant_args += ["-p", f"min_dmm_subscribers:={n_dmm}"]
             if controller != "none":
                 procs["controller"] = _Proc("controller", [py, "-m", "drill_twin.ros.controller_node", "--ros-args",
                                                            *common, *ctrl_args, *remap], child_env, stdout, stderr)

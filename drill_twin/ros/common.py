@@ -175,6 +175,11 @@ class PeriodStats:
         self._last = t_s
         self.count += 1
 
+    @property
+    def last_interval_s(self) -> float | None:
+        """The latest interval [s], None before the second event."""
+        return self._iv[-1] if self._iv else None
+
     def reset_origin(self) -> None:
         """Forget the last event (after a deliberate pause) without losing the statistics."""
         self._last = None

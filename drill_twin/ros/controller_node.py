@@ -135,7 +135,8 @@ class ControllerNode(Node):
 
     def _on_speed(self, msg: Float64) -> None:
         self.speed_stats.mark(time.monotonic())
-        if self.speed_stats._iv and self.speed_stats._iv[-1] > 1.5 * self.period_s and not self.use_sim_time():
+        iv = self.speed_stats.last_interval_s
+        if iv is not None and iv > 1.5 * self.period_s and not self.use_sim_time():
             self.deadline_misses += 1
         w = msg.data
         if not finite_float(w):

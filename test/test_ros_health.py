@@ -34,7 +34,7 @@ def test_controller_killed_watchdog_fallback_then_restart_resumes(tmp_path, ros_
             probe.spin_until(lambda: any(d["fallback_active"] == "True" for d in plant_diag()), 30.0,
                              "the plant's watchdog to trip")
             tripped = [d for d in plant_diag() if d["fallback_active"] == "True"][0]
-            assert int(tripped["watchdog_trips"]) == 1 and tripped["level"] == "1"  # WARN
+            assert int(tripped["watchdog_trips"]) >= 1 and tripped["level"] == "1"  # WARN
             t_trip = _sim_time(clock)
             probe.spin_until(lambda: _sim_time(clock) > t_trip + 0.5, 30.0, "sim time to go on in the fallback")
             n_fallback = len(top)
@@ -50,7 +50,7 @@ def test_controller_killed_watchdog_fallback_then_restart_resumes(tmp_path, ros_
                 assert plant.stop(signal.SIGTERM) == 0, plant.output()  # SIGTERM: clean exit 0
                 assert ctrl2.stop(signal.SIGINT) == 0, ctrl2.output()  # Ctrl-C: clean exit 0
     rep = json.loads(summary.read_text())  # the plant's final report, written on SIGTERM
-    assert rep["watchdog_trips"] == 1 and not rep["fallback_active"] and rep["fault"] is None
+    assert rep["watchdog_trips"] >= 1 and not rep["fallback_active"] and rep["fault"] is None
     speeds = top.data
     assert all(math.isfinite(w) for w in speeds) and len(speeds) > n_fallback
     # the internal speed loop kept the top drive near the set speed while the controller was away

@@ -91,6 +91,20 @@ def _contours(ax, res: "MapResult", z: NDArray[np.float64], style: str, color: s
     ax.plot([], [], color=color, ls=style, lw=2.6, label=f"{label} (0.8 bold)")
 
 
+def _sweep(ax, res: "MapResult", pct: NDArray[np.float64]) -> None:
+    """A one-dimensional grid: severity along the axis that varies (or the single point)."""
+    if res.wob_kn.size >= res.rpm.size:
+        x, det, st, lab, fixed = res.wob_kn, res.det[0], pct[0], "WOB [kN]", f"{res.rpm[0]:g} rpm"
+    else:
+        x, det, st, lab, fixed = res.rpm, res.det[:, 0], pct[:, 0], "top speed [rpm]", f"{res.wob_kn[0]:g} kN"
+    ax.plot(x, det, "o-", color="tab:blue", label="deterministic")
+    ax.plot(x, st, "s--", color="tab:red", label=f"stochastic P{res.percentile:g}")
+    ax.axhline(SEVERE, color="k", lw=2.0, label="0.8 (severe)")
+    ax.set_xlabel(lab)
+    ax.set_ylabel("stick-slip severity [-]")
+    ax.set_title(f"{res.spec_settings.get('controller', '?')} at {fixed}", fontsize=9)
+
+
 def plot_map(res: "MapResult", path: str | os.PathLike) -> None:
     """Write the map figure for one run to ``path`` (PNG)."""
     plt = _plt()
@@ -111,12 +125,12 @@ def plot_map(res: "MapResult", path: str | os.PathLike) -> None:
         if _grid_ok(res):
             ax.set_xlim(res.rpm.min(), res.rpm.max())
             ax.set_ylim(res.wob_kn.min(), res.wob_kn.max())
+            ax.set_xlabel("top speed [rpm]")
+            ax.set_ylabel("WOB [kN]")
+            ax.set_title(f"{ctrl}: severity contours", fontsize=9)
+            _field_points(ax, res)
         else:
-            ax.text(0.5, 0.5, "contours need a grid of at least 2 x 2 points", ha="center", transform=ax.transAxes)
-        ax.set_xlabel("top speed [rpm]")
-        ax.set_ylabel("WOB [kN]")
-        ax.set_title(f"{ctrl}: severity contours", fontsize=9)
-        _field_points(ax, res)
+            _sweep(ax, res, pct)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, loc="upper left")
     fig.colorbar(cs, ax=list(axes[:2] if stoch else axes), label="stick-slip severity [-]", shrink=0.9)

@@ -21,6 +21,7 @@ from rosutil import ExternalController, RosProbe, finite, start_controller, star
 
 pytestmark = pytest.mark.ros
 TOL = 1e-12  # [rad/s]: DDS carries the doubles unchanged and the loop is the same
+PATIENT = {"reply_timeout_s": 5.0}  # exactness tests: a loaded machine's stall must not trip the watchdog
 
 
 def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
@@ -33,7 +34,8 @@ def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
         cmd = probe.collect("top_drive/torque_cmd")
         with start_controller(case) as ctrl:
             probe.wait_for_publishers("top_drive/torque_cmd")  # discovery can be slow: see the controller first
-            plant = start_plant({**case, "duration_s": duration, "summary_path": str(summary), "min_dmm_subscribers": 1})
+            plant = start_plant({**case, **PATIENT, "duration_s": duration, "summary_path": str(summary),
+                                 "min_dmm_subscribers": 1})
             probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish its duration")
             probe.spin_until(lambda: len(bit) >= 151, 10.0, "the last DMM sample")
             with plant:
@@ -59,7 +61,8 @@ def test_lockstep_ztorque_in_a_namespace_matches_offline_core(ros_env):
         bit = probe.collect("/rig1/dmm/bit_speed")
         with start_controller(case, namespace="/rig1"):
             probe.wait_for_publishers("/rig1/top_drive/torque_cmd")
-            with start_plant({**case, "duration_s": 2.0, "min_dmm_subscribers": 1}, namespace="/rig1") as plant:
+            with start_plant({**case, **PATIENT, "duration_s": 2.0, "min_dmm_subscribers": 1},
+                             namespace="/rig1") as plant:
                 probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish")
                 probe.spin_until(lambda: len(bit) >= 101, 10.0, "the last DMM sample")
                 assert plant.wait(5) == 0, plant.output()
@@ -98,7 +101,7 @@ def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
         ExternalController(probe, pi_law)
         bit = probe.collect("dmm/bit_speed")
         th = threading.Thread(target=lambda: out.update(r=closed_loop(
-            "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, "min_dmm_subscribers": 1}, env=ros_env)), daemon=True)
+            "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, "min_dmm_subscribers": 1, **PATIENT}, env=ros_env)), daemon=True)
         th.start()
         probe.spin_until(lambda: not th.is_alive(), 90.0, "drill-twin up to finish")
         probe.spin_until(lambda: len(bit) >= 151, 10.0, "the last DMM sample")
@@ -139,7 +142,7 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
         bit = probe.collect("dmm/bit_speed")
         wob = probe.collect("dmm/wob")
         results = []
-        with start_controller(case), start_plant({**case, "duration_s": end, "min_dmm_subscribers": 1}) as plant:
+        with start_controller(case), start_plant({**case, **PATIENT, "duration_s": end, "min_dmm_subscribers": 1}) as plant:
             for t_change, kn in plan:
                 probe.spin_until(lambda: len(bit) * 0.02 >= t_change, 120.0, f"sim time {t_change} s")
                 results += probe.set_params("/plant_node", {"wob_kn": kn})

@@ -209,8 +209,10 @@ def test_prepare_log_receive_time_jitter_pairs_by_index() -> None:
     exact = prepare_log("x", jit, w, jit, tob, wob_n=1e5, rate_hz=50.0)
     np.testing.assert_allclose(exact.t_s - exact.t_s[0], t)
     assert not exact.notes
-    with pytest.raises(CalibrationError, match="cannot pair bit speed and TOB: 999 and 1000"):
-        prepare_log("x", jit[:-1], w[:-1], jit, tob, wob_n=1e5)
+    one_lost = prepare_log("x", jit[:-1], w[:-1], jit, tob, wob_n=1e5)  # e.g. the last message, at shutdown
+    assert one_lost.n == 999 and any("counts differ (999 vs 1000)" in n for n in one_lost.notes)
+    with pytest.raises(CalibrationError, match="cannot pair bit speed and TOB: 990 and 1000"):
+        prepare_log("x", jit[:-10], w[:-10], jit, tob, wob_n=1e5)
 
 
 def test_prepare_log_nan_refuse_counts_and_skip_drops() -> None:
@@ -290,8 +292,10 @@ def test_any_arrays_give_a_result_or_a_calibration_error(w: np.ndarray, tob: np.
     t = np.arange(n) * 0.02
     if jitter:
         t = np.floor(t / 0.03) * 0.03
+    with np.errstate(over="ignore"):
+        tob = tob[:n] * 1e3
     try:
-        log = prepare_log("fuzz", t, w[:n], t, tob[:n] * 1e3, wob_n=2e5, nan=nan, min_samples=100)  # type: ignore[arg-type]
+        log = prepare_log("fuzz", t, w[:n], t, tob, wob_n=2e5, nan=nan, min_samples=100)  # type: ignore[arg-type]
         calibrate(log, log, R_BIT, omega_rad_s=OMEGA)
     except CalibrationError:
         pass

@@ -193,9 +193,15 @@ def prepare_log(name: str, t_bit_s: FloatArray, bit_speed_rad_s: FloatArray, t_t
     why = None if rate_hz is not None else (_irregular(series["TOB"][0]) or _irregular(series["bit speed"][0]))
     if rate_hz is not None or why is not None:
         if nb != nt:
-            raise CalibrationError(
-                f"{name}: cannot pair bit speed and TOB: {nb} and {nt} samples, and "
-                + (f"the time stamps are not a sampling clock ({why})" if why else f"--sample-rate-hz pairs by index"))
+            if abs(nb - nt) > max(2, min(nb, nt) // 1000):
+                raise CalibrationError(
+                    f"{name}: cannot pair bit speed and TOB: {nb} and {nt} samples, and "
+                    + (f"the time stamps are not a sampling clock ({why})" if why else "--sample-rate-hz pairs by index"))
+            m = min(nb, nt)  # a message or two lost (typically the last, at shutdown): pair the first m
+            notes.append(f"{name}: bit speed and TOB counts differ ({nb} vs {nt}); paired by index over the first {m}")
+            series["bit speed"] = (series["bit speed"][0][:m], series["bit speed"][1][:m])
+            series["TOB"] = (series["TOB"][0][:m], series["TOB"][1][:m])
+            nt = m
         tt = series["TOB"][0]
         if rate_hz is None:
             rate = (nt - 1) / float(tt[-1] - tt[0]) if tt[-1] > tt[0] else 0.0

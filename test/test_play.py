@@ -19,6 +19,13 @@ pytestmark = pytest.mark.ros
 T0_NS = 1_600_000_000_000_000_000
 
 
+def _ns() -> str:
+    """A namespace of its own per test: other graphs on the same ROS domain cannot interfere."""
+    import uuid
+
+    return f"/t{uuid.uuid4().hex[:10]}"
+
+
 def _speed_log(n: int, rate_hz: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     t = T0_NS + np.round(np.arange(n) * 1e9 / rate_hz).astype(np.int64)
     return {"top_drive/speed": (t, 12.0 + 0.01 * np.arange(n))}
@@ -29,11 +36,12 @@ def test_play_keeps_values_order_and_timing_with_remap_and_clock(tmp_path: Path)
 
     log = _speed_log(100, 50.0)
     bag = write_float_bag(tmp_path / "field", log)
+    ns = _ns()
     with RosProbe("play_probe_a") as probe:
-        got = probe.collect("/field/speed")
+        got = probe.collect(f"{ns}/field/speed")
         clock = probe.collect("/clock", Clock)
         with NodeProcess("drill_twin.ros.player_node", name="player",
-                         args=[str(bag), "--rate", "2", "--remap", "top_drive/speed:=/field/speed", "--clock",
+                         args=[str(bag), "--rate", "2", "--remap", f"top_drive/speed:={ns}/field/speed", "--clock",
                                "--wait-s", "30"]) as player:
             probe.spin_until(lambda: len(got) >= 100 and len(clock) >= 100, 60, "100 played samples and clocks")
             assert player.wait(30) == 0, player.output()
@@ -50,10 +58,12 @@ def test_play_keeps_values_order_and_timing_with_remap_and_clock(tmp_path: Path)
 def test_loop_repeats_until_sigint(tmp_path: Path) -> None:
     log = _speed_log(10, 100.0)
     bag = write_float_bag(tmp_path / "short", log)
+    ns = _ns()
     with RosProbe("play_probe_b") as probe:
-        got = probe.collect("/top_drive/speed")
+        got = probe.collect(f"{ns}/top_drive/speed")
         with NodeProcess("drill_twin.ros.player_node", name="player",
-                         args=[str(bag), "--loop", "--wait-s", "30"]) as player:
+                         args=[str(bag), "--loop", "--wait-s", "30", "--remap", f"top_drive/speed:={ns}/top_drive/speed"]
+                         ) as player:
             probe.spin_until(lambda: len(got) >= 25, 60, "25 samples of a looped 10-sample log")
             assert player.stop(signal.SIGINT) == 0, player.output()
     vals = np.asarray(got.data[:20])
@@ -64,10 +74,13 @@ def test_ros1_field_log_drives_the_controller_node(tmp_path: Path) -> None:
     n = 60
     log = _speed_log(n, 50.0)
     bag = write_float_bag1(tmp_path / "field.bag", log)  # a ROS 1 log: converted to CDR on playback
-    with RosProbe("play_probe_c") as probe, start_controller(lockstep=False) as ctrl:
-        cmd = probe.collect("/top_drive/torque_cmd")
-        probe.wait_for_publishers("/top_drive/torque_cmd", timeout=30)
-        with NodeProcess("drill_twin.ros.player_node", name="player", args=[str(bag), "--wait-s", "30"]) as player:
+    ns = _ns()
+    with RosProbe("play_probe_c") as probe, start_controller(lockstep=False, namespace=ns) as ctrl:
+        cmd = probe.collect(f"{ns}/top_drive/torque_cmd")
+        probe.wait_for_publishers(f"{ns}/top_drive/torque_cmd", timeout=30)
+        with NodeProcess("drill_twin.ros.player_node", name="player",
+                         args=[str(bag), "--wait-s", "30", "--remap", f"top_drive/speed:={ns}/top_drive/speed"]
+                         ) as player:
             probe.spin_until(lambda: len(cmd) >= n, 60, f"{n} torque commands from the controller")
             assert player.wait(30) == 0, player.output()
         probe.spin_for(0.3)
@@ -117,10 +130,12 @@ def test_topics_of_types_not_installed_are_skipped_with_a_warning(tmp_path: Path
         for k in range(5):
             w.write(rig, T0_NS + k * 10**7, store.serialize_cdr(sample(data=float(k), unit="rpm"), "rig_msgs/msg/Sample"))
             w.write(spd, T0_NS + k * 10**7 + 1, encode_scalar_only(np.array([float(k)]), "float64")[0])
+    ns = _ns()
     with RosProbe("play_probe_d") as probe:
-        got = probe.collect("/top_drive/speed")
+        got = probe.collect(f"{ns}/top_drive/speed")
         with NodeProcess("drill_twin.ros.player_node", name="player",
-                         args=[str(tmp_path / "mixed"), "--wait-s", "30"]) as player:
+                         args=[str(tmp_path / "mixed"), "--wait-s", "30",
+                               "--remap", f"top_drive/speed:={ns}/top_drive/speed"]) as player:
             probe.spin_until(lambda: len(got) >= 5, 60, "5 played samples")
             assert player.wait(30) == 0, player.output()
             out = player.output()

@@ -21,6 +21,13 @@ from rosutil import NodeProcess, RosProbe, loopback_env
 pytestmark = pytest.mark.ros
 
 
+def _ns() -> str:
+    """A namespace of its own per test: other graphs on the same ROS domain cannot interfere."""
+    import uuid
+
+    return f"/t{uuid.uuid4().hex[:10]}"
+
+
 def _publishers(probe: RosProbe, rate_hz: float = 100.0):
     """top_drive/speed = wall time [s] (Float64) and custom/count = 0, 1, 2... (Int32), both at rate_hz."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -56,14 +63,15 @@ def test_sigint_closes_a_readable_bag_and_discovers_user_types(tmp_path: Path) -
     from drill_twin.io import bag_info, read_float_series
 
     out = tmp_path / "bag"
-    with RosProbe("rec_probe_a") as probe, NodeProcess(
+    ns = _ns()
+    with RosProbe("rec_probe_a", namespace=ns) as probe, NodeProcess(
         "drill_twin.ros.recorder_node", args=["--out", str(out), "--topics", "top_drive/speed", "custom/count"],
-        name="recorder",
+        name="recorder", namespace=ns,
     ) as rec:
         _publishers(probe)
         # the recorder knows top_drive/speed's type; custom/count's type it must find in the graph
-        probe.wait_for_subscribers("/top_drive/speed", timeout=30)
-        probe.wait_for_subscribers("/custom/count", timeout=30)
+        probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
+        probe.wait_for_subscribers(f"{ns}/custom/count", timeout=30)
         probe.spin_for(1.5)
         assert rec.stop(signal.SIGINT) == 0, rec.output()
         log = rec.output()
@@ -72,7 +80,7 @@ def test_sigint_closes_a_readable_bag_and_discovers_user_types(tmp_path: Path) -
     info = bag_info(out)
     assert info.damage is None
     types = {t.name: t.msgtype for t in info.topics}
-    assert types == {"/top_drive/speed": "std_msgs/msg/Float64", "/custom/count": "std_msgs/msg/Int32"}
+    assert types == {f"{ns}/top_drive/speed": "std_msgs/msg/Float64", f"{ns}/custom/count": "std_msgs/msg/Int32"}
     got = read_float_series(out, ["top_drive/speed", "custom/count"])
     counter = got["custom/count"].values
     assert len(counter) > 20
@@ -89,12 +97,13 @@ def test_kill_9_loses_at_most_the_last_second_and_repair_restores_metadata(tmp_p
     from drill_twin.io import bag_info, read_float_series
 
     out = tmp_path / "bag"
-    with RosProbe("rec_probe_b") as probe, NodeProcess(
+    ns = _ns()
+    with RosProbe("rec_probe_b", namespace=ns) as probe, NodeProcess(
         "drill_twin.ros.recorder_node", {"flush_period_s": 0.5},
-        args=["--out", str(out), "--topics", "top_drive/speed"], name="recorder",
+        args=["--out", str(out), "--topics", "top_drive/speed"], name="recorder", namespace=ns,
     ) as rec:
         state = _publishers(probe)
-        probe.wait_for_subscribers("/top_drive/speed", timeout=30)
+        probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
         probe.spin_for(2.5)
         rec.kill()
         t_kill = state["last"]  # the last value published before the kill
@@ -109,7 +118,7 @@ def test_kill_9_loses_at_most_the_last_second_and_repair_restores_metadata(tmp_p
     assert info.message_count == len(fs)
     assert cli_main(["bag", "repair", str(out)]) == 0
     assert (out / "metadata.yaml").is_file() and bag_info(out).damage is None
-    assert _anyreader_counts(out) == {"/top_drive/speed": len(fs)}
+    assert _anyreader_counts(out) == {f"{ns}/top_drive/speed": len(fs)}
 
 
 def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path) -> None:
@@ -121,15 +130,16 @@ def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path) -> None:
 
     out = tmp_path / "bag"
     exe = Path(sys.executable).with_name("drill-twin")
+    ns = _ns()
     proc = subprocess.Popen([str(exe), "record", "--out", str(out), "--topics", "top_drive/speed", "/clock",
-                             "--use-sim-time"], env=loopback_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             "--use-sim-time", "--ros-args", "-r", f"__ns:={ns}"], env=loopback_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
     try:
-        with RosProbe("rec_probe_c") as probe:
+        with RosProbe("rec_probe_c", namespace=ns) as probe:
             qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
             speed = probe.node.create_publisher(Float64, "top_drive/speed", qos)
             clock = probe.node.create_publisher(Clock, "/clock", qos)
-            probe.wait_for_subscribers("/top_drive/speed", timeout=30)
+            probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
             probe.wait_for_subscribers("/clock", timeout=30)
             t0_ns = 500 * 10**9
             n = 200
@@ -174,9 +184,10 @@ def test_duration_stops_by_itself_with_a_closed_bag(tmp_path: Path) -> None:
     from drill_twin.io import bag_info
 
     out = tmp_path / "bag"
-    with RosProbe("rec_probe_d") as probe, NodeProcess(
+    ns = _ns()
+    with RosProbe("rec_probe_d", namespace=ns) as probe, NodeProcess(
         "drill_twin.ros.recorder_node", args=["--out", str(out), "--topics", "top_drive/speed", "--duration-s", "1.5"],
-        name="recorder",
+        name="recorder", namespace=ns,
     ) as rec:
         state = _publishers(probe)
         # no handshake: the recorder may stop before discovery completes on a loaded machine

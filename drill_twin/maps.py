@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from .config import StochasticParams, TwinConfig, load_stochastic, load_twin_config
 from .core.batch import deterministic_run, realization_rng, run_batch
 from .core.plant import make_plant
+from .core.severity import SEVERE
 from .errors import ConfigError
 
 __all__ = [
@@ -312,11 +313,12 @@ class MapResult:
         return self.sev is not None
 
     def stats(self) -> dict[str, NDArray[np.float64]]:
-        """Percentile, mean, std (ddof=1) and counts over the valid realizations."""
+        """Percentile, mean, std (ddof=1), ``p_severe`` (fraction with SSS > 0.8) and counts
+        over the valid realizations."""
         if self.sev is None:
             return {}
         shp = self.det.shape
-        out = {k: np.full(shp, np.nan) for k in ("pct", "mean", "std")}
+        out = {k: np.full(shp, np.nan) for k in ("pct", "mean", "std", "p_severe")}
         out["n_valid"] = np.zeros(shp)
         out["n_blown_up"] = np.zeros(shp)
         for i in range(shp[0]):
@@ -331,6 +333,7 @@ class MapResult:
                     out["pct"][i, j] = np.percentile(v, self.percentile)
                     out["mean"][i, j] = v.mean()
                     out["std"][i, j] = v.std(ddof=1) if v.size > 1 else 0.0
+                    out["p_severe"][i, j] = np.count_nonzero(v > SEVERE) / v.size
         return out
 
     def map_value(self) -> NDArray[np.float64]:

@@ -78,7 +78,7 @@ def test_same_seed_same_map_on_every_executor(tmp_path):
     assert serial == pool == dask
     rows = serial.decode().splitlines()
     assert rows[0].split(",") == ["rpm", "wob_kn", "severity_deterministic", "severity_p95", "severity_mean",
-                                  "severity_std", "n_valid", "n_blown_up"]
+                                  "severity_std", "p_severe", "n_valid", "n_blown_up"]
     assert len(rows) == 1 + spec.n_points
     other_seed = _run(tmp_path, "seed12", _spec(seed=12), workers=1)
     assert other_seed != serial  # the seed reaches the realizations
@@ -96,6 +96,7 @@ def test_outputs_are_self_describing(tmp_path):
     v = res.sev[i, j]
     assert st["pct"][i, j] == pytest.approx(np.percentile(v, 95.0))
     assert st["std"][i, j] == pytest.approx(np.std(v, ddof=1))
+    assert st["p_severe"][i, j] == np.mean(v > 0.8)
     assert (tmp_path / "m" / "severity.png").stat().st_size > 10_000
 
 

@@ -34,7 +34,7 @@ def _pct_name(q: float) -> str:
 def csv_columns(res: "MapResult") -> list[str]:
     cols = ["rpm", "wob_kn", "severity_deterministic"]
     if res.stochastic:
-        cols += [_pct_name(res.percentile), "severity_mean", "severity_std", "n_valid", "n_blown_up"]
+        cols += [_pct_name(res.percentile), "severity_mean", "severity_std", "p_severe", "n_valid", "n_blown_up"]
     return cols
 
 
@@ -55,7 +55,7 @@ def write_csv(res: "MapResult", path: str | os.PathLike) -> None:
                     continue
                 row = [_fmt(rpm), _fmt(wob), _fmt(res.det[i, j])]
                 if res.stochastic:
-                    row += [_fmt(st["pct"][i, j]), _fmt(st["mean"][i, j]), _fmt(st["std"][i, j]),
+                    row += [_fmt(st["pct"][i, j]), _fmt(st["mean"][i, j]), _fmt(st["std"][i, j]), _fmt(st["p_severe"][i, j]),
                             str(int(st["n_valid"][i, j])), str(int(st["n_blown_up"][i, j]))]
                 w.writerow(row)
     os.replace(tmp, path)
@@ -81,6 +81,8 @@ def write_netcdf(res: "MapResult", path: str | os.PathLike) -> None:
                                         "long_name": f"{res.percentile:g}th percentile of the stochastic severity"})
         data["severity_mean"] = (("rpm", "wob_kn"), st["mean"], {"units": "1"})
         data["severity_std"] = (("rpm", "wob_kn"), st["std"], {"units": "1", "ddof": 1})
+        data["p_severe"] = (("rpm", "wob_kn"), st["p_severe"],
+                            {"units": "1", "long_name": "fraction of valid realizations with severity > 0.8"})
         data["n_blown_up"] = (("rpm", "wob_kn"), st["n_blown_up"].astype(np.int32), {})
     blow = np.array([b for b in res.blowups], dtype=float).reshape(-1, 4)
     ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},

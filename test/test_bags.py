@@ -385,3 +385,13 @@ def test_csv_import_relative_time_with_offset(tmp_path: Path) -> None:
     got = read_float_series(bag, ["rig/rpm", "rig/tob_knm"])
     np.testing.assert_array_equal(got["rig/rpm"].t_ns, T0_NS + np.array([0, 20, 40]) * 1_000_000)
     np.testing.assert_array_equal(got["rig/tob_knm"].values, [5.5, 5.75])  # the empty cell is skipped
+
+
+def test_raw_window_selects_a_time_span(tmp_path: Path) -> None:
+    t = T0_NS + np.arange(100, dtype=np.int64) * 10_000_000  # 100 Hz, 0.99 s
+    raw = read_raw(write_float_bag(tmp_path / "b", {"top_drive/speed": (t, np.arange(100.0))}))
+    w = raw.window(0.25, 0.5)
+    assert len(w) == 26 and int(w.t_ns[0] - t[0]) == 250_000_000 and int(w.t_ns[-1] - t[0]) == 500_000_000
+    assert raw.window(None, None) is raw and len(raw.window(0.9)) == 10
+    with pytest.raises(BagError, match=r"no messages from 2 s to 3 s \(the bag spans 0 to 0\.990 s\)"):
+        raw.window(2.0, 3.0)

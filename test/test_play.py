@@ -55,19 +55,19 @@ def test_play_keeps_values_order_and_timing_with_remap_and_clock(tmp_path: Path)
     assert 0.005 <= float(np.median(np.diff(got.t))) <= 0.02
 
 
-def test_loop_repeats_until_sigint(tmp_path: Path) -> None:
+def test_loop_of_a_window_repeats_until_sigint(tmp_path: Path) -> None:
     log = _speed_log(10, 100.0)
     bag = write_float_bag(tmp_path / "short", log)
     ns = _ns()
     with RosProbe("play_probe_b") as probe:
         got = probe.collect(f"{ns}/top_drive/speed")
         with NodeProcess("drill_twin.ros.player_node", name="player",
-                         args=[str(bag), "--loop", "--wait-s", "30", "--remap", f"top_drive/speed:={ns}/top_drive/speed"]
-                         ) as player:
-            probe.spin_until(lambda: len(got) >= 25, 60, "25 samples of a looped 10-sample log")
+                         args=[str(bag), "--loop", "--wait-s", "30", "--remap", f"top_drive/speed:={ns}/top_drive/speed",
+                               "--start-s", "0.05"]) as player:
+            probe.spin_until(lambda: len(got) >= 12, 60, "12 samples of a looped 5-sample window")
             assert player.stop(signal.SIGINT) == 0, player.output()
-    vals = np.asarray(got.data[:20])
-    np.testing.assert_array_equal(vals, np.tile(log["top_drive/speed"][1], 2))
+    vals = np.asarray(got.data[:10])
+    np.testing.assert_array_equal(vals, np.tile(log["top_drive/speed"][1][5:], 2))  # samples 5..9, twice
 
 
 def test_ros1_field_log_drives_the_controller_node(tmp_path: Path) -> None:
@@ -97,8 +97,10 @@ def test_ros1_field_log_drives_the_controller_node(tmp_path: Path) -> None:
         (["play", "{bag}", "--rate", "0"], "error: --rate must be > 0"),
         (["play", "{bag}", "--remap", "top_drive/speed"], "error: --remap 'top_drive/speed' must look like OLD:=NEW"),
         (["play", "{bag}", "--topics", "dmm/tob"], "error: topic 'dmm/tob' not in"),
+        (["play", "{bag}", "--start-s", "2", "--end-s", "1"], "error: --end-s (1.0 s) is before --start-s (2.0 s)"),
+        (["play", "{bag}", "--start-s", "10"], "error: bag {bag}: no messages from 10 s to the end (the bag spans 0 to 0.080 s)"),
     ],
-    ids=["missing", "rate", "remap", "topic"],
+    ids=["missing", "rate", "remap", "topic", "window-order", "window-empty"],
 )
 def test_play_bad_input_is_one_line(tmp_path: Path, argv: list[str], pattern: str,
                                     capsys: pytest.CaptureFixture[str]) -> None:
@@ -106,7 +108,7 @@ def test_play_bad_input_is_one_line(tmp_path: Path, argv: list[str], pattern: st
     args = [a.format(tmp=tmp_path, bag=bag) for a in argv]
     assert cli_main(args) == 2  # fails before any ROS start
     err = capsys.readouterr().err
-    assert err.startswith(pattern) and err.count("\n") == 1
+    assert err.startswith(pattern.format(bag=bag)) and err.count("\n") == 1
 
 
 def test_player_console_error_exit(tmp_path: Path) -> None:

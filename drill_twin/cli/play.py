@@ -1,4 +1,4 @@
-"""``drill-twin play BAG [--rate R] [--topics T ...] [--remap OLD:=NEW] [--loop] [--clock]``.
+"""``drill-twin play BAG [--rate R] [--topics T ...] [--remap OLD:=NEW] [--loop] [--clock] [--start-s S] [--end-s S]``.
 
 Republishes a bag's messages with their original timing (the same code as
 ``player_node``, :mod:`drill_twin.ros.player_node`). Raw playback: no unit conversion.
@@ -19,6 +19,10 @@ def add_play_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW", help="publish topic OLD as NEW")
     p.add_argument("--loop", action="store_true", help="play again from the start at the end")
     p.add_argument("--clock", action="store_true", help="also publish /clock with the bag's time")
+    p.add_argument("--start-s", type=float, default=None, metavar="S",
+                   help="start S seconds after the bag's first message (default: at its start)")
+    p.add_argument("--end-s", type=float, default=None, metavar="S",
+                   help="stop S seconds after the bag's first message (default: at its end)")
     p.add_argument("--wait-s", type=float, default=2.0,
                    help="wait up to this for subscribers on every played topic before starting [s] (default 2)")
 

@@ -484,6 +484,25 @@ class RawMessages:
     def __len__(self) -> int:
         return len(self.data)
 
+    def window(self, start_s: float | None = None, end_s: float | None = None) -> RawMessages:
+        """The messages from ``start_s`` to ``end_s`` [s after the first message], both optional."""
+        if start_s is None and end_s is None:
+            return self
+        rel = self.t_ns - self.t_ns[0]
+        keep = np.ones(len(rel), dtype=bool)
+        if start_s is not None:
+            keep &= rel >= round(start_s * 1e9)
+        if end_s is not None:
+            keep &= rel <= round(end_s * 1e9)
+        if not keep.any():
+            span = rel[-1] * 1e-9
+            upto = "the end" if end_s is None else f"{end_s:g} s"
+            raise BagError(f"bag {self.path}: no messages from {start_s or 0:g} s to {upto} "
+                           f"(the bag spans 0 to {span:.3f} s)")
+        idx = np.flatnonzero(keep)
+        return RawMessages(self.path, self.format, self.topics, self.topic_index[idx], self.t_ns[idx],
+                           tuple(self.data[k] for k in idx), self.damage)
+
 
 def read_raw(path: str | os.PathLike[str], topics: Sequence[str] | None = None) -> RawMessages:
     """All messages (or those of ``topics``, matched as in :func:`read_float_series`) as CDR bytes.

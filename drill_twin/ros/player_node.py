@@ -1,7 +1,7 @@
 """player_node: republish a bag's messages with their original timing.
 
 ``python -m drill_twin.ros.player_node BAG [--rate R] [--topics T ...] [--remap OLD:=NEW ...]
-[--loop] [--clock] [--wait-s S] [--ros-args ...]`` (also ``player_node`` and ``drill-twin play``).
+[--loop] [--clock] [--start-s S] [--end-s S] [--wait-s S] [--ros-args ...]`` (also ``player_node`` and ``drill-twin play``).
 
 * Reads every format :mod:`drill_twin.io.bags` reads (rosbag2 MCAP/sqlite3, bare MCAP,
   ROS 1, killed recordings); messages go out as recorded (raw CDR; ROS 1 converted to
@@ -157,6 +157,11 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
     if not ns.rate > 0:
         raise ConfigError(f"--rate must be > 0, got {ns.rate}")
     remap = parse_remaps(ns.remap)
+    for flag, v in (("--start-s", ns.start_s), ("--end-s", ns.end_s)):
+        if v is not None and not (v >= 0 and v == v):
+            raise ConfigError(f"{flag} must be >= 0 s, got {v}")
+    if ns.start_s is not None and ns.end_s is not None and ns.end_s < ns.start_s:
+        raise ConfigError(f"--end-s ({ns.end_s} s) is before --start-s ({ns.start_s} s)")
     bag = read_raw(ns.bag, ns.topics)
     if ns.clock and any(t.name == "/clock" for t in bag.topics):
         # --clock publishes the bag's time itself: the recorded /clock would be a second clock
@@ -165,6 +170,7 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
         if not keep:
             raise DrillTwinError(f"bag {bag.path} has only /clock; nothing to play with --clock")
         bag = read_raw(ns.bag, keep)
+    bag = bag.window(ns.start_s, ns.end_s)
     rclpy.init(args=["player_node", *ros_args])
     node: PlayerNode | None = None
     code = 0

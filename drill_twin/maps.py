@@ -378,7 +378,8 @@ def prepare_out_dir(out: str | os.PathLike, spec: MapSpec, resume: bool) -> dict
     points_path = d / POINTS_FILE
     fp = spec.fingerprint()
     if not resume:
-        if points_path.exists() or settings_path.exists():
+        # a directory whose run finished no point yet (e.g. the scheduler was unreachable) is reused
+        if points_path.exists() and points_path.stat().st_size > 0:
             raise ConfigError(f"{d} already holds a severity map: continue it with --resume or choose another --out")
         settings_path.write_text(json.dumps({"fingerprint": fp, "settings": spec.settings()}, indent=1))
         return {}
@@ -540,7 +541,7 @@ def _dask(spec: MapSpec, todo: list[int], scheduler: str, workers: int) -> Itera
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout=30)
-    except (OSError, TimeoutError) as err:
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
         raise ConfigError(f"cannot reach the Dask scheduler at {scheduler}: {err}") from err
     try:
         n = len(todo)

@@ -61,6 +61,7 @@ def test_controller_killed_watchdog_fallback_then_restart_resumes(tmp_path, ros_
 def test_bad_parameters_rejected_with_a_reason_nodes_survive(ros_env):
     with RosProbe() as probe:
         top = probe.collect("top_drive/speed", depth=100000)
+        cmd = probe.collect("top_drive/torque_cmd", depth=100000)
         with start_plant({"wob_kn": 191.0}) as plant, start_controller({"wob_kn": 191.0}) as ctrl:
             probe.spin_until(lambda: len(top) > 10, 60.0, "the closed loop to run")
             (r,) = probe.set_params("/plant_node", {"stochastic": True})  # rock turns stochastic while running
@@ -79,12 +80,18 @@ def test_bad_parameters_rejected_with_a_reason_nodes_survive(ros_env):
                 assert why in r.reason, (values, r.reason)
             assert probe.get_params("/plant_node", ["wob_kn", "seed"]) == {"wob_kn": 191.0, "seed": 0}
             # a good change still works: set speed 120 -> 90 rpm, bumpless, and the drive follows
+            probe.spin_until(lambda: len(cmd) > 150, 60.0, "the torque commands to flow to the probe")
+            n_before = len(cmd)
             (r,) = probe.set_params("/controller_node", {"set_speed_rpm": 90.0})
             assert r.successful, r.reason
             n = len(top)
             probe.spin_until(lambda: len(top) > n + 800, 60.0, "8 s more sim time")
             tail = top.data[-100:]
             assert abs(sum(tail) / len(tail) - 90 * math.pi / 30) < 0.5
+            # bumpless: no step in the command (a plain PI would jump by KP x 30 rpm = 377 kN m;
+            # the bumpless one moves 4 kN m in that period)
+            u = cmd.data[n_before - 50:]
+            assert max(abs(b - a) for a, b in zip(u, u[1:])) < 50e3
             assert plant.alive() and ctrl.alive()
             assert plant.stop(signal.SIGINT) == 0 and ctrl.stop(signal.SIGTERM) == 0
 

@@ -118,3 +118,15 @@ def test_live_parameters_match_the_schema(nodes, node):
     assert not descs["set_speed_rpm"]["read_only"] and descs["ir_kg_m2"]["read_only"]
     if node == "plant_node":
         assert not descs["wob_kn"]["read_only"] and descs["mode"]["read_only"]
+
+
+@pytest.mark.parametrize("override, expect", [("wob_kn:=200", "write e.g. 200.0"), ("mode:=fast", "mode 'fast'"),
+                                              ("nu2:=0.9", "nu2")])
+def test_bad_start_parameters_are_one_error_line_exit_2(override, expect, ros_env):
+    extra = ["-p", "stochastic:=true"] if override.startswith("nu2") else []
+    r = subprocess.run([sys.executable, "-m", "drill_twin.ros.plant_node", "--ros-args", "-p", override, *extra],
+                       env=ros_env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr[-2000:]
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("error: ")]
+    assert len(errors) == 1 and expect in errors[0], r.stderr[-2000:]
+    assert "Traceback" not in r.stderr

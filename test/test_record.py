@@ -121,7 +121,8 @@ def test_kill_9_loses_at_most_the_last_second_and_repair_restores_metadata(tmp_p
     assert _anyreader_counts(out) == {f"{ns}/top_drive/speed": len(fs)}
 
 
-def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path) -> None:
+@pytest.mark.parametrize("record_clock", [True, False], ids=["clock-recorded", "clock-not-recorded"])
+def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path, record_clock: bool) -> None:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
@@ -131,7 +132,8 @@ def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path) -> None:
     out = tmp_path / "bag"
     exe = Path(sys.executable).with_name("drill-twin")
     ns = _ns()
-    proc = subprocess.Popen([str(exe), "record", "--out", str(out), "--topics", "top_drive/speed", "/clock",
+    topics = ["top_drive/speed", "/clock"] if record_clock else ["top_drive/speed"]
+    proc = subprocess.Popen([str(exe), "record", "--out", str(out), "--topics", *topics,
                              "--use-sim-time", "--ros-args", "-r", f"__ns:={ns}"], env=loopback_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
     try:
@@ -160,9 +162,12 @@ def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path) -> None:
     assert "Traceback" not in output
     got = read_float_series(out, ["top_drive/speed"])["top_drive/speed"]
     np.testing.assert_array_equal(got.values, np.arange(float(n)))  # reliable: every sample
-    # stamps are sim time (the node clock follows /clock), not wall time
-    assert got.t_ns.min() >= t0_ns and got.t_ns.max() <= t0_ns + n * 10_000_000
-    assert np.all(np.diff(got.t_ns) >= 0)
+    from drill_twin.io import bag_info
+
+    assert {t.name for t in bag_info(out).topics} == ({f"{ns}/top_drive/speed", "/clock"} if record_clock
+                                                       else {f"{ns}/top_drive/speed"})
+    # stamps are the sim time at publication: sample k exactly at its /clock tick, not wall time
+    np.testing.assert_array_equal(got.t_ns, t0_ns + np.arange(n, dtype=np.int64) * 10_000_000)
 
 
 @pytest.mark.parametrize("msgtype", ["diagnostic_msgs/msg/DiagnosticArray", "std_msgs/msg/Float64MultiArray",

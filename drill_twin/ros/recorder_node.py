@@ -15,9 +15,12 @@
 * Subscriptions are raw (``raw=True``): the CDR bytes go into the bag as they came.
   QoS: reliable, keep-last ``queue_depth``; best effort for a topic whose publishers are
   all best effort (a reliable reader would not match them).
-* Stamps: the node clock at reception [ns]: sim time with ``use_sim_time:=true`` (the
-  lock-step twin publishes ``/clock``); messages that arrive while the sim clock still
-  reads 0 before any ``/clock`` was seen are held and stamped with the first clock.
+* Stamps [ns]: without sim time, the wall clock at reception (as ``ros2 bag record``).
+  With ``use_sim_time:=true`` (the lock-step twin publishes ``/clock``), the sim time at
+  which the message was *published*: the last ``/clock`` whose DDS source timestamp
+  precedes the message's. A message waits (at most 0.3 s) until a later ``/clock`` shows
+  that the one before it has arrived, so every lock-step sample gets its own step's time,
+  whatever order the executor hands the topics over in.
 * Bounded loss: the MCAP chunk is closed and flushed to the OS every ``flush_period_s``
   (wall clock, default 0.5 s), so ``kill -9`` loses at most that. SIGINT/SIGTERM close
   the bag (summary + ``metadata.yaml``) and exit 0. ``drill-twin bag repair DIR`` makes a
@@ -27,10 +30,13 @@
 from __future__ import annotations
 
 import argparse
+import bisect
 import importlib
 import re
+import struct
 import sys
 import time
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -54,7 +60,16 @@ KNOWN_TYPES: dict[str, str] = {
     T.CLOCK: "rosgraph_msgs/msg/Clock",
     T.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
-_HELD_MAX = 100_000  # messages held while waiting for the first /clock
+_CLOCK_HISTORY = 200_000  # /clock ticks kept to stamp late messages
+_WAIT_MAX_S = 0.3  # a message waits at most this long [s, wall] for the /clock after it
+
+
+def _clock_ns(raw: bytes) -> int | None:
+    """Sim time [ns] of a serialized rosgraph_msgs/Clock (CDR), None if malformed."""
+    if len(raw) < 12 or raw[1] not in (0, 1):
+        return None
+    sec, nsec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+    return sec * 1_000_000_000 + nsec
 
 
 def message_class(msgtype: str) -> Any:
@@ -147,8 +162,10 @@ class RecorderNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._t0 = time.monotonic()
         self._last_flush = time.monotonic()
-        self._held: list[tuple[int, bytes]] = []
-        self._clock_seen = False  # a recorded /clock arrived (sim time may really be 0)
+        # sim time: (publication wall time [ns], sim time [ns]) of each /clock, and messages waiting for theirs
+        self._clock_src: list[int] = []
+        self._clock_sim: list[int] = []
+        self._waiting: deque[tuple[int, int, bytes, float]] = deque()
         self._channels: dict[str, int] = {}
         self._types: dict[str, str] = {}
         self._schemas: dict[str, tuple[str, str]] = {}
@@ -164,6 +181,11 @@ class RecorderNode(Node):
                 self._subscribe(name, known)
             else:
                 self._pending[name] = given
+        if self.sim_time and T.CLOCK not in self._subs:  # not recorded, but needed for the stamps
+            self._clock_sub = self.create_subscription(
+                message_class(KNOWN_TYPES[T.CLOCK]), T.CLOCK, lambda raw, info: self._on_raw(T.CLOCK, raw, info),
+                QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.queue_depth,
+                           reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self._flush_timer = self.create_timer(self.flush_period_s, self._flush_tick, clock=self._steady)
         self._disc_timer = self.create_timer(float(self.get_parameter("discovery_period_s").value),
                                              self._discover, clock=self._steady)
@@ -209,7 +231,7 @@ class RecorderNode(Node):
                          reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
         self._types[name] = msgtype
-        self._subs[name] = self.create_subscription(cls, name, lambda raw, n=name: self._on_raw(n, raw), qos,
+        self._subs[name] = self.create_subscription(cls, name, lambda raw, info, n=name: self._on_raw(n, raw, info), qos,
                                                     raw=True)
 
     @staticmethod
@@ -249,17 +271,16 @@ class RecorderNode(Node):
                 self.get_logger().warning(f"no publisher of {given} ({name}) yet; still waiting for one")
 
     # ------------------------------------------------------------------ data path
-    def _on_raw(self, name: str, raw: bytes) -> None:
+    def _on_raw(self, name: str, raw: bytes, info: Any = None) -> None:
         if self._closed:
             return
         try:
-            self._record(name, raw)
+            self._record(name, raw, info)
         except (OSError, DrillTwinError, ValueError) as err:  # disk full, closed file...: report, never die
             self.dropped += 1
             self.get_logger().error(f"cannot write {name} to the bag: {err}", throttle_duration_sec=5.0)
 
-    def _record(self, name: str, raw: bytes) -> None:
-        t = self.get_clock().now().nanoseconds
+    def _channel(self, name: str) -> int:
         cid = self._channels.get(name)
         if cid is None:
             pubs = self.get_publishers_info_by_topic(name)
@@ -267,25 +288,60 @@ class RecorderNode(Node):
             cid = self._channels[name] = self.writer.add_topic(name, self._types[name], schema_text=text,
                                                                type_hash=digest,
                                                                qos=[_qos_dict(p.qos_profile) for p in pubs[:1]])
-        if name == "/clock":
-            self._clock_seen = True
-        if self.sim_time and t == 0 and not self._clock_seen:
-            if len(self._held) < _HELD_MAX:
-                self._held.append((cid, bytes(raw)))
-            else:
-                self.dropped += 1
-            return
-        if self._held:
-            for hcid, hraw in self._held:
-                self.writer.write(hcid, t, hraw)
-            self._held.clear()
-        self.writer.write(cid, t, raw)
+        return cid
+
+    def _record(self, name: str, raw: bytes, info: Any) -> None:
+        src = int(info.get("source_timestamp", 0) or 0) if isinstance(info, dict) else 0
+        if name == T.CLOCK and self.sim_time:
+            sim = _clock_ns(raw)
+            if sim is not None and src > 0:
+                self._clock_src.append(src)
+                self._clock_sim.append(sim)
+                if len(self._clock_src) > _CLOCK_HISTORY:
+                    del self._clock_src[: _CLOCK_HISTORY // 2], self._clock_sim[: _CLOCK_HISTORY // 2]
+            if name in self._types:
+                self._write(self._channel(name), sim if sim is not None else self.get_clock().now().nanoseconds, raw)
+            self._release(src)
+        elif self.sim_time and src > 0:
+            # stamped once the sim time at its publication is known: the /clock published just before it
+            self._waiting.append((self._channel(name), src, bytes(raw), time.monotonic()))
+            if self._clock_src and self._clock_src[-1] > src:
+                self._release(self._clock_src[-1])
+        else:
+            self._write(self._channel(name), self.get_clock().now().nanoseconds, raw)
+
+    def _sim_at(self, src: int) -> int:
+        """Sim time [ns] when a message was published (wall ``src``): the last /clock published before it."""
+        k = bisect.bisect_right(self._clock_src, src) - 1
+        if k >= 0:
+            return self._clock_sim[k]
+        if self._clock_sim:  # published before the first /clock we saw: the first sim time
+            return self._clock_sim[0]
+        return max(self.get_clock().now().nanoseconds, 0)
+
+    def _release(self, before_src: int | None, older_than_s: float | None = None) -> None:
+        """Write the waiting messages published before ``before_src`` (all when None), or waiting too long."""
+        now = time.monotonic()
+        while self._waiting:
+            cid, src, raw, recv = self._waiting[0]
+            late = older_than_s is not None and now - recv >= older_than_s
+            if before_src is not None and src >= before_src and not late:
+                break
+            self._waiting.popleft()
+            self._write(cid, self._sim_at(src), raw)
+
+    def _write(self, cid: int, t_ns: int, raw: bytes) -> None:
+        self.writer.write(cid, t_ns, raw)
         if time.monotonic() - self._last_flush >= self.flush_period_s:
             self._flush()
 
     def _flush_tick(self) -> None:
         if not self._closed:
-            self._flush()
+            try:
+                self._release(-1, older_than_s=_WAIT_MAX_S)
+                self._flush()
+            except (OSError, DrillTwinError, ValueError) as err:
+                self.get_logger().error(f"cannot write to the bag: {err}", throttle_duration_sec=5.0)
 
     def _flush(self) -> None:
         self.writer.flush()
@@ -295,10 +351,7 @@ class RecorderNode(Node):
         """Close the bag (summary + metadata.yaml); idempotent. Held messages get the last stamp, or 0."""
         if not self._closed:
             self._closed = True
-            t = self.get_clock().now().nanoseconds
-            for hcid, hraw in self._held:
-                self.writer.write(hcid, t, hraw)
-            self._held.clear()
+            self._release(None)
             self.writer.close()
         return self.writer.out
 

@@ -71,17 +71,17 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
     from drill_twin.io.bags import bag_info
 
     bag = tmp_path / "bag"
-    up = subprocess.Popen([PY, "-m", "drill_twin", "up", "--mode", "realtime", "--record", str(bag)],
-                          env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        with RosProbe() as probe:
-            bit = probe.collect("dmm/bit_speed")
+    with RosProbe() as probe:  # before `up`: it counts the DMM readers the plant must wait for
+        bit = probe.collect("dmm/bit_speed")
+        up = subprocess.Popen([PY, "-m", "drill_twin", "up", "--mode", "realtime", "--record", str(bag)],
+                              env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
             probe.spin_until(lambda: len(bit) > 25, 60.0, "the twin to run")
-        up.send_signal(signal.SIGINT)
-        out, _ = up.communicate(timeout=60)
-    finally:
-        if up.poll() is None:
-            up.kill()
+            up.send_signal(signal.SIGINT)
+            out, _ = up.communicate(timeout=60)
+        finally:
+            if up.poll() is None:
+                up.kill()
     assert up.returncode == 0, out[-3000:]
     assert "severity" in out and "recorded" in out, out[-3000:]
     info = bag_info(bag)

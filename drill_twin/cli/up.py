@@ -35,7 +35,9 @@ from typing import IO, Any, Mapping, Sequence
 from ..config import config_dir, load_params, twin_config
 from ..errors import ConfigError, DrillTwinError
 from ..params import PARAMS_BY_NAME, STRATEGIES
-from ..topics import PLANT_TOPICS
+from ..topics import CONTROLLER_TOPICS, PLANT_TOPICS
+
+RECORDED = PLANT_TOPICS + CONTROLLER_TOPICS  # the recorder's default topics that up waits on
 
 __all__ = ["register", "run", "run_closed_loop", "closed_loop", "ClosedLoopResult", "CONTROLLERS", "MODES",
            "ros_value"]
@@ -140,11 +142,13 @@ class _Proc:
         return self.p.poll()
 
 
-def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: dict[str, str], timeout_s: float) -> int:
-    """Poll the graph until a node named like a recorder subscribes to one of the topics.
+def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: dict[str, str],
+                       timeout_s: float) -> str:
+    """Poll the graph until a node named like a recorder subscribes to every plant topic it records.
 
-    Returns how many subscribers ``dmm/bit_speed`` then has (the recorder's and anyone
-    else's): the plant waits for that many matched readers before its first step.
+    (Any one of the topics when it records none of the plant's.) Returns the recorder's
+    node name: the plant (before its first step) and the controller (before its first
+    reply) wait until they see that node on their own graph and have matched it.
     """
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
     import rclpy
@@ -160,9 +164,11 @@ def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: di
         while time.monotonic() < deadline:
             if not proc.alive():
                 raise DrillTwinError(f"the recorder exited with code {proc.p.returncode} before it was ready")
-            for t in fq:
-                if any("recorder" in i.node_name for i in node.get_subscriptions_info_by_topic(t)):
-                    return node.count_subscribers(f"{ns}/dmm/bit_speed")
+            names = [{i.node_name for i in node.get_subscriptions_info_by_topic(t) if "recorder" in i.node_name}
+                     for t in fq]
+            need = [n for n, t in zip(names, topic_names) if t.lstrip("/") in RECORDED]
+            if (all(need) if need else any(names)):
+                return sorted(set.union(*names))[0]
             time.sleep(0.05)
         raise DrillTwinError(f"the recorder did not subscribe to {', '.join(fq)} within {timeout_s:g} s")
     finally:
@@ -230,9 +236,14 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                     rcmd += ["--topics", *record_topics]
                 rcmd += ["--ros-args"] + (["-p", "use_sim_time:=true"] if mode == "lockstep" else []) + remap
                 procs["recorder"] = _Proc("recorder", rcmd, child_env, stdout, stderr)
-                n_dmm = _wait_for_recorder(ns, list(record_topics or PLANT_TOPICS), procs["recorder"], child_env, 30.0)
-                # discovery can be slow (seconds): the plant waits until the recorder's reader is matched
-                plant_args += ["-p", f"min_dmm_subscribers:={n_dmm}"]
+                rec = _wait_for_recorder(ns, list(record_topics or RECORDED), procs["recorder"], child_env, 30.0)
+                # discovery can take seconds here: the plant and the controller wait until they
+                # have matched the recorder's readers before the first sample / reply
+                wait_rec = ["-p", f"await_subscriber:={rec}"]
+                plant_args += wait_rec if not record_topics or any(
+                    t.lstrip("/") == "dmm/bit_speed" for t in record_topics) else []
+                ctrl_args += wait_rec if not record_topics or any(
+                    t.lstrip("/") == "top_drive/torque_cmd" for t in record_topics) else []
             if controller != "none":
                 procs["controller"] = _Proc("controller", [py, "-m", "drill_twin.ros.controller_node", "--ros-args",
                                                            *common, *ctrl_args, *remap], child_env, stdout, stderr)

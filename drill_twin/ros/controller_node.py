@@ -24,6 +24,7 @@ from dataclasses import replace
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -54,7 +55,11 @@ CONTROLLER_RUNTIME_PARAMS: tuple[str, ...] = (
 CONTROLLER_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("diagnostics_period_s", 1.0, "publish /diagnostics every this much (sim) time", "s", 0.01, 3600.0,
               read_only=True),
+    NodeParam("await_subscriber", "", "advertise top_drive/torque_cmd only once the node of this name (e.g. recorder) "
+              "subscribes to it (at most 5 s), and reply once every subscriber on the graph is matched; "
+              "'' = only the plant", read_only=True),
 )
+_HOLD_MAX_S = 5.0
 
 
 class ControllerNode(Node):
@@ -74,15 +79,19 @@ class ControllerNode(Node):
         self._applied: float | None = None
         self._last_torque = 0.0
         self._last_w: float | None = None
-        self._pending: list[float] = []
+        self._held: float | None = None
+        self._released = False
+        self._hold_t0: float | None = None
         self.speed_stats = PeriodStats(self.period_s)
         # torque first: when both samples of a period are ready, the applied torque is read first
         self.sub_torque = self.create_subscription(Float64, topics.TOP_TORQUE, self._on_torque, CONTROL_QOS)
-        self.pub_cmd = self.create_publisher(Float64, topics.TORQUE_CMD, CONTROL_QOS,
-                                             event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
+        # With await_subscriber, top_drive/torque_cmd is only advertised once that node (a
+        # recorder) is on our graph: the plant, which waits for our writer, starts no sooner.
+        self.pub_cmd = None if self.get_parameter("await_subscriber").value else self._advertise()
         self.sub_speed = self.create_subscription(Float64, topics.TOP_SPEED, self._on_speed, CONTROL_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_timer(self.get_parameter("diagnostics_period_s").value, self._publish_diagnostics)
+        self._retry_timer = self.create_timer(0.02, self._retry, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
         c = self.cfg.controller
@@ -138,7 +147,16 @@ class ControllerNode(Node):
         iv = self.speed_stats.last_interval_s
         if iv is not None and iv > 1.5 * self.period_s and not self.use_sim_time():
             self.deadline_misses += 1
-        w = msg.data
+        # held until our writer is matched: a sample re-sent meanwhile replaces it, so the
+        # law runs once per sample the plant is waiting on
+        self._held = msg.data
+        if self._ready():
+            self._answer()
+
+    def _answer(self) -> None:
+        w, self._held = self._held, None
+        if w is None:
+            return
         if not finite_float(w):
             self.rejected_inputs += 1
             self.get_logger().warning(f"rejected non-finite top_drive/speed {w!r} (reply holds the last torque)",
@@ -149,27 +167,50 @@ class ControllerNode(Node):
             torque = self.ctrl.update(float(w), self.period_s, applied_torque=applied)
             self._last_w = float(w)
         self._last_torque = torque
-        self._send(torque)
+        self.pub_cmd.publish(Float64(data=torque))
+        self.replies += 1
 
     def use_sim_time(self) -> bool:
         return bool(self.get_parameter("use_sim_time").value)
 
-    def _send(self, torque: float) -> None:
-        self._pending.append(torque)
-        if self.pub_cmd.get_subscription_count() > 0:
-            self._flush()
-        elif len(self._pending) > 1000:
-            del self._pending[:-1000]
+    def _advertise(self) -> Any:
+        return self.create_publisher(Float64, topics.TORQUE_CMD, CONTROL_QOS,
+                                     event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
+
+    def _ready(self) -> bool:
+        """Our writer exists (see ``await_subscriber``) and matches the plant and that node."""
+        if self.pub_cmd is None:
+            return False
+        n = self.pub_cmd.get_subscription_count()
+        if self._released or n < 1:
+            return n >= 1
+        topic = self.pub_cmd.topic_name
+        name = self.get_parameter("await_subscriber").value
+        if not name or n >= self.count_subscribers(topic) or time.monotonic() - self._hold_t0 > 2 * _HOLD_MAX_S:
+            self._released = True
+        return self._released
+
+    def _retry(self) -> None:
+        """Until the first reply: advertise once the awaited node shows up (at most 5 s), answer when matched."""
+        if self.pub_cmd is None:
+            name = self.get_parameter("await_subscriber").value
+            topic = self.resolve_topic_name(topics.TORQUE_CMD)
+            if self._hold_t0 is None:
+                self._hold_t0 = time.monotonic()
+            seen = any(i.node_name == name for i in self.get_subscriptions_info_by_topic(topic))
+            if not seen and time.monotonic() - self._hold_t0 <= _HOLD_MAX_S:
+                return
+            if not seen:
+                self.get_logger().warning(f"no {name} on {topic} after {_HOLD_MAX_S:g} s: advertising anyway")
+            self.pub_cmd = self._advertise()
+        if self._held is not None and self._ready():
+            self._answer()
+        if self._released:
+            self._retry_timer.cancel()
 
     def _on_matched(self, info: Any) -> None:
-        if info.current_count > 0:
-            self._flush()
-
-    def _flush(self) -> None:
-        for t in self._pending:
-            self.pub_cmd.publish(Float64(data=t))
-            self.replies += 1
-        self._pending.clear()
+        if self._held is not None and self._ready():
+            self._answer()
 
     def _publish_diagnostics(self) -> None:
         p50, p99, jmax = self.speed_stats.jitter_ms()

@@ -96,6 +96,9 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("min_dmm_subscribers", 0, "before the first step, wait until dmm/bit_speed has this many matched "
               "subscriptions (a recorder, a test probe) besides matching every subscriber already on the graph",
               "-", 0, 1000, read_only=True),
+    NodeParam("await_subscriber", "", "before the first step, also wait until the node of this name (e.g. "
+              "recorder) subscribes to dmm/bit_speed and every subscriber on the graph is matched; '' = don't",
+              read_only=True),
     NodeParam("summary_path", "", "write the run's final report (JSON) here on exit; '' = don't", read_only=True),
     NodeParam("severity_window_s", 60.0, "stick-slip severity (Eq. 33) over the last window of the run", "s",
               0.01, 1e6, read_only=True),
@@ -397,15 +400,30 @@ class PlantNode(Node):
         return True
 
     def _controller_matched(self) -> bool:
+        """The controller is matched both ways (and ``min_dmm_subscribers`` DMM readers)."""
         if self.pub_speed.get_subscription_count() < 1 or self.sub_cmd.get_publisher_count() < 1:
             return False
         if self.pub_bit.get_subscription_count() < self.get_parameter("min_dmm_subscribers").value:
             return False
-        # every subscriber the graph knows of is matched, so the first samples reach it
-        return all(p.get_subscription_count() >= self.count_subscribers(p.topic_name) for p in self._outputs)
+        name = self.get_parameter("await_subscriber").value
+        if name:
+            topic = self.pub_bit.topic_name
+            if not any(i.node_name == name for i in self.get_subscriptions_info_by_topic(topic)):
+                return False
+            return not self._unmatched()
+        return True
+
+    def _unmatched(self) -> list[str]:
+        """Outputs with subscribers on the graph that our writer has not matched yet."""
+        return [p.topic_name for p in self._outputs if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
 
     def handshake(self, ex: Executor) -> bool:
-        """Wait for a controller (matched both ways) and for every known subscriber."""
+        """Wait for a controller (matched both ways), then briefly for every subscriber on the graph.
+
+        True when a controller is there; after ``startup_timeout_s`` without one, False (the
+        run starts on the fallback). A subscriber that stays unmatched for 2 s (incompatible
+        QoS, say) is warned about, not waited for.
+        """
         timeout = self.get_parameter("startup_timeout_s").value
         deadline = time.monotonic() + timeout if timeout > 0 else None
         t0 = time.monotonic()
@@ -420,13 +438,16 @@ class PlantNode(Node):
             return self._controller_matched()
 
         ok = self._spin_until(ex, ready, deadline, 0.005)
-        if ok:
-            # two more polls a few ms apart: a second late subscriber (a recorder) gets matched too
-            self._spin_until(ex, lambda: False, time.monotonic() + 0.01, 0.005)
-            ok = self._controller_matched() or self._spin_until(ex, self._controller_matched, time.monotonic() + 1.0, 0.005)
-            self.get_logger().info(f"controller matched after {time.monotonic() - t0:.3f} s: starting")
-        else:
+        if not ok:
             self.get_logger().warning(f"no controller after {timeout:g} s: starting on the fallback")
+        # every subscriber the graph knows of gets matched, so the first samples reach it;
+        # polled twice a few ms apart so a subscriber discovered with the controller is seen too
+        self._spin_until(ex, lambda: False, time.monotonic() + 0.01, 0.005)
+        if not self._spin_until(ex, lambda: not self._unmatched(), time.monotonic() + 2.0, 0.005):
+            self.get_logger().warning(f"starting with unmatched subscribers on {', '.join(self._unmatched())} "
+                                      f"(incompatible QoS?)")
+        if ok:
+            self.get_logger().info(f"controller matched after {time.monotonic() - t0:.3f} s: starting")
         self._wall0 = time.monotonic()
         return ok
 
@@ -500,13 +521,18 @@ class PlantNode(Node):
                 return True
             if time.monotonic() >= deadline:
                 return False
-            self.get_logger().warning("no reply to the first top_drive/speed sample yet: re-sending it")
+            self.get_logger().info("no reply to the first top_drive/speed sample yet (a controller may hold it "
+                                   "until a recorder is matched): re-sending it")
             self.pub_speed.publish(Float64(data=self.twin.top_speed))
 
     def _run_realtime(self, ex: Executor, matched: bool) -> int:
+        self._publish_outputs()
+        if matched and not self._first_reply(ex, max(self.get_parameter("reply_timeout_s").value, 5.0)):
+            self.get_logger().warning("no reply to the first top_drive/speed sample: starting anyway")
+        # the clock starts when the controller has answered once, as a drive is enabled
         self._last_cmd_wall = time.monotonic()
         self._rt_t0, self._rt_step0 = time.monotonic(), 0  # wall time of state 0 of this time base
-        self._publish_outputs()
+        self._wall0 = self._rt_t0
         self._timer = self.create_timer(self.period_s, self._tick, clock=self._steady)
         self._spin_until(ex, lambda: self.finished or self.fault is not None, None, 0.1)
         if self.fault is not None:

@@ -6,7 +6,6 @@ import json
 import math
 import signal
 import subprocess
-import sys
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray

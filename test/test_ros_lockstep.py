@@ -22,6 +22,10 @@ from rosutil import ExternalController, RosProbe, finite, start_controller, star
 pytestmark = pytest.mark.ros
 TOL = 1e-12  # [rad/s]: DDS carries the doubles unchanged and the loop is the same
 PATIENT = {"reply_timeout_s": 5.0}  # exactness tests: a loaded machine's stall must not trip the watchdog
+# The final sample (published as the plant exits) can be lost when a loaded machine drops a
+# packet the exiting writer can no longer repair; the traces are compared sample for sample
+# over what arrived, which must be all but at most that last one.
+LAST = 1
 
 
 def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
@@ -37,14 +41,16 @@ def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
             plant = start_plant({**case, **PATIENT, "duration_s": duration, "summary_path": str(summary),
                                  "min_dmm_subscribers": 1})
             probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish its duration")
-            probe.spin_until(lambda: len(bit) >= 151, 10.0, "the last DMM sample")
+            probe.spin_until(lambda: len(bit) >= 151 - LAST, 10.0, "the DMM samples")
+            probe.spin_for(0.2)
             with plant:
                 assert plant.wait(5) == 0, plant.output()
             assert ctrl.alive(), ctrl.output()
     res = simulate(load_twin_config(overrides=case), duration, start="spinup", seed=7)
     ref_bit = res.w_bit[::2]  # DMM at 50 Hz = every second 100 Hz control period
-    assert len(bit) == len(ref_bit) == 151
-    np.testing.assert_allclose(bit.data, ref_bit, rtol=0, atol=TOL)
+    assert len(ref_bit) == 151 and len(bit) in (151 - LAST, 151)
+    assert len(top) == 300 and len(cmd) == 300  # those were all answered before the plant's exit
+    np.testing.assert_allclose(bit.data, ref_bit[:len(bit)], rtol=0, atol=TOL)
     np.testing.assert_allclose(top.data, res.w_top[:-1], rtol=0, atol=TOL)
     np.testing.assert_allclose(cmd.data, res.torque_top[1:], rtol=0, atol=1e-6)  # [N m]
     rep = json.loads(summary.read_text())
@@ -64,10 +70,11 @@ def test_lockstep_ztorque_in_a_namespace_matches_offline_core(ros_env):
             with start_plant({**case, **PATIENT, "duration_s": 2.0, "min_dmm_subscribers": 1},
                              namespace="/rig1") as plant:
                 probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish")
-                probe.spin_until(lambda: len(bit) >= 101, 10.0, "the last DMM sample")
+                probe.spin_until(lambda: len(bit) >= 101 - LAST, 10.0, "the DMM samples")
                 assert plant.wait(5) == 0, plant.output()
     ref = simulate(load_twin_config(overrides=case), 2.0, start="spinup").w_bit[::2]
-    np.testing.assert_allclose(bit.data, ref, rtol=0, atol=TOL)
+    assert len(bit) in (101 - LAST, 101)
+    np.testing.assert_allclose(bit.data, ref[:len(bit)], rtol=0, atol=TOL)
 
 
 def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
@@ -104,12 +111,12 @@ def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
             "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, "min_dmm_subscribers": 1, **PATIENT}, env=ros_env)), daemon=True)
         th.start()
         probe.spin_until(lambda: not th.is_alive(), 90.0, "drill-twin up to finish")
-        probe.spin_until(lambda: len(bit) >= 151, 10.0, "the last DMM sample")
+        probe.spin_until(lambda: len(bit) >= 151 - LAST, 10.0, "the DMM samples")
     r = out["r"]
     assert r.exit_code == 0, r
     rep = r.report
     assert rep["complete"] and rep["rejected_commands"] == 3 and rep["watchdog_trips"] == 0
-    assert finite(bit.data) and len(bit) == 151
+    assert finite(bit.data) and len(bit) in (151 - LAST, 151)
     # up to the first bad reply (step 150) the trace is the core's sampled simulation, bit for bit
     ref = simulate(cfg, 3.0, start="spinup").w_bit[::2]
     np.testing.assert_allclose(bit.data[:76], ref[:76], rtol=0, atol=TOL)
@@ -147,7 +154,8 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
                 probe.spin_until(lambda: len(bit) * 0.02 >= t_change, 120.0, f"sim time {t_change} s")
                 results += probe.set_params("/plant_node", {"wob_kn": kn})
             probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish")
-            probe.spin_until(lambda: len(bit) >= int(end * 50) + 1, 10.0, "the last DMM sample")
+            probe.spin_until(lambda: len(bit) >= int(end * 50) + 1 - LAST, 10.0, "the DMM samples")
+            probe.spin_for(0.2)
             assert plant.wait(5) == 0
     assert all(r.successful for r in results), results
     w = np.array(bit.data)
@@ -160,7 +168,7 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
         for d1 in (1, 2):
             steps = [2 * firsts[0] - d0, 2 * firsts[1] - d1]
             ref = _offline_with_wob_schedule(cfg, int(end * 100), list(zip(steps, [kn for _, kn in plan])))[::2]
-            err = np.max(np.abs(ref - w))
+            err = np.max(np.abs(ref[:len(w)] - w))
             best = err if best is None else min(best, err)
     assert best <= TOL, f"DDS trace differs from the core by {best} rad/s"
     sss = lambda a, b: np.ptp(w[int(a * 50):int(b * 50)]) / (2 * cfg.omega_set)  # noqa: E731

@@ -498,7 +498,7 @@ class PlantNode(Node):
         self._flush_outputs()
         return 0
 
-    def _flush_outputs(self, budget_s: float = 0.3) -> None:
+    def _flush_outputs(self, budget_s: float = 1.0) -> None:
         """At the end of a run, give reliable subscribers up to ``budget_s`` to ack the last samples.
 
         Publication is asynchronous: a process that exits right after its last publish can

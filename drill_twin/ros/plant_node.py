@@ -498,11 +498,12 @@ class PlantNode(Node):
         self._flush_outputs()
         return 0
 
-    def _flush_outputs(self, budget_s: float = 1.0) -> None:
+    def _flush_outputs(self, budget_s: float = 0.3) -> None:
         """At the end of a run, give reliable subscribers up to ``budget_s`` to ack the last samples.
 
         Publication is asynchronous: a process that exits right after its last publish can
-        take that sample with it. Acks follow the writer's heartbeats, so this is bounded.
+        take that sample with it. Acks follow the writer's heartbeats (seconds apart), so
+        this mostly lets the send finish; a sample dropped and not yet repaired is lost.
         """
         self._wall_end = time.monotonic()
         end = time.monotonic() + budget_s

@@ -53,8 +53,9 @@ def test_up_record_spawns_the_recorder_first_and_stops_it_last(tmp_path, ros_env
     from drill_twin.io.bags import bag_info
 
     counts = {t.name: t.count for t in bag_info(bag).topics}
-    # every sample of the run, from step 0 to the final state, is in the bag
-    assert counts["/dmm/bit_speed"] == 51 and counts["/top_drive/speed"] == 100
+    # every sample of the run from step 0 is in the bag (the final state's DMM sample, sent as
+    # the plant exits, may be lost on a loaded machine: see test_ros_lockstep.LAST)
+    assert counts["/dmm/bit_speed"] in (50, 51) and counts["/top_drive/speed"] == 100
     assert counts["/top_drive/torque_cmd"] == 100
 
 

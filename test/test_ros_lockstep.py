@@ -28,6 +28,16 @@ PATIENT = {"reply_timeout_s": 5.0}  # exactness tests: a loaded machine's stall 
 LAST = 1
 
 
+def _wait_samples(probe, coll, n, plant=None):
+    """Spin until ``coll`` holds ``n`` samples; on timeout say how many came (and the plant's log)."""
+    try:
+        probe.spin_until(lambda: len(coll) >= n, 10.0, f"{n} samples of {coll.topic}")
+    except AssertionError as err:
+        log = plant.output()[-2000:] if plant is not None else ""
+        raise AssertionError(f"{err}: got {len(coll)}\n{log}") from None
+    probe.spin_for(0.2)
+
+
 def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
     case = {"stochastic": True, "seed": 7, "wob_kn": 245.0}
     duration = 3.0
@@ -41,8 +51,7 @@ def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
             plant = start_plant({**case, **PATIENT, "duration_s": duration, "summary_path": str(summary),
                                  "min_dmm_subscribers": 1})
             probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish its duration")
-            probe.spin_until(lambda: len(bit) >= 151 - LAST, 10.0, "the DMM samples")
-            probe.spin_for(0.2)
+            _wait_samples(probe, bit, 151 - LAST, plant)
             with plant:
                 assert plant.wait(5) == 0, plant.output()
             assert ctrl.alive(), ctrl.output()
@@ -70,7 +79,7 @@ def test_lockstep_ztorque_in_a_namespace_matches_offline_core(ros_env):
             with start_plant({**case, **PATIENT, "duration_s": 2.0, "min_dmm_subscribers": 1},
                              namespace="/rig1") as plant:
                 probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish")
-                probe.spin_until(lambda: len(bit) >= 101 - LAST, 10.0, "the DMM samples")
+                _wait_samples(probe, bit, 101 - LAST, plant)
                 assert plant.wait(5) == 0, plant.output()
     ref = simulate(load_twin_config(overrides=case), 2.0, start="spinup").w_bit[::2]
     assert len(bit) in (101 - LAST, 101)
@@ -111,7 +120,7 @@ def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
             "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, "min_dmm_subscribers": 1, **PATIENT}, env=ros_env)), daemon=True)
         th.start()
         probe.spin_until(lambda: not th.is_alive(), 90.0, "drill-twin up to finish")
-        probe.spin_until(lambda: len(bit) >= 151 - LAST, 10.0, "the DMM samples")
+        _wait_samples(probe, bit, 151 - LAST)
     r = out["r"]
     assert r.exit_code == 0, r
     rep = r.report
@@ -154,8 +163,7 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
                 probe.spin_until(lambda: len(bit) * 0.02 >= t_change, 120.0, f"sim time {t_change} s")
                 results += probe.set_params("/plant_node", {"wob_kn": kn})
             probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish")
-            probe.spin_until(lambda: len(bit) >= int(end * 50) + 1 - LAST, 10.0, "the DMM samples")
-            probe.spin_for(0.2)
+            _wait_samples(probe, bit, int(end * 50) + 1 - LAST, plant)
             assert plant.wait(5) == 0
     assert all(r.successful for r in results), results
     w = np.array(bit.data)

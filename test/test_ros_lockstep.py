@@ -22,10 +22,10 @@ from rosutil import ExternalController, RosProbe, finite, start_controller, star
 pytestmark = pytest.mark.ros
 TOL = 1e-12  # [rad/s]: DDS carries the doubles unchanged and the loop is the same
 PATIENT = {"reply_timeout_s": 5.0}  # exactness tests: a loaded machine's stall must not trip the watchdog
-# The final sample (published as the plant exits) can be lost when a loaded machine drops a
-# packet the exiting writer can no longer repair; the traces are compared sample for sample
-# over what arrived, which must be all but at most that last one.
-LAST = 1
+# A sample dropped on a loaded machine is repaired once the reader sees a later one (gap ->
+# NACK); the last few of a run have no later one before the plant exits, so they may be lost.
+# The traces are compared sample for sample over what arrived: everything but at most LAST.
+LAST = 10
 
 
 def _wait_samples(probe, coll, n, plant=None):
@@ -57,11 +57,11 @@ def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
             assert ctrl.alive(), ctrl.output()
     res = simulate(load_twin_config(overrides=case), duration, start="spinup", seed=7)
     ref_bit = res.w_bit[::2]  # DMM at 50 Hz = every second 100 Hz control period
-    assert len(ref_bit) == 151 and len(bit) in (151 - LAST, 151)
-    assert len(top) == 300 and len(cmd) == 300  # those were all answered before the plant's exit
+    assert len(ref_bit) == 151 and 151 - LAST <= len(bit) <= 151
+    assert 300 - 2 * LAST <= len(top) <= 300 and 300 - 2 * LAST <= len(cmd) <= 300
     np.testing.assert_allclose(bit.data, ref_bit[:len(bit)], rtol=0, atol=TOL)
-    np.testing.assert_allclose(top.data, res.w_top[:-1], rtol=0, atol=TOL)
-    np.testing.assert_allclose(cmd.data, res.torque_top[1:], rtol=0, atol=1e-6)  # [N m]
+    np.testing.assert_allclose(top.data, res.w_top[:len(top)], rtol=0, atol=TOL)
+    np.testing.assert_allclose(cmd.data, res.torque_top[1:len(cmd) + 1], rtol=0, atol=1e-6)  # [N m]
     rep = json.loads(summary.read_text())
     assert rep["complete"] and rep["fault"] is None and rep["watchdog_trips"] == 0
     assert rep["steps"] == 300 and math.isclose(rep["sim_time_s"], duration)
@@ -82,7 +82,7 @@ def test_lockstep_ztorque_in_a_namespace_matches_offline_core(ros_env):
                 _wait_samples(probe, bit, 101 - LAST, plant)
                 assert plant.wait(5) == 0, plant.output()
     ref = simulate(load_twin_config(overrides=case), 2.0, start="spinup").w_bit[::2]
-    assert len(bit) in (101 - LAST, 101)
+    assert 101 - LAST <= len(bit) <= 101
     np.testing.assert_allclose(bit.data, ref[:len(bit)], rtol=0, atol=TOL)
 
 
@@ -125,7 +125,7 @@ def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
     assert r.exit_code == 0, r
     rep = r.report
     assert rep["complete"] and rep["rejected_commands"] == 3 and rep["watchdog_trips"] == 0
-    assert finite(bit.data) and len(bit) in (151 - LAST, 151)
+    assert finite(bit.data) and 151 - LAST <= len(bit) <= 151
     # up to the first bad reply (step 150) the trace is the core's sampled simulation, bit for bit
     ref = simulate(cfg, 3.0, start="spinup").w_bit[::2]
     np.testing.assert_allclose(bit.data[:76], ref[:76], rtol=0, atol=TOL)

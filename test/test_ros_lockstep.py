@@ -56,11 +56,14 @@ def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
                 assert plant.wait(5) == 0, plant.output()
             assert ctrl.alive(), ctrl.output()
     res = simulate(load_twin_config(overrides=case), duration, start="spinup", seed=7)
+    top_w = top.data
+    while len(top_w) > 1 and top_w[0] == top_w[1] == 0.0:  # sample 0 re-sent: its reply was slow
+        top_w = top_w[1:]
     ref_bit = res.w_bit[::2]  # DMM at 50 Hz = every second 100 Hz control period
     assert len(ref_bit) == 151 and 151 - LAST <= len(bit) <= 151
-    assert 300 - 2 * LAST <= len(top) <= 300 and 300 - 2 * LAST <= len(cmd) <= 300
+    assert 300 - 2 * LAST <= len(top_w) <= 300 and 300 - 2 * LAST <= len(cmd) <= 300
     np.testing.assert_allclose(bit.data, ref_bit[:len(bit)], rtol=0, atol=TOL)
-    np.testing.assert_allclose(top.data, res.w_top[:len(top)], rtol=0, atol=TOL)
+    np.testing.assert_allclose(top_w, res.w_top[:len(top_w)], rtol=0, atol=TOL)
     np.testing.assert_allclose(cmd.data, res.torque_top[1:len(cmd) + 1], rtol=0, atol=1e-6)  # [N m]
     rep = json.loads(summary.read_text())
     assert rep["complete"] and rep["fault"] is None and rep["watchdog_trips"] == 0

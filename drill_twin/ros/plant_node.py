@@ -515,10 +515,14 @@ class PlantNode(Node):
                 p.wait_for_all_acked(RosDuration(nanoseconds=int(rem * 1e9)))
 
     def _first_reply(self, ex: Executor, timeout: float) -> bool:
-        """Wait for the reply to sample 0, re-sending the sample every 0.5 s if it got lost."""
+        """Wait for the reply to sample 0, re-sending the sample every 2 s if it got lost.
+
+        (A controller may be slow to match our reader on a loaded machine; ours holds its
+        reply until then and answers a re-sent sample once.)
+        """
         deadline = time.monotonic() + timeout
         while True:
-            if self._spin_until(ex, lambda: bool(self._replies), min(deadline, time.monotonic() + 0.5), 0.1):
+            if self._spin_until(ex, lambda: bool(self._replies), min(deadline, time.monotonic() + 2.0), 0.1):
                 return True
             if time.monotonic() >= deadline:
                 return False

@@ -3,8 +3,10 @@
 Grid 40..120 rpm x 150..300 kN (3 x 4 points) at the paper's run length (150 s, severity
 over the last 60 s, the deterministic end state as the stochastic start), 16
 realizations per point (64 for the stiff map, see below): the claims are about which side of 0.8 a point falls and how
-the stochastic statistics move, which this grid resolves with wide margins (each
-threshold assertion below is at least ~0.1 away from the measured value). Monte Carlo
+the stochastic statistics move, which this grid resolves with margins (measured with
+these seeds: the closest P95-vs-deterministic case is 1.15 vs 1.06 at 120 rpm / 200 kN;
+Table 4 pushes 3 SoftSpeed points over 0.8, at 0.85, 1.40 and 1.48, and the test asks
+for 2; field points 1.12 > 0.9 and 0.002 / P95 0.09 < 0.7). Monte Carlo
 statistics are judged within K standard errors: |difference| vs K * sqrt(s1^2 + s2^2) / sqrt(N).
 
 Why 64 realizations for stiff: at 120 rpm / 200 kN the deterministic run sits on the

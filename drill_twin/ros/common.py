@@ -14,7 +14,6 @@ import math
 import signal
 import sys
 from collections import deque
-from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -64,21 +63,11 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliabil
 
 
 # --------------------------------------------------------------------------- parameters
-@dataclass(frozen=True)
-class NodeParam:
-    """A node-specific parameter (not in the shared schema), declared like the schema's."""
-
-    name: str
-    default: Any
-    description: str
-    unit: str = ""
-    min: float | None = None
-    max: float | None = None
-    read_only: bool = False
-    choices: tuple[str, ...] = ()
+# A node-specific parameter (not in the shared schema) is declared like the schema's.
+NodeParam = ParamSpec
 
 
-def _descriptor(spec: ParamSpec | NodeParam, read_only: bool) -> ParameterDescriptor:
+def _descriptor(spec: ParamSpec, read_only: bool) -> ParameterDescriptor:
     unit = f" [{spec.unit}]" if spec.unit else ""
     choices = f" (one of: {', '.join(spec.choices)})" if spec.choices else ""
     d = ParameterDescriptor(description=f"{spec.description}{unit}{choices}", read_only=read_only)
@@ -94,7 +83,7 @@ def _descriptor(spec: ParamSpec | NodeParam, read_only: bool) -> ParameterDescri
     return d
 
 
-def _declare(node: Node, spec: ParamSpec | NodeParam, read_only: bool) -> None:
+def _declare(node: Node, spec: ParamSpec, read_only: bool) -> None:
     try:
         node.declare_parameter(spec.name, spec.default, _descriptor(spec, read_only))
     except Exception as err:  # rclpy's InvalidParameterTypeException / InvalidParameterValueException

@@ -53,6 +53,9 @@ class Plant:
         self._inv_bit = 1.0 / model.inertia[-1]
         self._top_inertia = float(model.inertia[0])
         self._r = model.bit_radius_m
+        self._n2 = 2 * n
+        self._bitrock = (bitrock.a0, bitrock.a1, bitrock.a2, bitrock.a3)
+        self._stoch = None if stochastic is None else (stochastic.a0m, stochastic.h, stochastic.nu1)
 
     # ------------------------------------------------------------------ physics
     def a0_effective(self, H: float) -> float:
@@ -75,25 +78,20 @@ class Plant:
     def _eval(self, x: NDArray[np.float64], wob_n: float, torque: float | None, law: ContinuousLaw | None,
               out: NDArray[np.float64]) -> None:
         """dx/dt (drift part) into ``out``; A x is computed once and reused for T^."""
-        n2 = 2 * self.n
-        it = self.i_top_w
-        ax = self._A @ x[:n2]
+        n2, it, ib = self._n2, self.i_top_w, self.i_bit_w
+        np.dot(self._A, x[:n2], out=out[:n2])
         if law is not None:
-            torque, out[self.i_z], out[self.i_lp] = law(x.item(it), -self._top_inertia * ax.item(it),
+            torque, out[self.i_z], out[self.i_lp] = law(x.item(it), -self._top_inertia * out.item(it),
                                                         x.item(self.i_z), x.item(self.i_lp))
-        out[:n2] = ax
         out[it] += torque * self._inv_top
-        ib = self.i_bit_w
         w = x.item(ib)
-        p = self.bitrock
-        sp = self.stochastic
-        if sp is None:
-            a0 = p.a0
-        else:
+        a0, a1, a2, a3 = self._bitrock
+        if self._stoch is not None:
+            a0m, h, nu1 = self._stoch
             H = x.item(self.i_h)
-            a0 = sp.a0m * (sp.h + H) ** 2
-            out[self.i_h] = -sp.nu1 * w * w * H
-        out[ib] -= wob_n * self._r * a0 * (math.tanh(p.a1 * w) + p.a2 * w / (1.0 + p.a3 * w * w)) * self._inv_bit
+            a0 = a0m * (h + H) ** 2
+            out[self.i_h] = -nu1 * w * w * H
+        out[ib] -= wob_n * self._r * a0 * (math.tanh(a1 * w) + a2 * w / (1.0 + a3 * w * w)) * self._inv_bit
 
     # ------------------------------------------------------------------ the step
     def advance(self, x: NDArray[np.float64], wob_n: float, dW: NDArray[np.float64],

@@ -21,6 +21,7 @@ Ratios are relative to ``mcap iter_decoded_messages``.
 from __future__ import annotations
 
 import argparse
+import sys
 import platform
 import tempfile
 import time
@@ -30,6 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from drill_twin.io import read_float_series, write_float_bag, write_float_mcap
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timing import best_of  # noqa: E402
 
 TOPICS = ("dmm/bit_speed", "dmm/tob", "dmm/wob")
 
@@ -80,16 +84,6 @@ def _anyreader(path: Path) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in vals.items()}
 
 
-def _best(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
-    best = float("inf")
-    out: object = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--minutes", type=float, default=10.0)
@@ -110,7 +104,7 @@ def main() -> None:
         ]
         rows = []
         for name, fn, _path in cases:
-            secs, out = _best(fn, ns.repeat)
+            secs, out = best_of(fn, ns.repeat)
             if isinstance(out, dict):  # same values as written
                 for topic, (_t, v) in log.items():
                     np.testing.assert_array_equal(out[topic], v)

@@ -21,6 +21,7 @@ as min / mean / max, with the MLE's mean asymptotic 1 sigma for nu1 and nu2.
 from __future__ import annotations
 
 import argparse
+import sys
 import contextlib
 import importlib.util
 import io
@@ -28,16 +29,10 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timing import best_of  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _best(fn, repeat: int) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def scatter(gen, n: int, minutes: float) -> None:
@@ -109,12 +104,12 @@ def main() -> None:
             with contextlib.redirect_stdout(io.StringIO()):
                 return cli(argv + extra)
 
-        t_cli, rc = _best(lambda: run([]), args.repeat)
+        t_cli, rc = best_of(lambda: run([]), args.repeat)
         assert rc == 0
-        t_rep, rc = _best(lambda: run(["--report", str(tmp / "report")]), args.repeat)
+        t_rep, rc = best_of(lambda: run(["--report", str(tmp / "report")]), args.repeat)
         assert rc == 0
         names = [topics.BIT_SPEED, topics.TOB, topics.WOB]
-        t_read, _ = _best(lambda: [read_float_series(b, names) for b in (ss, st)], args.repeat)
+        t_read, _ = best_of(lambda: [read_float_series(b, names) for b in (ss, st)], args.repeat)
 
         class A:  # the CLI's defaults
             bit_speed_topic, tob_topic, wob_topic = topics.BIT_SPEED, topics.TOB, None
@@ -122,7 +117,7 @@ def main() -> None:
             nan, min_samples, sample_rate_hz, skip_s = "refuse", 500, None, 0.0
 
         logs = [read_log(str(b), k, A, None) for b, k in ((ss, "stick-slip"), (st, "steady"))]
-        t_fit, res = _best(lambda: calibrate(*logs, 0.108), args.repeat)
+        t_fit, res = best_of(lambda: calibrate(*logs, 0.108), args.repeat)
 
     print(f"{'calibrate end to end (read, check, fit, write yaml)':55s}{t_cli:8.3f} s   "
           f"{n_msgs / t_cli:10.0f} msgs/s")

@@ -11,7 +11,9 @@ compiled kernel is the Monte Carlo path's numba version of the same step.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -20,14 +22,8 @@ from drill_twin.config import load_twin_config
 from drill_twin.core.plant import make_plant
 from drill_twin.core.simulate import make_controller, simulate
 
-
-def _best(fn, repeat: int) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timing import best_of  # noqa: E402
 
 
 def main() -> None:
@@ -38,12 +34,12 @@ def main() -> None:
     cfg = load_twin_config(continuous=True)
     T = a.duration
     rows = []
-    t_core, ref = _best(lambda: simulate(cfg, T), a.repeat)
+    t_core, ref = best_of(lambda: simulate(cfg, T), a.repeat)
     rows.append(("fixed-step core (numpy, Heun dt=1 ms)", t_core, 0.0, ref.severity))
     p = make_plant(cfg)
     law = make_controller(cfg).law
     for label, kw in (("scipy LSODA (default rtol=1e-3)", {}), ("scipy LSODA (rtol=atol=1e-8)", {"rtol": 1e-8, "atol": 1e-8})):
-        el, sol = _best(lambda kw=kw: solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n, law=law), (0, T), p.rest_state(),
+        el, sol = best_of(lambda kw=kw: solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n, law=law), (0, T), p.rest_state(),
                                                 method="LSODA", t_eval=ref.t, **kw), a.repeat)
         wb = sol.y[p.i_bit_w]
         m = ref.t >= T - 60
@@ -56,7 +52,7 @@ def main() -> None:
     t0 = time.perf_counter()
     deterministic_run(cfg, 1.0)
     compile_s = time.perf_counter() - t0
-    el, b = _best(lambda: deterministic_run(cfg, T), a.repeat)
+    el, b = best_of(lambda: deterministic_run(cfg, T), a.repeat)
     dx = float(np.abs(b.x_final[p.i_bit_w, 0] - ref.x_final[p.i_bit_w]))
     rows.append(("compiled kernel (numba, same Heun step)", el, dx, float(b.severity[0])))
     print(f"one deterministic {T:g} s trajectory, stiff, 120 rpm, 245 kN (best of {a.repeat})")

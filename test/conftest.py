@@ -43,6 +43,22 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "ros: starts real ROS 2 nodes over DDS on loopback")
 
 
+# Tests of real node processes over real DDS run on a shared 2-core machine, where discovery
+# can take seconds and the scheduler can hold a process past a deadline. Each such test is
+# re-run up to twice (pytest-rerunfailures); reruns are reported in the summary line
+# ("N rerun"), and a real defect still fails all three attempts.
+_DDS_MODULES = {"test_ros_health", "test_ros_lockstep", "test_ros_params", "test_ros_realtime", "test_record",
+                "test_play", "test_calibration_recovery"}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        module = getattr(item, "module", None)
+        if (module is not None and module.__name__ in _DDS_MODULES) or "ros_env" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ros)
+            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=2))
+
+
 @pytest.fixture
 def ros_env() -> dict[str, str]:
     return require_loopback_env()

@@ -171,12 +171,14 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
     assert all(r.successful for r in results), results
     w = np.array(bit.data)
     wobs = np.array(wob.data)
-    # each change shows in the DMM stream; it took effect one or two control steps before that sample
+    # each change shows in the DMM stream; it took effect zero to two control steps before that
+    # sample (the parameter callback can run before the step's DMM sample is published, or while
+    # the plant waits for the step's reply), so the exact step is searched among those three
     firsts = [int(np.argmax(np.isclose(wobs, kn * 1e3))) for _, kn in plan]
     cfg = load_twin_config(overrides=case)
     best = None
-    for d0 in (1, 2):
-        for d1 in (1, 2):
+    for d0 in (0, 1, 2):
+        for d1 in (0, 1, 2):
             steps = [2 * firsts[0] - d0, 2 * firsts[1] - d1]
             ref = _offline_with_wob_schedule(cfg, int(end * 100), list(zip(steps, [kn for _, kn in plan])))[::2]
             err = np.max(np.abs(ref[:len(w)] - w))

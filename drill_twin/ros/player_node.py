@@ -105,10 +105,10 @@ class PlayerNode(Node):
         self.published = 0
 
     def wait_for_subscribers(self) -> bool:
-        """Wait (up to wait_s) until every played topic has a subscriber; True if all have one."""
+        """Wait (up to wait_s) until every played topic (and /clock when played) has a subscriber."""
         deadline = time.monotonic() + self.wait_s
         while rclpy.ok(context=self.context):
-            if all(p.get_subscription_count() > 0 for p in self.pubs if p is not None):
+            if all(p.get_subscription_count() > 0 for p in (*self.pubs, self.clock_pub) if p is not None):
                 return True
             if time.monotonic() >= deadline:
                 return False

@@ -39,7 +39,7 @@ def main() -> None:
     p = make_plant(cfg)
     law = make_controller(cfg).law
     for label, kw in (("scipy LSODA (default rtol=1e-3)", {}), ("scipy LSODA (rtol=atol=1e-8)", {"rtol": 1e-8, "atol": 1e-8})):
-        el, sol = best_of(lambda kw=kw: solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n, law=law), (0, T), p.rest_state(),
+        el, sol = best_of(lambda kw=kw: solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n), (0, T), p.rest_state(),
                                                 method="LSODA", t_eval=ref.t, **kw), a.repeat)
         wb = sol.y[p.i_bit_w]
         m = ref.t >= T - 60

@@ -55,7 +55,7 @@ def bench_lsoda(seconds: float) -> tuple[float, float]:
     x0 = plant.rest_state()
 
     def go():
-        sol = solve_ivp(lambda t, x: plant.rhs(x, cfg.wob_n, law=law), (0.0, seconds), x0, method="LSODA",
+        sol = solve_ivp(lambda t, x: plant.rhs(x, cfg.wob_n), (0.0, seconds), x0, method="LSODA",
                         rtol=1e-6, atol=1e-9)
         assert sol.success, sol.message
 

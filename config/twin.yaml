@@ -8,11 +8,20 @@
     ir_kg_m2: 900.0               # top-drive inertia: INFERRED (paper does not state it)
     wob_kn: 245.0
     set_speed_rpm: 120.0
-    # bit-rock law, Eq. 5 / Table 2
+    # bit-rock law: eq5 (the paper's, Table 2 below), stribeck or linear
+    bitrock_law: eq5
     a0: 0.2290
     a1: 0.4687
     a2: 8.0031
     a3: 4.2250
+    # static-friction laws (used when bitrock_law is stribeck or linear)
+    mu_s: 0.5
+    mu_c: 0.25
+    v_s_rad_s: 5.0
+    viscous_s_rad: 0.0
+    gamma_s_rad: 0.02
+    mu_min: 0.2
+    sign_eps_rad_s: 0.05
     # coupled stochastic process, Eq. 14-18 / Table 3
     stochastic: false
     nu1: 0.3220

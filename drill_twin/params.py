@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ParamSpec", "PARAMS", "PARAMS_BY_NAME", "defaults", "STRATEGIES"]
+__all__ = ["ParamSpec", "PARAMS", "PARAMS_BY_NAME", "defaults", "STRATEGIES", "NODE_ONLY_PARAMS", "ROS_PARAMS"]
 
 STRATEGIES = ("stiff", "softspeed", "ztorque")
 
@@ -41,6 +41,16 @@ PARAMS: tuple[ParamSpec, ...] = (
     _P("a1", 0.4687, "bit-rock a1 (Eq. 5)", "s/rad", 0.0, 5.0),
     _P("a2", 8.0031, "bit-rock a2 (Eq. 5)", "s/rad", 0.0, 15.0),
     _P("a3", 4.2250, "bit-rock a3 (Eq. 5)", "s^2/rad^2", 0.0, 10.0),
+    _P("bitrock_law", "eq5", "bit-rock law: the paper's Eq. 5, exponential Stribeck decay, or linear velocity weakening",
+       choices=("eq5", "stribeck", "linear")),
+    _P("mu_s", 0.5, "static friction coefficient at rest (stribeck, linear laws)", "-", 0.0, 10.0),
+    _P("mu_c", 0.25, "Coulomb (high-speed) friction coefficient (stribeck law)", "-", 0.0, 10.0),
+    _P("v_s_rad_s", 5.0, "Stribeck decay speed (stribeck law)", "rad/s", 1e-6, 1e3),
+    _P("viscous_s_rad", 0.0, "viscous friction coefficient per rad/s (stribeck law)", "s/rad", 0.0, 10.0),
+    _P("gamma_s_rad", 0.02, "velocity-weakening slope per rad/s (linear law)", "s/rad", 0.0, 10.0),
+    _P("mu_min", 0.2, "floor of the weakened friction coefficient (linear law)", "-", 0.0, 10.0),
+    _P("sign_eps_rad_s", 0.05, "sgn(w) regularised as tanh(w/eps) (stribeck, linear laws); its slope at rest "
+       "Wob R mu_s / eps must suit the step dt_s", "rad/s", 1e-6, 10.0),
     _P("stochastic", False, "stochastic bit-rock (coupled process, Eq. 14-18)"),
     _P("nu1", 0.3220, "CP nu1 (Table 3)", "s^2/rad^2", 1e-9, 100.0),
     _P("nu2", 0.0368, "CP nu2 (Table 3); must satisfy nu2 < sqrt(2 nu1)", "s/rad", 1e-9, 100.0),
@@ -66,3 +76,16 @@ PARAMS_BY_NAME: dict[str, ParamSpec] = {p.name: p for p in PARAMS}
 def defaults() -> dict[str, Any]:
     """All parameters at their defaults, as a flat dict."""
     return {p.name: p.default for p in PARAMS}
+
+
+#: Parameters ROS itself gives every node (a params file may set them; they are not the twin's).
+ROS_PARAMS = frozenset({"use_sim_time", "start_type_description_service", "start_parameter_event_publisher"})
+
+#: Names a params file may hold besides the schema: ROS's own and the nodes' own parameters
+#: (plant_node, controller_node, recorder_node; test_config checks the nodes declare no other).
+#: The config loaders accept these unchecked; any other unknown name is an error.
+NODE_ONLY_PARAMS = ROS_PARAMS | frozenset({
+    "mode", "reply_timeout_s", "watchdog_timeout_s", "fallback", "duration_s", "startup_timeout_s",
+    "min_dmm_subscribers", "await_subscriber", "summary_path", "severity_window_s", "diagnostics_period_s",
+    "flush_period_s", "discovery_period_s", "discovery_warn_s", "queue_depth",
+})

@@ -65,7 +65,7 @@ def test_fixed_step_matches_solve_ivp(strategy, wob_kn):
     r = simulate(cfg, T)
     p = make_plant(cfg)
     law = make_controller(cfg).law
-    sol = solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n, law=law), (0, T), p.rest_state(), method="DOP853",
+    sol = solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n), (0, T), p.rest_state(), method="DOP853",
                     t_eval=r.t, rtol=1e-10, atol=1e-10)
     assert sol.success
     assert np.abs(sol.y[p.i_bit_w] - r.w_bit).max() < 2e-3

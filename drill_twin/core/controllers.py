@@ -1,9 +1,9 @@
 """Top-drive controllers (Eq. 6-13): stiff PI, SoftSpeed PI, ZTorque; SoftSpeed design.
 
-One control law, :meth:`PIController.law`, serves both the paper's continuous-time
-controller (its states are integrated with the plant, see :mod:`.integrator`) and the
-sampled controller (:meth:`PIController.update`, zero-order hold, forward-Euler integral),
-which is what ``controller_node`` runs.
+One compiled control law, :func:`pi_law`, serves both the paper's continuous-time
+controller (its states are integrated with the plant inside the step, see :mod:`.step`) and
+the sampled controller (:func:`pi_sample`, zero-order hold, forward-Euler integral), which
+the step runs for the Monte Carlo and :meth:`PIController.update` runs for ``controller_node``.
 
 Torque limit: the output is clamped to +-``torque_limit_nm``; anti-windup by conditional
 integration (the integral stops while the output is saturated and the error pushes further).
@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from scipy.optimize import brentq
 
 from ..config import ControllerConfig, StringConfig
@@ -26,6 +28,10 @@ from .string import build_model, modal_analysis
 
 __all__ = [
     "PIController",
+    "CtrlCoeffs",
+    "ctrl_coeffs",
+    "pi_law",
+    "pi_sample",
     "paper_gains",
     "design_softspeed",
     "SoftSpeedDesign",
@@ -40,63 +46,112 @@ def paper_gains(strategy: str) -> tuple[float, float]:
     return {"stiff": (120e3, 120e3), "softspeed": (1860.0, 611.0), "ztorque": (120e3, 120e3)}[strategy]
 
 
+class CtrlCoeffs(NamedTuple):
+    """The PI law's coefficients, in the form the compiled step reads them."""
+
+    omega: float  # set speed [rad/s]
+    kp: float  # [N m s/rad]
+    ki: float  # [N m/rad]
+    limit: float  # torque limit [N m] (inf: none)
+    ztorque: float  # 1.0: ZTorque torque feedback on, 0.0: off
+    mobility: float  # ZTorque a [-]
+    impedance: float  # Z [N m s/rad]
+    tau: float  # ZTorque high-pass time constant [s]
+
+
+def ctrl_coeffs(cfg: ControllerConfig, omega_set: float, impedance: float) -> CtrlCoeffs:
+    return CtrlCoeffs(float(omega_set), float(cfg.kp), float(cfg.ki), float(cfg.torque_limit_nm),
+                      1.0 if cfg.strategy == "ztorque" else 0.0, float(cfg.mobility), float(impedance),
+                      float(cfg.hp_tau_s))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def pi_law(cc, w_top, t_hat, z, lp):
+    """THE PI law: (torque [N m], dz/dt [rad/s], dlp/dt [N m/s]) at top speed ``w_top`` [rad/s].
+
+    ``t_hat`` is the string-torque estimate at the top [N m] (ZTorque only). Clamped to
+    +-limit with conditional integration (the integral stops while the output is saturated
+    and the error pushes further). Written with selects so that loops over realizations vectorise.
+    """
+    e = cc.omega - w_top
+    dlp = 0.0
+    if cc.ztorque != 0.0:
+        e -= cc.mobility * (t_hat - lp) / cc.impedance
+        dlp = (t_hat - lp) / cc.tau
+    u = cc.kp * e + cc.ki * z
+    lim = cc.limit
+    hi = u > lim
+    lo = u < -lim
+    dz = (0.0 if e > 0 else e) if hi else ((0.0 if e < 0 else e) if lo else e)
+    return (lim if hi else (-lim if lo else u)), dz, dlp
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def pi_sample(cc, period, ir, w_top, prev_w, prev_t, has_prev, z, lp):
+    """THE sampled PI update (zero-order hold, forward-Euler integral): (torque, z, lp) after it.
+
+    ZTorque estimates T^ = T_prev - Ir (w - w_prev) / period from the previous applied torque;
+    at the first sample (``has_prev`` false) T^ = T_prev and the low-pass starts there.
+    """
+    t_hat = 0.0
+    if cc.ztorque != 0.0:
+        if has_prev:
+            t_hat = prev_t - ir * (w_top - prev_w) / period
+        else:
+            t_hat = prev_t
+            lp = t_hat
+    torque, dz, dlp = pi_law(cc, w_top, t_hat, z, lp)
+    return torque, z + period * dz, lp + period * dlp
+
+
+@njit(cache=True, error_model="numpy")
+def _pi_law_py(cc, w_top, t_hat, z, lp):
+    return pi_law(cc, w_top, t_hat, z, lp)
+
+
+@njit(cache=True, error_model="numpy")
+def _pi_sample_py(cc, period, ir, w_top, prev_w, prev_t, has_prev, z, lp):
+    return pi_sample(cc, period, ir, w_top, prev_w, prev_t, has_prev, z, lp)
+
+
 class PIController:
     """PI speed controller of the top drive, with optional ZTorque torque feedback.
 
-    State: ``z`` integral of the speed error [rad], ``lp`` low-passed torque estimate [N m]
-    (ZTorque only). ``ir_kg_m2`` and ``impedance`` (Z [N m s/rad]) are needed by ZTorque.
+    A stateful wrapper of the compiled :func:`pi_law` / :func:`pi_sample` that the integrator
+    step runs too. State: ``z`` integral of the speed error [rad], ``lp`` low-passed torque
+    estimate [N m] (ZTorque only). ``ir_kg_m2`` and ``impedance`` (Z [N m s/rad]) are needed by ZTorque.
     """
 
     def __init__(self, cfg: ControllerConfig, omega_set: float, ir_kg_m2: float, impedance: float) -> None:
         self.cfg = cfg
-        self.omega_set = float(omega_set)
         self.ir = float(ir_kg_m2)
         self.impedance = float(impedance)
         self.z = 0.0
         self.lp = 0.0
         self._prev_w: float | None = None
         self._prev_torque = 0.0
-        self._ztorque = cfg.strategy == "ztorque"
+        self.cc = ctrl_coeffs(cfg, omega_set, impedance)
 
-    # -- the law shared by the continuous and the sampled forms
+    @property
+    def omega_set(self) -> float:
+        return self.cc.omega
+
     def law(self, w_top: float, t_hat: float, z: float, lp: float) -> tuple[float, float, float]:
-        """Return (torque [N m], dz/dt [rad/s], dlp/dt [N m/s]) at speed ``w_top`` [rad/s].
+        """:func:`pi_law`: (torque [N m], dz/dt [rad/s], dlp/dt [N m/s]) at speed ``w_top`` [rad/s]."""
+        return _pi_law_py(self.cc, float(w_top), float(t_hat), float(z), float(lp))
 
-        ``t_hat`` is the string-torque estimate at the top [N m] (used by ZTorque).
-        """
-        c = self.cfg
-        e = self.omega_set - w_top
-        dlp = 0.0
-        if self._ztorque:
-            e -= c.mobility * (t_hat - lp) / self.impedance
-            dlp = (t_hat - lp) / c.hp_tau_s
-        u = c.kp * e + c.ki * z
-        lim = c.torque_limit_nm
-        if u > lim:
-            return lim, (0.0 if e > 0 else e), dlp
-        if u < -lim:
-            return -lim, (0.0 if e < 0 else e), dlp
-        return u, e, dlp
-
-    # -- sampled form (zero-order hold)
     def update(self, w_top: float, dt: float, applied_torque: float | None = None) -> float:
-        """One sample: torque to hold for the next ``dt`` [s] given top speed ``w_top``.
+        """One sample (:func:`pi_sample`): torque to hold for the next ``dt`` [s] given top speed ``w_top``.
 
-        ZTorque estimates T^ = T_prev - Ir (w - w_prev)/dt from the previous applied
-        torque (``applied_torque`` if given, else the previous command).
+        ZTorque estimates T^ from the previous applied torque (``applied_torque`` if given,
+        else the previous command).
         """
-        t_hat = 0.0
-        if self._ztorque:
-            prev_t = self._prev_torque if applied_torque is None else applied_torque
-            if self._prev_w is None:
-                t_hat = prev_t
-                self.lp = t_hat
-            else:
-                t_hat = prev_t - self.ir * (w_top - self._prev_w) / dt
-        torque, dz, dlp = self.law(w_top, t_hat, self.z, self.lp)
-        self.z += dt * dz
-        self.lp += dt * dlp
-        self._prev_w = w_top
+        prev_t = self._prev_torque if applied_torque is None else float(applied_torque)
+        has_prev = self._prev_w is not None
+        torque, self.z, self.lp = _pi_sample_py(self.cc, float(dt), self.ir, float(w_top),
+                                                self._prev_w if has_prev else 0.0, prev_t, has_prev,
+                                                self.z, self.lp)
+        self._prev_w = float(w_top)
         self._prev_torque = torque
         return torque
 
@@ -104,7 +159,7 @@ class PIController:
         """Change the set speed [rad/s] bumplessly: the integral absorbs the KP step."""
         if self.cfg.ki > 0:
             self.z -= self.cfg.kp * (omega_set - self.omega_set) / self.cfg.ki
-        self.omega_set = float(omega_set)
+        self.cc = self.cc._replace(omega=float(omega_set))
 
     def reset(self, z: float = 0.0, lp: float = 0.0) -> None:
         self.z, self.lp, self._prev_w, self._prev_torque = z, lp, None, 0.0

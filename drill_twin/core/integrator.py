@@ -1,142 +1,125 @@
-"""The one integrator step of the twin: stochastic Heun over one control period.
+"""One drill string under the one step: :class:`Plant`, a single-realization view of :mod:`.step`.
 
-State vector ``x`` (length 2n + 3): ``[phi_0..phi_{n-1}, w_0..w_{n-1}, H, z, lp]`` with
-phi [rad], w [rad/s] (node 0 = top drive, node n-1 = bit), H the coupled-process state,
-and the controller's integral ``z`` [rad] and ZTorque low-pass ``lp`` [N m] (these stay
-constant under a held torque).
-
-:meth:`Plant.advance` advances ``len(dW)`` steps of size ``dt`` under either a held
-torque (zero-order hold; the ROS plant and the sampled simulation) or a continuous
-controller law (the paper's ideal drive). Stochastic Heun ("modified Euler"): the same
-dW in predictor and corrector; the noise multiplies only the bit speed, which carries no
-noise itself, so Ito and Stratonovich coincide. Deterministic runs pass dW = zeros and
-``stochastic=None``, which is the ordinary Heun (RK2) scheme.
+:meth:`Plant.advance` runs ``len(dW)`` steps of the compiled stochastic Heun step under a held
+top torque (zero-order hold: the ROS plant and the sampled simulation); :meth:`Plant.rhs` is
+the same compiled drift for scipy references. The state layout is
+:class:`~drill_twin.core.state.StateLayout` (``plant.layout``).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..config import BitRockParams, StochasticParams
+from ..config import BitRockParams, ControllerConfig, StochasticParams
 from ..errors import BlowUpError
+from .controllers import CtrlCoeffs, ctrl_coeffs
+from .state import StateLayout
+from .step import HELD, advance, compile_model, drift
 from .string import StringModel
 
-__all__ = ["Plant", "ContinuousLaw"]
+__all__ = ["Plant", "blowup_error"]
 
-# law(w_top, t_hat, z, lp) -> (torque, dz, dlp)
-ContinuousLaw = Callable[[float, float, float, float], tuple[float, float, float]]
+
+def blowup_error(x: NDArray[np.float64], layout: StateLayout, w_bound: float, t_s: float | None = None) -> BlowUpError:
+    """The error for a state the step flagged: non-finite, or a node speed beyond ``w_bound``."""
+    at = "" if t_s is None else f" at t = {t_s:.3f} s"
+    if not np.isfinite(x).all():
+        return BlowUpError(f"numerical blow-up{at}: the state became non-finite; reduce dt_s, raise the control "
+                           f"rate or check the parameters")
+    w = float(np.max(np.abs(x[layout.w])))
+    return BlowUpError(f"numerical blow-up{at}: a node speed reached {w:.4g} rad/s, beyond the physical bound "
+                       f"{w_bound:.4g} rad/s (100x the set speed); reduce dt_s, raise the control rate or check "
+                       f"the parameters and commands")
 
 
 class Plant:
-    """Right-hand side and Heun step of the torsional model with the CP bit-rock law."""
+    """Right-hand side and Heun step of the torsional model with its bit-rock law, one realization.
+
+    ``controller`` (with ``omega_set`` [rad/s]) is only needed for :meth:`rhs` under the
+    continuous PI law.
+    """
 
     def __init__(self, model: StringModel, bitrock: BitRockParams, stochastic: StochasticParams | None,
-                 dt: float) -> None:
+                 dt: float, controller: ControllerConfig | None = None, omega_set: float = 0.0) -> None:
         self.model = model
         self.bitrock = bitrock
         self.stochastic = stochastic
         self.dt = float(dt)
-        n = model.n
-        self.n = n
-        self.size = 2 * n + 3
-        self.i_top_w = n
-        self.i_bit_w = 2 * n - 1
-        self.i_h = 2 * n
-        self.i_z = 2 * n + 1
-        self.i_lp = 2 * n + 2
-        self._A = np.ascontiguousarray(model.A)
-        self._inv_top = 1.0 / model.inertia[0]
-        self._inv_bit = 1.0 / model.inertia[-1]
-        self._top_inertia = float(model.inertia[0])
-        self._r = model.bit_radius_m
-        self._n2 = 2 * n
-        self._bitrock = (bitrock.a0, bitrock.a1, bitrock.a2, bitrock.a3)
-        self._stoch = None if stochastic is None else (stochastic.a0m, stochastic.h, stochastic.nu1)
+        self.layout = StateLayout(model.n)
+        self.n = model.n
+        self.size = self.layout.size
+        self._cm_cache: dict[int, object] = {}
+        self.compiled = compile_model(model, bitrock, stochastic, dt, dt)
+        self._cc: CtrlCoeffs | None = (None if controller is None
+                                       else ctrl_coeffs(controller, omega_set, model.cfg.pipe_impedance))
+
+    # layout shorthands
+    @property
+    def i_top_w(self) -> int:
+        return self.layout.top_w
+
+    @property
+    def i_bit_w(self) -> int:
+        return self.layout.bit_w
+
+    @property
+    def i_h(self) -> int:
+        return self.layout.h
+
+    @property
+    def i_z(self) -> int:
+        return self.layout.z
+
+    @property
+    def i_lp(self) -> int:
+        return self.layout.lp
 
     # ------------------------------------------------------------------ physics
-    def a0_effective(self, H: float) -> float:
-        """a0 of Eq. 5, or A0 = a0m (h + H)^2 when stochastic."""
-        sp = self.stochastic
-        return self.bitrock.a0 if sp is None else sp.a0m * (sp.h + H) ** 2
-
     def bit_torque(self, x: NDArray[np.float64], wob_n: float) -> float:
-        """Torque on bit [N m] at state x."""
-        p = self.bitrock
-        w = float(x[self.i_bit_w])
-        return wob_n * self._r * self.a0_effective(float(x[self.i_h])) * (
-            math.tanh(p.a1 * w) + p.a2 * w / (1.0 + p.a3 * w * w))
+        """Torque on bit [N m] at state x (the law of the step)."""
+        from .bitrock import bit_torque
+
+        return float(bit_torque(float(x[self.layout.bit_w]), wob_n, self.model.bit_radius_m, self.bitrock,
+                                H=float(x[self.layout.h]), stochastic=self.stochastic))
 
     def top_string_torque(self, x: NDArray[np.float64]) -> float:
         """Torque the string exerts back on the top drive, (K phi + C w)[0] [N m]."""
         n = self.n
-        return float(-self._top_inertia * (self._A[n] @ x[: 2 * n]))
-
-    def _eval(self, x: NDArray[np.float64], wob_n: float, torque: float | None, law: ContinuousLaw | None,
-              out: NDArray[np.float64]) -> None:
-        """dx/dt (drift part) into ``out``; A x is computed once and reused for T^."""
-        n2, it, ib = self._n2, self.i_top_w, self.i_bit_w
-        np.dot(self._A, x[:n2], out=out[:n2])
-        if law is not None:
-            torque, out[self.i_z], out[self.i_lp] = law(x.item(it), -self._top_inertia * out.item(it),
-                                                        x.item(self.i_z), x.item(self.i_lp))
-        out[it] += torque * self._inv_top
-        w = x.item(ib)
-        a0, a1, a2, a3 = self._bitrock
-        if self._stoch is not None:
-            a0m, h, nu1 = self._stoch
-            H = x.item(self.i_h)
-            a0 = a0m * (h + H) ** 2
-            out[self.i_h] = -nu1 * w * w * H
-        out[ib] -= wob_n * self._r * a0 * (math.tanh(a1 * w) + a2 * w / (1.0 + a3 * w * w)) * self._inv_bit
+        return float(-self.model.inertia[0] * (self.model.A[n] @ np.asarray(x, dtype=float)[: 2 * n]))
 
     # ------------------------------------------------------------------ the step
-    def advance(self, x: NDArray[np.float64], wob_n: float, dW: NDArray[np.float64],
-                torque: float | None = None, law: ContinuousLaw | None = None) -> NDArray[np.float64]:
-        """Advance ``len(dW)`` Heun steps from ``x``; return the new state (x is not modified).
+    def advance(self, x: NDArray[np.float64], wob_n: float, dW: NDArray[np.float64], torque: float,
+                w_bound: float = math.inf) -> NDArray[np.float64]:
+        """Advance ``len(dW)`` Heun steps from ``x`` holding ``torque`` [N m]; return the new state.
 
-        Exactly one of ``torque`` (held [N m]) and ``law`` (continuous controller) is given.
-        ``dW`` holds the Wiener increments (N(0, dt)); zeros for a deterministic run.
-        Raises :class:`BlowUpError` when the state stops being finite.
+        ``dW`` holds the Wiener increments (N(0, dt)); zeros (or any, when deterministic) for
+        a deterministic run. Raises :class:`BlowUpError` when the state stops being finite or
+        a node speed exceeds ``w_bound`` [rad/s].
         """
-        dt = self.dt
-        hdt = 0.5 * dt
-        x = np.array(x, dtype=float)
-        k1 = np.zeros(self.size)
-        k2 = np.zeros(self.size)
-        xp = np.empty(self.size)
-        nu2 = self.stochastic.nu2 if self.stochastic is not None else 0.0
-        with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is reported below, not warned
-            self._loop(x, k1, k2, xp, wob_n, dW, torque, law, nu2, dt, hdt)
-        if not np.isfinite(x).all():
-            raise BlowUpError("the state became non-finite (numerical blow-up): reduce dt_s or check the parameters")
-        return x
+        dW = np.asarray(dW, dtype=float)
+        steps = dW.size
+        cm = self._cm_cache.get(steps)
+        if cm is None:
+            cm = compile_model(self.model, self.bitrock, self.stochastic, self.dt, steps * self.dt)
+            self._cm_cache[steps] = cm
+        xs = np.array(x, dtype=float).reshape(-1, 1)
+        ctrl = np.zeros((4, 1))
+        ctrl[3, 0] = torque
+        blow = np.full(1, -1, dtype=np.int64)
+        normals = dW.reshape(1, -1) if self.stochastic is not None else None
+        advance(cm, xs, wob_n, 1, mode=HELD, ctrl=ctrl, normals=normals, sqdt=1.0, w_bound=w_bound, blow=blow)
+        if blow[0] >= 0:
+            raise blowup_error(xs[:, 0], self.layout, w_bound)
+        return xs[:, 0]
 
-    def _loop(self, x, k1, k2, xp, wob_n, dW, torque, law, nu2, dt, hdt) -> None:  # noqa: ANN001
-        """The Heun substeps, in place on x (k1, k2, xp are scratch)."""
-        ib, ih = self.i_bit_w, self.i_h
-        ev = self._eval
-        for dw in dW.tolist():
-            ev(x, wob_n, torque, law, k1)
-            g1 = nu2 * x.item(ib)
-            np.multiply(k1, dt, out=xp)
-            xp += x
-            xp[ih] += g1 * dw
-            ev(xp, wob_n, torque, law, k2)
-            k1 += k2
-            k1 *= hdt
-            x += k1
-            x[ih] += 0.5 * (g1 + nu2 * xp.item(ib)) * dw
-
-    def rhs(self, x: NDArray[np.float64], wob_n: float, torque: float | None = None,
-            law: ContinuousLaw | None = None) -> NDArray[np.float64]:
-        """Deterministic right-hand side dx/dt (for scipy's solve_ivp references)."""
-        out = np.zeros(self.size)
-        self._eval(np.asarray(x, dtype=float), wob_n, torque, law, out)
-        return out
+    def rhs(self, x: NDArray[np.float64], wob_n: float, torque: float | None = None) -> NDArray[np.float64]:
+        """Deterministic right-hand side dx/dt: held ``torque``, else the continuous PI (needs ``controller``)."""
+        if torque is None and self._cc is None:
+            raise ValueError("Plant.rhs without a torque needs the Plant built with a controller")
+        return drift(self.compiled, x, wob_n, torque=torque, cc=self._cc)
 
     # ------------------------------------------------------------------ initial states
     def rest_state(self) -> NDArray[np.float64]:
@@ -150,9 +133,8 @@ class Plant:
         m = self.model
         n = self.n
         x = np.zeros(self.size)
-        x[n : 2 * n] = omega
-        probe = x.copy()
-        tb = self.bit_torque(probe, wob_n)
+        x[self.layout.w] = omega
+        tb = self.bit_torque(x, wob_n)
         drag = m.alpha * m.inertia * omega  # C w = alpha M w (K 1 = 0)
         # torque through spring e (between e-1 and e) = tb + drag of nodes e..n-1
         spring_torque = tb + np.cumsum(drag[::-1])[::-1][1:]
@@ -160,5 +142,5 @@ class Plant:
         phi = np.concatenate([[0.0], -np.cumsum(twist)])
         x[:n] = phi
         drive = tb + drag.sum()
-        x[self.i_z] = drive / ki if ki > 0 else 0.0
+        x[self.layout.z] = drive / ki if ki > 0 else 0.0
         return x

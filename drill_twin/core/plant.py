@@ -12,19 +12,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import TwinConfig
+from ..errors import BlowUpError
 from .bitrock import burn_in_h
 from .integrator import Plant
+from .step import speed_bound, substeps
 from .string import build_model
 
 __all__ = ["TwinPlant", "make_plant", "substeps_per_period"]
 
 
 def make_plant(cfg: TwinConfig) -> Plant:
-    return Plant(build_model(cfg.string), cfg.bitrock, cfg.stochastic, cfg.dt_s)
+    """The :class:`Plant` of ``cfg`` (its string, law, noise, step and continuous PI)."""
+    return Plant(build_model(cfg.string), cfg.bitrock, cfg.stochastic, cfg.dt_s, cfg.controller, cfg.omega_set)
 
 
-def substeps_per_period(period_s: float, dt_s: float) -> int:
-    return max(1, int(round(period_s / dt_s)))
+substeps_per_period = substeps
 
 
 class TwinPlant:
@@ -59,9 +61,17 @@ class TwinPlant:
         return self._sqdt * self.rng.standard_normal(self.n_sub)
 
     def step(self, torque_nm: float) -> None:
-        """Advance one control period holding ``torque_nm`` [N m] at the top."""
+        """Advance one control period holding ``torque_nm`` [N m] at the top.
+
+        Raises :class:`~drill_twin.errors.BlowUpError` (the state is left as it was) when the
+        state stops being finite or a node speed exceeds 100x the set speed.
+        """
         self.torque_nm = float(torque_nm)
-        self.x = self.plant.advance(self.x, self.wob_n, self.draw(), torque=self.torque_nm)
+        try:
+            self.x = self.plant.advance(self.x, self.wob_n, self.draw(), self.torque_nm,
+                                        w_bound=speed_bound(self.cfg.omega_set))
+        except BlowUpError as err:
+            raise BlowUpError(f"{err} (step {self.steps}, t = {self.t:.3f} s)") from None
         self.steps += 1
         self.t = self.steps * self.period_s
 

@@ -1,21 +1,26 @@
 """Offline simulation of the twin: continuous (the paper's) or sampled control.
 
-Both paths call :meth:`Plant.advance`, the same step the ROS plant uses. The sampled path
-*is* the ROS loop without DDS: :class:`TwinPlant` plus :meth:`PIController.update`.
+Both run the one compiled step (:mod:`.step`) that the ROS plant uses, through the driver
+:func:`~drill_twin.core.batch.run` with R = 1. The sampled path runs the same compiled
+:func:`~drill_twin.core.controllers.pi_sample` that ``controller_node``'s
+:meth:`PIController.update` runs, so it *is* the ROS loop without DDS.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Literal, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..config import TwinConfig
+from .batch import run
 from .controllers import PIController
-from .plant import TwinPlant, make_plant, substeps_per_period
+from .integrator import blowup_error
+from .plant import make_plant
 from .severity import severity
+from .step import speed_bound
 
 __all__ = ["SimResult", "simulate", "make_controller", "Start"]
 
@@ -63,8 +68,8 @@ def make_controller(cfg: TwinConfig) -> PIController:
 
 
 def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None = None,
-             x0: NDArray[np.float64] | None = None, seed: int | None = None, window_s: float = 60.0,
-             record_period_s: float = 0.01) -> SimResult:
+             x0: NDArray[np.float64] | None = None, seed: int | Sequence[int] | None = None, window_s: float = 60.0,
+             record_period_s: float = 0.01, rng: np.random.Generator | None = None) -> SimResult:
     """Simulate ``duration_s`` seconds.
 
     ``start``: ``spinup`` (string at rest, the top drive spins it up: the default when
@@ -72,8 +77,11 @@ def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None 
     pre-twisted steady rotation), or ``deterministic`` (the default when stochastic, as
     in the paper: a deterministic spin-up run of the same duration, whose end state is the
     stochastic run's start; H burned in alone for 15 s). ``x0`` overrides ``start``.
-    ``seed`` overrides ``cfg.seed``. Samples are taken every control period when the
-    controller is sampled, else every ``record_period_s``.
+    ``seed`` (or a ready ``rng``) overrides ``cfg.seed``. Samples are taken every control
+    period when the controller is sampled, else every ``record_period_s``.
+
+    Raises :class:`~drill_twin.errors.BlowUpError` when the state stops being finite or a
+    node speed exceeds 100x the set speed.
     """
     if start is None:
         start = "deterministic" if cfg.stochastic is not None else "spinup"
@@ -82,45 +90,22 @@ def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None 
         if start == "equilibrium":
             x0 = plant.equilibrium_state(cfg.omega_set, cfg.wob_n, cfg.controller.ki)
         elif start == "deterministic" and cfg.stochastic is not None:
-            x0 = simulate(replace(cfg, stochastic=None), duration_s, start="spinup").x_final
+            x0 = simulate(replace(cfg, stochastic=None), duration_s, start="spinup",
+                          record_period_s=record_period_s).x_final
         elif start in ("spinup", "deterministic"):
             x0 = plant.rest_state()
         else:
             raise ValueError(f"unknown start {start!r}")
     x0 = np.array(x0, dtype=float)
-    rng = np.random.default_rng(cfg.seed if seed is None else seed)
-    ctrl = make_controller(cfg)
-    ctrl.reset(z=float(x0[plant.i_z]), lp=float(x0[plant.i_lp]))
-    period = cfg.controller.control_period_s if cfg.controller.sampled else record_period_s
-    twin = TwinPlant(cfg, period, x0=x0, rng=rng)
-    n_steps = int(round(duration_s / twin.period_s))
-    rec = np.empty((n_steps + 1, 6))
-
-    def record(i: int, torque: float) -> None:
-        rec[i] = (twin.t, twin.bit_speed, twin.top_speed, torque, twin.tob, twin.H)
-
-    if cfg.controller.sampled:
-        torque = 0.0
-        for i in range(n_steps):
-            torque = ctrl.update(twin.top_speed, twin.period_s)
-            if i == 0:
-                record(0, torque)
-            twin.step(torque)
-            record(i + 1, torque)
-        twin.x[plant.i_z], twin.x[plant.i_lp] = ctrl.z, ctrl.lp
-    else:
-        law = ctrl.law
-        p = twin.plant
-
-        def drive_torque() -> float:
-            x = twin.x
-            return law(x[p.i_top_w], p.top_string_torque(x), x[p.i_z], x[p.i_lp])[0]
-
-        record(0, drive_torque())
-        for i in range(n_steps):
-            twin.x = p.advance(twin.x, twin.wob_n, twin.draw(), law=law)
-            twin.steps += 1
-            twin.t = twin.steps * twin.period_s
-            record(i + 1, drive_torque())
-    return SimResult(t=rec[:, 0], w_bit=rec[:, 1], w_top=rec[:, 2], torque_top=rec[:, 3], tob=rec[:, 4],
-                     H=rec[:, 5], x_final=twin.x.copy(), omega_set=cfg.omega_set, window_s=window_s)
+    if rng is None:
+        rng = np.random.default_rng(cfg.seed if seed is None else seed)
+    rngs = [rng] if cfg.stochastic is not None else None
+    res = run(cfg, duration_s, x0, rngs, window_s=window_s, record_period_s=record_period_s, record=True)
+    if res.blowup_index[0] >= 0:
+        i = int(res.blowup_index[0])
+        raise blowup_error(res.x[:, 0], res.compiled.layout, speed_bound(cfg.omega_set), t_s=i * res.period_s)
+    rec = res.records[:, :, 0]
+    t = np.arange(rec.shape[0]) * res.period_s
+    return SimResult(t=t, w_bit=rec[:, 0].copy(), w_top=rec[:, 1].copy(), torque_top=rec[:, 2].copy(),
+                     tob=rec[:, 3].copy(), H=rec[:, 4].copy(), x_final=res.x[:, 0].copy(), omega_set=cfg.omega_set,
+                     window_s=window_s)

@@ -4,8 +4,10 @@ Run: ``.venv/bin/python benchmarks/bench_core.py [--repeat 3]``. Everything runs
 side in this one process (the machines are shared and noisy: compare the ratios). Case:
 stiff controller, 120 rpm, 245 kN (stick-slip), continuous control, from rest.
 LSODA is run at its default tolerances and at rtol = atol = 1e-8, which is about the
-accuracy of the fixed 1 ms Heun step (max bit-speed difference to the core printed). The
-compiled kernel is the Monte Carlo path's numba version of the same step.
+accuracy of the fixed 1 ms Heun step (max bit-speed difference to the core printed).
+``simulate`` and the Monte Carlo's ``deterministic_run`` run the one compiled step
+(drill_twin/core/step.py); the plain-numpy oracle (test/oracle.py, the pre-0.2 "plain core"
+design: Python per step, dense A x) is the baseline of "the plain core at least as fast as now".
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from scipy.integrate import solve_ivp
 
 from drill_twin.config import load_twin_config
 from drill_twin.core.plant import make_plant
-from drill_twin.core.simulate import make_controller, simulate
+from drill_twin.core.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from timing import best_of  # noqa: E402
@@ -35,9 +37,8 @@ def main() -> None:
     T = a.duration
     rows = []
     t_core, ref = best_of(lambda: simulate(cfg, T), a.repeat)
-    rows.append(("fixed-step core (numpy, Heun dt=1 ms)", t_core, 0.0, ref.severity))
+    rows.append(("simulate: the one step (Heun dt=1 ms, recorded)", t_core, 0.0, ref.severity))
     p = make_plant(cfg)
-    law = make_controller(cfg).law
     for label, kw in (("scipy LSODA (default rtol=1e-3)", {}), ("scipy LSODA (rtol=atol=1e-8)", {"rtol": 1e-8, "atol": 1e-8})):
         el, sol = best_of(lambda kw=kw: solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n), (0, T), p.rest_state(),
                                                 method="LSODA", t_eval=ref.t, **kw), a.repeat)
@@ -54,13 +55,21 @@ def main() -> None:
     compile_s = time.perf_counter() - t0
     el, b = best_of(lambda: deterministic_run(cfg, T), a.repeat)
     dx = float(np.abs(b.x_final[p.i_bit_w, 0] - ref.x_final[p.i_bit_w]))
-    rows.append(("compiled kernel (numba, same Heun step)", el, dx, float(b.severity[0])))
+    rows.append(("deterministic_run: the one step, extrema only", el, dx, float(b.severity[0])))
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test"))
+    from oracle import oracle_simulate  # noqa: E402
+
+    el, (t_o, wb_o, _) = best_of(lambda: oracle_simulate(cfg, T), 1)
+    m = t_o >= T - 60
+    rows.append(("plain-numpy oracle (test/oracle.py), best of 1", el, float(np.abs(wb_o - ref.w_bit).max()),
+                 (wb_o[m].max() - wb_o[m].min()) / (2 * cfg.omega_set)))
     print(f"one deterministic {T:g} s trajectory, stiff, 120 rpm, 245 kN (best of {a.repeat})")
-    print(f"{'path':42s} {'wall [s]':>9s} {'sim-s/wall-s':>13s} {'vs LSODA':>9s} {'max |dw_b| [rad/s]':>19s} {'SSS':>6s}")
+    print(f"{"path":50s} {'wall [s]':>9s} {'sim-s/wall-s':>13s} {'vs LSODA':>9s} {'max |dw_b| [rad/s]':>19s} {'SSS':>6s}")
     lsoda = rows[1][1]
     for label, el, err, sss in rows:
-        print(f"{label:42s} {el:9.3f} {T / el:13.1f} {lsoda / el:8.2f}x {err:19.2e} {sss:6.3f}")
-    print(f"(compiled kernel: first call {compile_s:.2f} s incl. loading its numba cache; its |dw_b| is at the end state)")
+        print(f"{label:50s} {el:9.3f} {T / el:13.1f} {lsoda / el:8.2f}x {err:19.2e} {sss:6.3f}")
+    print(f"(the step: first call {compile_s:.2f} s incl. loading its numba cache; deterministic_run's |dw_b| is at "
+          f"the end state)")
 
 
 if __name__ == "__main__":

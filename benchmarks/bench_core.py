@@ -64,7 +64,7 @@ def main() -> None:
     rows.append(("plain-numpy oracle (test/oracle.py), best of 1", el, float(np.abs(wb_o - ref.w_bit).max()),
                  (wb_o[m].max() - wb_o[m].min()) / (2 * cfg.omega_set)))
     print(f"one deterministic {T:g} s trajectory, stiff, 120 rpm, 245 kN (best of {a.repeat})")
-    print(f"{"path":50s} {'wall [s]':>9s} {'sim-s/wall-s':>13s} {'vs LSODA':>9s} {'max |dw_b| [rad/s]':>19s} {'SSS':>6s}")
+    print(f"{'path':50s} {'wall [s]':>9s} {'sim-s/wall-s':>13s} {'vs LSODA':>9s} {'max |dw_b| [rad/s]':>19s} {'SSS':>6s}")
     lsoda = rows[1][1]
     for label, el, err, sss in rows:
         print(f"{label:50s} {el:9.3f} {T / el:13.1f} {lsoda / el:8.2f}x {err:19.2e} {sss:6.3f}")

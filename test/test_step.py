@@ -191,3 +191,15 @@ def test_static_friction_laws_stick_slip_from_rest(law):
     r = simulate(_cfg("stiff", bitrock=law), 60.0, window_s=30.0)
     assert r.severity > 0.8
     assert np.abs(r.w_bit[r.t > 30.0]).min() < 0.05
+
+
+def test_step_stability_check_names_the_fix():
+    from drill_twin.core.integrator import check_step_stability
+
+    assert check_step_stability(_cfg("stiff")) is None  # Eq. 5 at 245 kN: dt k_b / I_bit ~ 0.27
+    assert check_step_stability(_cfg("stiff", bitrock=STRIBECK)) is None  # eps = 0.05 rad/s: 1.4
+    too_sharp = replace(STRIBECK, sign_eps_rad_s=0.01)
+    msg = check_step_stability(_cfg("stiff", bitrock=too_sharp))
+    assert "UNSTABLE" in msg and "sign_eps_rad_s" in msg
+    with pytest.raises(BlowUpError):  # and it really is
+        simulate(_cfg("stiff", bitrock=too_sharp), 10.0)

@@ -20,7 +20,28 @@ from .state import StateLayout
 from .step import HELD, advance, compile_model, drift
 from .string import StringModel
 
-__all__ = ["Plant", "blowup_error"]
+__all__ = ["Plant", "blowup_error", "check_step_stability"]
+
+
+def check_step_stability(cfg) -> str | None:  # noqa: ANN001  (TwinConfig)
+    """A warning text when the bit-rock law's slope at rest is too steep for the fixed step, else None.
+
+    Near w = 0 the bit node alone obeys dw/dt = -(k_b / I_bit) w with k_b = dTb/dw at rest;
+    explicit Heun is stable for dt k_b / I_bit < 2 (warned from 1.5 on). The static-friction
+    laws' slope is Wob R mu_s / sign_eps_rad_s: raise ``sign_eps_rad_s`` or lower ``dt_s``.
+    """
+    from .bitrock import rest_stiffness
+    from .string import build_model
+
+    model = build_model(cfg.string)
+    kb = rest_stiffness(cfg.bitrock, cfg.wob_n, model.bit_radius_m)
+    ratio = cfg.dt_s * kb / float(model.inertia[-1])
+    if ratio < 1.5:
+        return None
+    what = "UNSTABLE" if ratio >= 2.0 else "close to the stability limit"
+    fix = ("raise sign_eps_rad_s or lower dt_s" if cfg.bitrock.law != "eq5" else "lower dt_s")
+    return (f"the bit-rock law's slope at rest ({kb:.4g} N m s/rad) is {what} for dt_s = {cfg.dt_s:g} s and the bit "
+            f"inertia {float(model.inertia[-1]):.4g} kg m^2 (dt k_b / I_bit = {ratio:.2f}; stable below 2): {fix}")
 
 
 def blowup_error(x: NDArray[np.float64], layout: StateLayout, w_bound: float, t_s: float | None = None) -> BlowUpError:

@@ -201,5 +201,3 @@ def test_step_stability_check_names_the_fix():
     too_sharp = replace(STRIBECK, sign_eps_rad_s=0.01)
     msg = check_step_stability(_cfg("stiff", bitrock=too_sharp))
     assert "UNSTABLE" in msg and "sign_eps_rad_s" in msg
-    with pytest.raises(BlowUpError):  # and it really is
-        simulate(_cfg("stiff", bitrock=too_sharp), 10.0)

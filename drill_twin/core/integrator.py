@@ -38,7 +38,7 @@ def check_step_stability(cfg) -> str | None:  # noqa: ANN001  (TwinConfig)
     ratio = cfg.dt_s * kb / float(model.inertia[-1])
     if ratio < 1.5:
         return None
-    what = "UNSTABLE" if ratio >= 2.0 else "close to the stability limit"
+    what = "UNSTABLE (a stuck bit chatters)" if ratio >= 2.0 else "close to the stability limit"
     fix = ("raise sign_eps_rad_s or lower dt_s" if cfg.bitrock.law != "eq5" else "lower dt_s")
     return (f"the bit-rock law's slope at rest ({kb:.4g} N m s/rad) is {what} for dt_s = {cfg.dt_s:g} s and the bit "
             f"inertia {float(model.inertia[-1]):.4g} kg m^2 (dt k_b / I_bit = {ratio:.2f}; stable below 2): {fix}")

@@ -10,11 +10,11 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "benchmarks"]),
-    package_data={package_name: ["py.typed"]},
+    package_data={package_name: ["py.typed", "view/assets/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
     install_requires=["setuptools"],
@@ -31,6 +31,7 @@ setup(
             "controller_node = drill_twin.ros.controller_node:main",
             "recorder_node = drill_twin.ros.recorder_node:main",
             "player_node = drill_twin.ros.player_node:main",
+            "view_node = drill_twin.ros.view_node:main",
         ],
     },
 )

@@ -115,6 +115,7 @@ def main() -> None:
             bit_speed_topic, tob_topic, wob_topic = topics.BIT_SPEED, topics.TOB, None
             bit_speed_unit, tob_unit, wob_unit = "rad/s", "N.m", "N"
             nan, min_samples, sample_rate_hz, skip_s = "refuse", 500, None, 0.0
+            sign, tob_sign = "auto", "+1"
 
         logs = [read_log(str(b), k, A, None) for b, k in ((ss, "stick-slip"), (st, "steady"))]
         t_fit, res = best_of(lambda: calibrate(*logs, 0.108), args.repeat)
@@ -126,6 +127,43 @@ def main() -> None:
     print(f"{'  part: calibration math (calibrate on arrays)':55s}{t_fit:8.3f} s   ({100 * t_fit / t_cli:.0f} %)")
     sp = res.stochastic.params  # type: ignore[union-attr]
     print(f"result: a0 {res.deterministic.bitrock.a0:.4f}, nu1 {sp.nu1:.4f}, nu2 {sp.nu2:.5f}, a0m {sp.a0m:.4f}")
+    law_fits(args.repeat)
+
+
+def law_fits(repeat: int) -> None:
+    """The law fit on the shipped lab-rig log's stick-slip window: the previous method (bounded
+    least squares of Eq. 5 from 4 fixed starts) against the global search (differential evolution
+    + 32 Sobol least-squares starts), per law, side by side: time and relative residual."""
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    from drill_twin.config import BitRockParams
+    from drill_twin.core.bitrock import LAW_BOUNDS, bit_torque
+    from drill_twin.core.calibration import bin_tob, fit_law, prepare_log
+
+    cols = np.genfromtxt(ROOT / "bags" / "rig_lab_log.csv", delimiter=",", skip_header=1)
+    t, w, tob, wob = cols[:, 0] * 1e-3, cols[:, 1] * np.pi / 30, cols[:, 2], cols[:, 3]
+    log = prepare_log("rig", t, w, t, tob, t_wob_s=t, wob_series_n=wob, window_s=(20.0, 40.0))
+    bins = bin_tob(log.bit_speed_rad_s, log.tob_nm, min_speed_rad_s=0.02 * np.pi)
+    lo, hi = (np.array(b) for b in zip(*LAW_BOUNDS["eq5"]))
+    y = bins.tob_nm
+
+    def old() -> float:  # the previous fit_bitrock: 4 starts, Table 2 first
+        best = None
+        for x0 in ((0.2290, 0.4687, 8.0031, 4.2250), (0.3, 1.0, 2.0, 1.0), (0.5, 3.0, 10.0, 8.0), (1.0, 0.2, 1.0, 0.2)):
+            f = lambda x: (np.asarray(bit_torque(bins.w_rad_s, log.wob_n, 0.025, BitRockParams(*x))) - y) / y.mean()  # noqa: E731
+            sol = least_squares(f, np.array(x0), bounds=(lo, hi), method="trf", x_scale="jac", max_nfev=2000)
+            best = sol if best is None or sol.cost < best.cost else best
+        return float(np.sqrt(2 * best.cost / y.size))
+
+    t_old, rms_old = best_of(old, repeat)
+    print(f"law fit on the lab-rig log (bags/rig_lab_log.csv, 20-40 s, {y.size} intervals), best of {repeat}:")
+    print(f"  {'eq5, 4-start least squares (previous)':44s}{t_old:8.3f} s   residual {100 * rms_old:6.2f} %")
+    for law in ("eq5", "stribeck", "linear"):
+        t_new, fit = best_of(lambda: fit_law(bins, log.wob_n, 0.025, law), repeat)
+        flag = "" if fit.honest else "  (on a bound: refused)"
+        print(f"  {law + ', global search':44s}{t_new:8.3f} s   residual {100 * fit.rms_rel:6.2f} %   "
+              f"({t_new / t_old:.1f}x the previous){flag}")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,9 @@
     .venv/bin/python benchmarks/bench_ros.py                 # all three, 60 s real-time run
     .venv/bin/python benchmarks/bench_ros.py --seconds 10    # a quicker look
     .venv/bin/python benchmarks/bench_ros.py --only realtime|lockstep|rates
+    # before/after, side by side in one run: the nodes of another tree (e.g. `git archive` of
+    # the previous commit unpacked in /tmp/base) against this one, alternated --repeat times
+    .venv/bin/python benchmarks/bench_ros.py --baseline /tmp/base --repeat 3 --seconds 20 --sim-seconds 30
 
 - realtime: plant_node (real-time mode) + controller_node as processes; a subscriber in a
   third process (this one) timestamps every ``dmm/bit_speed`` sample on arrival. Period
@@ -38,15 +41,21 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 
 
-def bench_realtime(seconds: float) -> dict:
+def _tree_env(tree: Path | None) -> dict[str, str]:
+    """Environment that makes child processes import drill_twin from ``tree`` (default: this one)."""
+    return {"PYTHONPATH": str(tree or ROOT)}
+
+
+def bench_realtime(seconds: float, tree: Path | None = None) -> dict:
     from rosutil import RosProbe, start_controller, start_plant
 
     summary = Path(tempfile.mkdtemp(prefix="bench_ros_")) / "summary.json"
     load0 = os.getloadavg()
+    env = _tree_env(tree)
     with RosProbe("bench_probe") as probe:
         bit = probe.collect("dmm/bit_speed", depth=100000)
-        with start_plant({"mode": "realtime", "summary_path": str(summary), "wob_kn": 191.0}) as plant, \
-                start_controller({"wob_kn": 191.0}, lockstep=False):
+        with start_plant({"mode": "realtime", "summary_path": str(summary), "wob_kn": 191.0}, env=env) as plant, \
+                start_controller({"wob_kn": 191.0}, lockstep=False, env=env):
             probe.spin_until(lambda: len(bit) > 0, 60.0, "the DMM stream")
             probe.spin_for(1.0)  # start-up transient of the processes
             n0 = len(bit)
@@ -77,16 +86,26 @@ def bench_realtime(seconds: float) -> dict:
     }
 
 
-def bench_lockstep(sim_seconds: float) -> dict:
-    from drill_twin.cli.up import closed_loop
+_LOCKSTEP = """
+import json, subprocess, sys
+from drill_twin.cli.up import closed_loop
+r = closed_loop("stiff", "lockstep", float(sys.argv[1]), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+print(json.dumps({"exit_code": r.exit_code, "report": r.report}))
+"""
 
+
+def bench_lockstep(sim_seconds: float, tree: Path | None = None) -> dict:
     import subprocess
+
+    from rosutil import loopback_env
 
     load0 = os.getloadavg()
     t0 = time.monotonic()
-    r = closed_loop("stiff", "lockstep", sim_seconds, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out = subprocess.run([sys.executable, "-c", _LOCKSTEP, repr(float(sim_seconds))], env=loopback_env(_tree_env(tree)),
+                         capture_output=True, text=True, check=True, cwd=tree or ROOT)
     wall = time.monotonic() - t0
-    rep = r.report or {}
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    rep = r["report"] or {}
     return {
         "sim_seconds": rep.get("sim_time_s"),
         "plant_wall_s": rep.get("wall_s"),
@@ -95,7 +114,7 @@ def bench_lockstep(sim_seconds: float) -> dict:
         "reply_rtt_p50_ms": rep.get("reply_rtt_p50_ms"),
         "reply_rtt_p99_ms": rep.get("reply_rtt_p99_ms"),
         "up_total_wall_s": wall,
-        "exit_code": r.exit_code,
+        "exit_code": r["exit_code"],
         "loadavg_before": load0,
     }
 
@@ -124,14 +143,55 @@ def bench_rates() -> list[dict]:
     return rows
 
 
+def side_by_side(a: argparse.Namespace) -> int:
+    """Baseline tree and this tree, alternated ``--repeat`` times: lock-step speed and real-time jitter."""
+    trees = [("before", a.baseline.resolve()), ("after", ROOT)]
+    rows: dict[str, list[dict]] = {"before": [], "after": []}
+    for i in range(a.repeat):
+        for label, tree in trees:
+            row: dict = {}
+            if a.only in (None, "lockstep"):
+                row["lockstep"] = bench_lockstep(a.sim_seconds, tree)
+            if a.only in (None, "realtime"):
+                row["realtime"] = bench_realtime(a.seconds, tree)
+            rows[label].append(row)
+            ls, rt = row.get("lockstep"), row.get("realtime")
+            parts = [f"run {i + 1} {label:6s} ({tree})"]
+            if ls:
+                parts.append(f"lock-step {ls['sim_s_per_wall_s']:.1f}x real time (exit {ls['exit_code']})")
+            if rt:
+                parts.append(f"50 Hz rx jitter p50/p99/max {rt['rx_jitter_p50_ms']:.2f}/{rt['rx_jitter_p99_ms']:.2f}/"
+                             f"{rt['rx_jitter_max_ms']:.2f} ms, max gap {rt['rx_max_gap_periods']:.2f} periods, "
+                             f"missed {rt['rx_missed_periods']}")
+            parts.append(f"load {os.getloadavg()[0]:.2f}")
+            print("; ".join(parts), flush=True)
+    print("summary (median over runs):")
+    for label, _ in trees:
+        rs = rows[label]
+        line = [f"  {label:6s}"]
+        if a.only in (None, "lockstep"):
+            line.append(f"lock-step {np.median([r['lockstep']['sim_s_per_wall_s'] for r in rs]):.1f}x real time")
+        if a.only in (None, "realtime"):
+            line.append(f"rx jitter p99 {np.median([r['realtime']['rx_jitter_p99_ms'] for r in rs]):.2f} ms, "
+                        f"max gap {np.median([r['realtime']['rx_max_gap_periods'] for r in rs]):.2f} periods")
+        print("; ".join(line))
+    print("  json:", json.dumps(rows))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="real-time run length [s] (default 60)")
     ap.add_argument("--sim-seconds", type=float, default=60.0, help="lock-step sim time [s] (default 60)")
     ap.add_argument("--only", choices=("realtime", "lockstep", "rates"), default=None)
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
+                    help="also run the nodes of the drill_twin tree in DIR, alternating with this one (before/after)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each tree (alternated) (default 1)")
     a = ap.parse_args()
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
+    if a.baseline is not None:
+        return side_by_side(a)
     if a.only in (None, "realtime"):
         r = bench_realtime(a.seconds)
         print(f"real-time, DMM 50 Hz over {r['seconds']:.1f} s ({r['samples']} samples), received in another process: "

@@ -11,15 +11,17 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 import yaml
 
 from .errors import ConfigError
-from .params import PARAMS_BY_NAME, STRATEGIES, defaults
+from .params import NODE_ONLY_PARAMS, PARAMS_BY_NAME, STRATEGIES, TABLE3_CP, TABLE4_CP, defaults
 
 __all__ = [
+    "LAWS",
     "Section",
     "StringConfig",
     "BitRockParams",
@@ -30,6 +32,8 @@ __all__ = [
     "TABLE4",
     "config_dir",
     "load_params",
+    "check_params",
+    "ros_params_document",
     "load_string_config",
     "load_stochastic",
     "twin_config",
@@ -107,18 +111,41 @@ class StringConfig:
         return self.sections[0].polar_moment_m4 * math.sqrt(self.density_kg_m3 * self.shear_modulus_pa)
 
 
+LAWS: tuple[str, ...] = PARAMS_BY_NAME["bitrock_law"].choices
+_DEFAULT = defaults()
+
+
 @dataclass(frozen=True)
 class BitRockParams:
-    """Bit-rock law of Eq. 5 (Table 2 defaults)."""
+    """Bit-rock law: Eq. 5 (``law='eq5'``, Table 2 defaults) or a static-friction family.
 
-    a0: float = 0.2290
-    a1: float = 0.4687
-    a2: float = 8.0031
-    a3: float = 4.2250
+    ``stribeck``: static ``mu_s``, Coulomb ``mu_c``, decay speed ``v_s_rad_s``, viscous
+    ``viscous_s_rad``; ``linear``: ``mu_s`` weakening by ``gamma_s_rad`` per rad/s down to
+    ``mu_min``. Both regularise sgn(w) as tanh(w / ``sign_eps_rad_s``). The formulas are in
+    :mod:`drill_twin.core.bitrock`.
+    """
+
+    a0: float = _DEFAULT["a0"]
+    a1: float = _DEFAULT["a1"]
+    a2: float = _DEFAULT["a2"]
+    a3: float = _DEFAULT["a3"]
+    law: str = _DEFAULT["bitrock_law"]
+    mu_s: float = _DEFAULT["mu_s"]
+    mu_c: float = _DEFAULT["mu_c"]
+    v_s_rad_s: float = _DEFAULT["v_s_rad_s"]
+    viscous_s_rad: float = _DEFAULT["viscous_s_rad"]
+    gamma_s_rad: float = _DEFAULT["gamma_s_rad"]
+    mu_min: float = _DEFAULT["mu_min"]
+    sign_eps_rad_s: float = _DEFAULT["sign_eps_rad_s"]
 
     def __post_init__(self) -> None:
-        for f, u in (("a0", "-"), ("a1", "s/rad"), ("a2", "s/rad"), ("a3", "s^2/rad^2")):
+        if self.law not in LAWS:
+            raise ConfigError(f"bitrock_law '{self.law}': choose one of {', '.join(LAWS)}")
+        for f, u in (("a0", "-"), ("a1", "s/rad"), ("a2", "s/rad"), ("a3", "s^2/rad^2"), ("mu_s", "-"), ("mu_c", "-"),
+                     ("viscous_s_rad", "s/rad"), ("gamma_s_rad", "s/rad"), ("mu_min", "-")):
             _nonneg("bit_rock", f, getattr(self, f), u)
+        _positive("bit_rock", "v_s_rad_s", self.v_s_rad_s, "rad/s")
+        _positive("bit_rock", "sign_eps_rad_s", self.sign_eps_rad_s, "rad/s")
 
 
 @dataclass(frozen=True)
@@ -151,8 +178,8 @@ class StochasticParams:
         return math.sqrt(1.0 - self.variance)
 
 
-TABLE3 = StochasticParams(nu1=0.3220, nu2=0.0368, a0m=0.2150)
-TABLE4 = StochasticParams(nu1=0.0317, nu2=0.0167, a0m=0.2290)
+TABLE3 = StochasticParams(**TABLE3_CP)
+TABLE4 = StochasticParams(**TABLE4_CP)
 
 
 @dataclass(frozen=True)
@@ -244,21 +271,35 @@ def config_dir() -> Path:
 
 def _read_yaml(path: str | os.PathLike) -> Any:
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise ConfigError(f"config file not found: {p}")
+    if not p.is_file():
+        raise ConfigError(f"{p} is not a file (give a YAML file)")
     try:
-        with p.open() as fh:
-            return yaml.safe_load(fh)
+        raw = p.read_bytes()
+    except OSError as err:
+        raise ConfigError(f"cannot read {p}: {err.strerror}") from err
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{p} is not UTF-8 text (byte 0x{raw[err.start]:02x} at offset {err.start}); "
+                          "save it as UTF-8") from err
+    try:
+        return yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise ConfigError(f"{p} is not valid YAML: {str(err).splitlines()[0]}") from err
+    except RecursionError as err:
+        raise ConfigError(f"{p} is nested too deeply to be a config file") from err
 
 
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+def _flatten(d: Mapping[Any, Any], prefix: str = "", where: str = "parameters") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
+        if not isinstance(k, str) or not k:
+            raise ConfigError(f"{where}: parameter names must be non-empty strings, got {k!r}")
         key = f"{prefix}{k}"
         if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
+            out.update(_flatten(v, key + ".", where))
         else:
             out[key] = v
     return out
@@ -268,83 +309,233 @@ def load_params(path: str | os.PathLike, node_names: tuple[str, ...] = ("plant_n
     """Read a ROS 2 params file or a plain YAML mapping as flat dotted keys.
 
     In a params file, ``/**`` comes first, then the sections of ``node_names`` (with or
-    without a namespace) in that order; later sections win.
+    without a namespace) in that order; later sections win. Values are returned as
+    written; :func:`twin_config` checks names, types and ranges.
     """
     data = _read_yaml(path)
     if data is None:
         return {}
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: expected a mapping at the top level")
+        raise ConfigError(f"{path}: expected a mapping at the top level (name: value lines), got {type(data).__name__}")
     sections = {k: v for k, v in data.items() if isinstance(v, Mapping) and "ros__parameters" in v}
     if not sections:
-        return _flatten(data)
+        return _flatten(data, where=str(path))
+    stray = [str(k) for k in data if k not in sections]
+    if stray:
+        raise ConfigError(f"{path}: a ROS params file holds only node sections (NODE: ros__parameters: ...); "
+                          f"move {', '.join(map(repr, stray))} under one (e.g. '/**')")
     out: dict[str, Any] = {}
-    order = ["/**"] + [k for n in node_names for k in sections if k.split("/")[-1] == n]
+    order = ["/**"] + [k for n in node_names for k in sections if str(k).split("/")[-1] == n]
     for key in order:
         if key in sections:
-            out.update(_flatten(sections[key]["ros__parameters"] or {}))
+            body = sections[key]["ros__parameters"]
+            if body is None:
+                continue
+            if not isinstance(body, Mapping):
+                raise ConfigError(f"{path}: '{key}: ros__parameters' must be a mapping of parameters, "
+                                  f"got {type(body).__name__}")
+            out.update(_flatten(body, where=str(path)))
     return out
 
 
-def load_string_config(path: str | os.PathLike | None = None, *, ir_kg_m2: float = 900.0,
+def _number(where: str, name: str, value: Any, unit: str, kind: type = float) -> Any:
+    """A finite number from a YAML value (ints for ``kind=int``), else ConfigError naming the field."""
+    pre = f"{where}: " if where else ""
+    bad = ConfigError(f"{pre}{name} must be a finite {'integer' if kind is int else 'number'} [{unit}], got {value!r}")
+    if isinstance(value, bool) or value is None:
+        raise bad
+    if isinstance(value, str):
+        try:
+            value = float(value.strip())  # YAML 1.1 reads 1e3 (no dot) as a string
+        except ValueError:
+            raise bad from None
+    if not isinstance(value, (int, float)):
+        raise bad
+    if isinstance(value, float) and not math.isfinite(value):
+        raise bad
+    if kind is int:
+        if isinstance(value, float) and value != int(value):
+            raise bad
+        return int(value)
+    return float(value)
+
+
+def _unknown_key(where: str | None, key: str, known: Iterable[str], what: str = "key") -> ConfigError:
+    """An error naming an unknown key, with the closest known one suggested (case-insensitive)."""
+    import difflib
+
+    known = list(known)
+    lower = {k.lower(): k for k in known}
+    close = difflib.get_close_matches(key.lower(), list(lower), n=1, cutoff=0.6)
+    pre = f"{where}: " if where else ""
+    if close:
+        return ConfigError(f"{pre}unknown {what} '{key}': did you mean '{lower[close[0]]}'?")
+    listing = "see config/twin.yaml for every parameter" if what == "parameter" else f"known: {', '.join(known)}"
+    return ConfigError(f"{pre}unknown {what} '{key}' ({listing})")
+
+
+_SECTION_KEYS = {"name": "", "do_m": "m", "di_m": "m", "length_m": "m", "elements": "-"}
+_STRING_KEYS = {"shear_modulus_pa": "Pa", "density_kg_m3": "kg/m^3", "bit_radius_m": "m",
+                "rayleigh_alpha_per_s": "1/s", "rayleigh_beta_s": "s"}
+
+
+def _section(where: str, d: Any, default_name: str, is_bit: bool) -> Section:
+    keys = ("do_m", "di_m", "length_m") if is_bit else ("name", "do_m", "di_m", "length_m", "elements")
+    if not isinstance(d, Mapping):
+        raise ConfigError(f"{where} must be a mapping with {', '.join(keys)}, got {d!r}")
+    for k in d:
+        if str(k) not in keys and not (is_bit and k == "name"):
+            raise _unknown_key(where, str(k), keys)
+    missing = [k for k in ("do_m", "di_m", "length_m") if k not in d]
+    if missing:
+        raise ConfigError(f"{where} lacks {', '.join(missing)} [m]")
+    vals = {k: _number(where, k, d[k], "m") for k in ("do_m", "di_m", "length_m")}
+    elements = 1 if is_bit or "elements" not in d else _number(where, "elements", d["elements"], "-", int)
+    name = "bit" if is_bit else d.get("name", default_name)
+    if not isinstance(name, (str, int, float)) or isinstance(name, bool):
+        raise ConfigError(f"{where}: name must be text, got {name!r}")
+    return Section(name=str(name), elements=elements, **vals)
+
+
+def load_string_config(path: str | os.PathLike | None = None, *, ir_kg_m2: float | None = None,
                        n_pipe_elements: int | None = None) -> StringConfig:
-    """Build a :class:`StringConfig` from a YAML file (default: Table 1)."""
+    """Build a :class:`StringConfig` from a YAML file (default: Table 1).
+
+    ``ir_kg_m2`` defaults to the schema's (:data:`drill_twin.params.PARAMS`). Every field
+    is checked: unknown keys (with a close match suggested), types, finiteness. A file is
+    read and checked once (while its size and modification time stay the same): every
+    :func:`twin_config` after the first reuses it.
+    """
     path = Path(path) if path else config_dir() / "drill_string.yaml"
-    data = _read_yaml(path)
-    if not isinstance(data, Mapping) or "sections" not in data or "bit" not in data:
-        raise ConfigError(f"{path}: a string config needs 'sections' and 'bit' (see config/drill_string.yaml)")
     try:
-        sections = tuple(Section(**{**s, "name": str(s.get("name", f"section {i}"))}) for i, s in enumerate(data["sections"]))
-        bit = Section(name="bit", **{k: v for k, v in data["bit"].items() if k != "name"})
-        extra = {k: float(data[k]) for k in ("shear_modulus_pa", "density_kg_m3", "bit_radius_m",
-                                             "rayleigh_alpha_per_s", "rayleigh_beta_s") if k in data}
-        if "lumping" in data:
-            extra["lumping"] = str(data["lumping"])
-    except TypeError as err:
-        raise ConfigError(f"{path}: {err}") from err
-    cfg = StringConfig(sections=sections, bit=bit, ir_kg_m2=float(ir_kg_m2), **extra)
+        st = path.stat()
+        key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None
+    sections, bit, extra = _string_file(*key) if key is not None and path.is_file() else _parse_string_file(path)
+    ir = PARAMS_BY_NAME["ir_kg_m2"].default if ir_kg_m2 is None else ir_kg_m2
+    cfg = StringConfig(sections=sections, bit=bit, ir_kg_m2=_number("string", "ir_kg_m2", ir, "kg m^2"), **extra)
     return cfg.with_pipe_elements(n_pipe_elements) if n_pipe_elements else cfg
 
 
+@lru_cache(maxsize=32)
+def _string_file(resolved: str, _mtime_ns: int, _size: int) -> tuple[tuple[Section, ...], Section, dict[str, Any]]:
+    return _parse_string_file(Path(resolved))
+
+
+def _parse_string_file(path: Path) -> tuple[tuple[Section, ...], Section, dict[str, Any]]:
+    data = _read_yaml(path)
+    if not isinstance(data, Mapping) or "sections" not in data or "bit" not in data:
+        raise ConfigError(f"{path}: a string config needs 'sections' and 'bit' (see config/drill_string.yaml)")
+    known = ("sections", "bit", "lumping", *_STRING_KEYS)
+    for k in data:
+        if str(k) not in known:
+            raise _unknown_key(str(path), str(k), known)
+    secs = data["sections"]
+    if not isinstance(secs, list) or not secs:
+        raise ConfigError(f"{path}: 'sections' must be a non-empty list of sections (do_m, di_m, length_m, elements)")
+    sections = tuple(_section(f"{path}: sections[{i}]", s, f"section {i}", False) for i, s in enumerate(secs))
+    bit = _section(f"{path}: bit", data["bit"], "bit", True)
+    extra: dict[str, Any] = {k: _number(str(path), k, data[k], u) for k, u in _STRING_KEYS.items() if k in data}
+    if "lumping" in data:
+        if not isinstance(data["lumping"], str):
+            raise ConfigError(f"{path}: lumping must be 'node' or 'half', got {data['lumping']!r}")
+        extra["lumping"] = data["lumping"]
+    return sections, bit, extra
+
+
+_STOCHASTIC_KEYS = ("nu1", "nu2", "a0m")
+
+
 def load_stochastic(spec: str | os.PathLike) -> StochasticParams:
-    """``table3``, ``table4`` or a YAML file with nu1, nu2, a0m (plain or ROS params)."""
+    """``table3``, ``table4`` or a YAML file with nu1, nu2, a0m (plain or ROS params).
+
+    The file may hold other twin parameters too (e.g. a ``calibrate`` output); each is
+    checked as :func:`twin_config` checks it.
+    """
     s = str(spec)
     if s.lower() == "table3":
         return TABLE3
     if s.lower() == "table4":
         return TABLE4
-    p = load_params(s)
-    missing = [k for k in ("nu1", "nu2", "a0m") if k not in p]
+    raw = load_params(s)
+    missing = [k for k in _STOCHASTIC_KEYS if k not in raw]
     if missing:
         raise ConfigError(f"{s}: stochastic file lacks {', '.join(missing)} (use table3, table4 or a YAML with nu1, nu2, a0m)")
-    return StochasticParams(nu1=float(p["nu1"]), nu2=float(p["nu2"]), a0m=float(p["a0m"]))
+    p = _typed(raw, where=s)
+    return StochasticParams(nu1=p["nu1"], nu2=p["nu2"], a0m=p["a0m"])
 
 
-def _typed(params: Mapping[str, Any]) -> dict[str, Any]:
+def _ignored_param(name: str) -> bool:
+    """Names a params file may hold that are not the twin's: ROS's own and the nodes' own."""
+    return name in NODE_ONLY_PARAMS or name.startswith("qos_overrides.")
+
+
+def ros_params_document(path: str | os.PathLike) -> dict[str, Any]:
+    """The YAML document to hand the nodes as ``--params-file``, from a params file of either shape.
+
+    A plain mapping is wrapped in ``/**: ros__parameters:``; a ROS params file keeps its
+    sections. A schema parameter of type float written as an integer (``wob_kn: 245``,
+    which rclpy refuses for a double) becomes a float, so the nodes take every file
+    ``simulate --config`` takes.
+    """
+    data = _read_yaml(path)
+    load_params(path)  # the shape checks, with their messages
+    if data is None:
+        data = {}
+    sections = {k: v for k, v in data.items() if isinstance(v, Mapping) and "ros__parameters" in v}
+    doc = sections if sections else {"/**": {"ros__parameters": data}}
+
+    def fix(d: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            name = f"{prefix}{k}"
+            if isinstance(v, Mapping):
+                out[k] = fix(v, name + ".")
+                continue
+            spec = PARAMS_BY_NAME.get(name)
+            if spec is not None and spec.type is float and isinstance(v, int) and not isinstance(v, bool):
+                v = float(v)
+            out[k] = v
+        return out
+
+    return {str(k): {**v, "ros__parameters": fix(v["ros__parameters"] or {}, "")} for k, v in doc.items()}
+
+
+def check_params(params: Mapping[str, Any], where: str | None = None) -> dict[str, Any]:
+    """Check flat parameters as :func:`twin_config` does (names, types, ranges); ``where``
+    (e.g. the file) starts each message. Returns the schema defaults updated with them, typed."""
+    return _typed(params, where)
+
+
+def _typed(params: Mapping[str, Any], where: str | None = None) -> dict[str, Any]:
+    """The schema's defaults updated with ``params``, each checked: name, type, finiteness, range.
+
+    An unknown name is an error (with the closest schema name suggested); ROS's own and
+    the nodes' own parameters (:data:`drill_twin.params.NODE_ONLY_PARAMS`) pass unchecked.
+    """
+    pre = f"{where}: " if where else ""
     out = defaults()
     for k, v in params.items():
         spec = PARAMS_BY_NAME.get(k)
         if spec is None:
-            continue  # e.g. use_sim_time, node-specific extras
-        try:
-            if spec.type is bool:
-                if not isinstance(v, bool):
-                    raise TypeError
-                out[k] = v
-            elif spec.type is int:
-                if isinstance(v, bool) or float(v) != int(v):
-                    raise TypeError
-                out[k] = int(v)
-            elif spec.type is float:
-                out[k] = float(v)
-            else:
-                out[k] = str(v)
-        except (TypeError, ValueError) as err:
-            raise ConfigError(f"parameter {k} must be {spec.type.__name__}, got {v!r}") from err
+            if _ignored_param(str(k)):
+                continue
+            raise _unknown_key(where, str(k), PARAMS_BY_NAME, "parameter")
+        if spec.type is bool:
+            if not isinstance(v, bool):
+                raise ConfigError(f"{pre}parameter {k} must be bool (true or false), got {v!r}")
+            out[k] = v
+        elif spec.type is int or spec.type is float:
+            out[k] = _number(where, f"parameter {k}", v, spec.unit or "-", spec.type)
+        else:
+            if not isinstance(v, str):
+                raise ConfigError(f"{pre}parameter {k} must be text (str), got {v!r}")
+            out[k] = v
         if spec.min is not None and spec.type in (int, float) and not (spec.min <= out[k] <= spec.max):
-            raise ConfigError(f"parameter {k} = {out[k]} [{spec.unit}] is outside [{spec.min}, {spec.max}]")
+            raise ConfigError(f"{pre}parameter {k} = {out[k]} [{spec.unit}] is outside [{spec.min}, {spec.max}]")
         if spec.choices and out[k] not in spec.choices:
-            raise ConfigError(f"parameter {k} = '{out[k]}': choose one of {', '.join(spec.choices)}")
+            raise ConfigError(f"{pre}parameter {k} = '{out[k]}': choose one of {', '.join(spec.choices)}")
     return out
 
 
@@ -370,7 +561,9 @@ def twin_config(params: Mapping[str, Any] | None = None, *, continuous: bool = F
     stoch = StochasticParams(p["nu1"], p["nu2"], p["a0m"]) if p["stochastic"] else None
     return TwinConfig(
         string=string,
-        bitrock=BitRockParams(p["a0"], p["a1"], p["a2"], p["a3"]),
+        bitrock=BitRockParams(p["a0"], p["a1"], p["a2"], p["a3"], law=p["bitrock_law"], mu_s=p["mu_s"], mu_c=p["mu_c"],
+                              v_s_rad_s=p["v_s_rad_s"], viscous_s_rad=p["viscous_s_rad"],
+                              gamma_s_rad=p["gamma_s_rad"], mu_min=p["mu_min"], sign_eps_rad_s=p["sign_eps_rad_s"]),
         stochastic=stoch,
         controller=ctrl,
         set_speed_rpm=p["set_speed_rpm"],

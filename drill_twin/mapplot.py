@@ -19,12 +19,13 @@ from numpy.typing import NDArray
 
 from .core.severity import SEVERE
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .maps import MapResult
+if TYPE_CHECKING:  # pragma: no cover - a type only: the maps package imports this module
+    from .maps.result import MapResult
 
 __all__ = ["plot_map", "plot_compare", "LEVELS"]
 
-LEVELS = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8)
+LEVELS = tuple(sorted({0.2, 0.4, 0.6, SEVERE, 1.0, 1.2, 1.4, 1.6, 1.8}))  # SEVERE drawn bold
+# the paper's field logs (FIELD_POINTS of drill_twin.maps.spec), labelled
 _FIELD = ((120.0, 245.0, "field 245 kN (stick-slip)"), (120.0, 191.0, "field 191 kN"))
 
 
@@ -88,7 +89,7 @@ def _contours(ax, res: "MapResult", z: NDArray[np.float64], style: str, color: s
         ax.clabel(c8, fmt="%.1f", fontsize=8)
     except (ValueError, TypeError):
         return
-    ax.plot([], [], color=color, ls=style, lw=2.6, label=f"{label} (0.8 bold)")
+    ax.plot([], [], color=color, ls=style, lw=2.6, label=f"{label} ({SEVERE:g} bold)")
 
 
 def _sweep(ax, res: "MapResult", pct: NDArray[np.float64]) -> None:
@@ -99,7 +100,7 @@ def _sweep(ax, res: "MapResult", pct: NDArray[np.float64]) -> None:
         x, det, st, lab, fixed = res.rpm, res.det[:, 0], pct[:, 0], "top speed [rpm]", f"{res.wob_kn[0]:g} kN"
     ax.plot(x, det, "o-", color="tab:blue", label="deterministic")
     ax.plot(x, st, "s--", color="tab:red", label=f"stochastic P{res.percentile:g}")
-    ax.axhline(SEVERE, color="k", lw=2.0, label="0.8 (severe)")
+    ax.axhline(SEVERE, color="k", lw=2.0, label=f"{SEVERE:g} (severe)")
     ax.set_xlabel(lab)
     ax.set_ylabel("stick-slip severity [-]")
     ax.set_title(f"{res.spec_settings.get('controller', '?')} at {fixed}", fontsize=9)
@@ -160,7 +161,7 @@ def plot_compare(a: "MapResult", b: "MapResult", path: str | os.PathLike, label_
     _field_points(ax, a)
     ax.set_xlabel("top speed [rpm]")
     ax.set_ylabel("WOB [kN]")
-    ax.set_title("severity contours: A solid, B dashed (0.8 bold)", fontsize=9)
+    ax.set_title(f"severity contours: A solid, B dashed ({SEVERE:g} bold)", fontsize=9)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper left")
     fig.savefig(path, dpi=110, bbox_inches="tight")

@@ -9,9 +9,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ParamSpec", "PARAMS", "PARAMS_BY_NAME", "defaults", "STRATEGIES", "NODE_ONLY_PARAMS", "ROS_PARAMS"]
+__all__ = ["ParamSpec", "PARAMS", "PARAMS_BY_NAME", "defaults", "STRATEGIES", "NODE_ONLY_PARAMS", "ROS_PARAMS", "TABLE3_CP", "TABLE4_CP"]
 
 STRATEGIES = ("stiff", "softspeed", "ztorque")
+
+#: The paper's coupled-process parameters (Table 3: calibrated; Table 4: severer). The schema's
+#: nu1/nu2/a0m defaults are Table 3, and drill_twin.config.TABLE3/TABLE4 are built from these.
+TABLE3_CP = {"nu1": 0.3220, "nu2": 0.0368, "a0m": 0.2150}
+TABLE4_CP = {"nu1": 0.0317, "nu2": 0.0167, "a0m": 0.2290}
 
 
 @dataclass(frozen=True)
@@ -52,9 +57,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     _P("sign_eps_rad_s", 0.05, "sgn(w) regularised as tanh(w/eps) (stribeck, linear laws); its slope at rest "
        "Wob R mu_s / eps must suit the step dt_s", "rad/s", 1e-6, 10.0),
     _P("stochastic", False, "stochastic bit-rock (coupled process, Eq. 14-18)"),
-    _P("nu1", 0.3220, "CP nu1 (Table 3)", "s^2/rad^2", 1e-9, 100.0),
-    _P("nu2", 0.0368, "CP nu2 (Table 3); must satisfy nu2 < sqrt(2 nu1)", "s/rad", 1e-9, 100.0),
-    _P("a0m", 0.2150, "CP mean a0 (Table 3)", "-", 0.0, 10.0),
+    _P("nu1", TABLE3_CP["nu1"], "CP nu1 (Table 3)", "s^2/rad^2", 1e-9, 100.0),
+    _P("nu2", TABLE3_CP["nu2"], "CP nu2 (Table 3); must satisfy nu2 < sqrt(2 nu1)", "s/rad", 1e-9, 100.0),
+    _P("a0m", TABLE3_CP["a0m"], "CP mean a0 (Table 3)", "-", 0.0, 10.0),
     _P("seed", 0, "random seed of the stochastic bit-rock", "-", 0, 2**31 - 1, read_only=True),
     _P("dt_s", 0.001, "integrator step (stochastic Heun)", "s", 1e-5, 0.01, read_only=True),
     _P("control_rate_hz", 100.0, "top-drive control / top_drive/speed rate", "Hz", 1.0, 1000.0, read_only=True),
@@ -88,4 +93,5 @@ NODE_ONLY_PARAMS = ROS_PARAMS | frozenset({
     "mode", "reply_timeout_s", "watchdog_timeout_s", "fallback", "duration_s", "startup_timeout_s",
     "min_dmm_subscribers", "await_subscriber", "summary_path", "severity_window_s", "diagnostics_period_s",
     "flush_period_s", "discovery_period_s", "discovery_warn_s", "queue_depth",
+    "max_torque_cmd_nm", "ack_timeout_s",  # plant_node (helper G, issue 9)
 })

@@ -43,12 +43,12 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "ros: starts real ROS 2 nodes over DDS on loopback")
 
 
-# Tests of real node processes over real DDS run on a shared 2-core machine, where discovery
-# can take seconds and the scheduler can hold a process past a deadline. Each such test is
-# re-run up to twice (pytest-rerunfailures); reruns are reported in the summary line
-# ("N rerun"), and a real defect still fails all three attempts.
-_DDS_MODULES = {"test_ros_health", "test_ros_lockstep", "test_ros_params", "test_ros_realtime", "test_record",
-                "test_play", "test_calibration_recovery"}
+# Tests of real node processes over real DDS (marked ``ros``). No reruns: a test that passes
+# on a rerun hides a race. They wait on conditions (matched endpoints, acknowledged samples,
+# a process gone), never on a guessed sleep or deadline, and pass on a machine loaded by
+# other work (docs/ros.md, "Tests").
+_DDS_MODULES = {"test_ros_health", "test_ros_lockstep", "test_ros_params", "test_ros_realtime",
+                "test_record", "test_play", "test_calibration_recovery"}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -56,9 +56,30 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         module = getattr(item, "module", None)
         if (module is not None and module.__name__ in _DDS_MODULES) or "ros_env" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.ros)
-            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=2))
 
 
 @pytest.fixture
 def ros_env() -> dict[str, str]:
     return require_loopback_env()
+
+
+@pytest.fixture
+def private_domain(monkeypatch: pytest.MonkeyPatch) -> str:
+    """A ROS domain of this test's own (for the probe and every child it starts).
+
+    For tests that SIGKILL a node: a killed process's readers stay matched on the graph
+    until their DDS lease expires (tens of seconds), and a writer that ends a run waits for
+    its readers' acknowledgements. Kept in a domain of its own, they cannot slow later tests.
+    """
+    base = int(os.environ["ROS_DOMAIN_ID"])
+    domain = str(102 + (base + 7 * _private_count()) % 100)
+    monkeypatch.setenv("ROS_DOMAIN_ID", domain)
+    return domain
+
+
+_PRIVATE = [0]
+
+
+def _private_count() -> int:
+    _PRIVATE[0] += 1
+    return _PRIVATE[0]

@@ -119,14 +119,16 @@ class NodeProcess:
 def start_plant(params: Mapping[str, Any] | None = None, **kw: Any) -> NodeProcess:
     """plant_node in a process; lock-step unless ``params['mode']`` says otherwise."""
     p = {"mode": "lockstep", **(params or {})}  # lock-step: the plant drives its own clock (no use_sim_time)
-    return NodeProcess("drill_twin.ros.plant_node", p, name="plant", **kw)
+    kw.setdefault("name", "plant")
+    return NodeProcess("drill_twin.ros.plant_node", p, **kw)
 
 
 def start_controller(params: Mapping[str, Any] | None = None, *, lockstep: bool = True, **kw: Any) -> NodeProcess:
     p = dict(params or {})
     if lockstep:
         p.setdefault("use_sim_time", True)
-    return NodeProcess("drill_twin.ros.controller_node", p, name="controller", **kw)
+    kw.setdefault("name", "controller")
+    return NodeProcess("drill_twin.ros.controller_node", p, **kw)
 
 
 # --------------------------------------------------------------------------- in-process

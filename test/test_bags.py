@@ -359,7 +359,7 @@ def test_csv_export_import_round_trip_is_exact(tmp_path: Path, capsys: pytest.Ca
     ("text", "args", "pattern"),
     [
         ("t_s,rig/rpm\n0.0,120\n0.02,12O\n", [], r"field\.csv:3: column 'rig/rpm': '12O' is not a number"),
-        ("t_s,rig rpm\n0.0,120\n", [], r"column names 'rig rpm' are not valid ROS topic names"),
+        ("t_s,[%]\n0.0,120\n", [], r"column name '\[%\]' gives no ROS topic name; give it one with --rename"),
         ("t_s,rpm\n0.0,120\n", ["--time-column", "time"], r"no time column 'time'; the header is t_s, rpm"),
         ("t_s,rpm\n-1.0,120\n", [], r"before 0 \(give --t0-ns\)"),
         ("t_s,rpm\n", [], r"no samples"),
@@ -395,3 +395,287 @@ def test_raw_window_selects_a_time_span(tmp_path: Path) -> None:
     assert raw.window(None, None) is raw and len(raw.window(0.9)) == 10
     with pytest.raises(BagError, match=r"no messages from 2 s to 3 s \(the bag spans 0 to 0\.990 s\)"):
         raw.window(2.0, 3.0)
+
+
+# --------------------------------------------------------------------------- bags from other tools
+# rosbag2 writes a topic's QoS into metadata.yaml and into the .db3; the two texts differ in
+# rosbag2's own test bags (talker 20 messages, convert_a 150, cdr_test 7), which rosbags'
+# reader takes as different connections and reads nothing. These bags are built with the
+# sqlite3 module in rosbag2's schemas of each era, their QoS texts differing the same way.
+_QOS_DB = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 2147483647\n"
+           "    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n"
+           "  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n"
+           "  avoid_ros_namespace_conventions: false")
+_QOS_META = _QOS_DB.replace("reliability: 1", "reliability: 2").replace("depth: 0", "depth: 10")
+
+_SCHEMAS = {
+    # Dashing/Eloquent (metadata version 3): no QoS column
+    "v3": ["CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
+           "serialization_format TEXT NOT NULL)"],
+    # Foxy (version 4): QoS column
+    "v4": ["CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
+           "serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL)"],
+    # Humble (version 5/6): schema and metadata tables
+    "v6": ["CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL)",
+           "CREATE TABLE metadata(id INTEGER PRIMARY KEY, metadata_version INTEGER NOT NULL, metadata TEXT NOT NULL)",
+           "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
+           "serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL)"],
+    # Jazzy/Kilted (version 9): type hashes and message definitions
+    "v9": ["CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL)",
+           "CREATE TABLE metadata(id INTEGER PRIMARY KEY, metadata_version INTEGER NOT NULL, metadata TEXT NOT NULL)",
+           "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
+           "serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL, type_description_hash TEXT NOT NULL)",
+           "CREATE TABLE message_definitions(id INTEGER PRIMARY KEY, topic_type TEXT NOT NULL, encoding TEXT NOT NULL, "
+           "encoded_message_definition TEXT NOT NULL, type_description_hash TEXT NOT NULL)"],
+}
+_MESSAGES = ("CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT NULL, "
+             "data BLOB NOT NULL)", "CREATE INDEX timestamp_idx ON messages (timestamp ASC)")
+
+
+def _cdr(msgtype: str, k: int) -> bytes:
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    if msgtype == "std_msgs/msg/String":
+        return bytes(store.serialize_cdr(store.types[msgtype](data=f"Hello World: {k}"), msgtype))
+    return encode_scalar_only(np.array([0.5 * k]), "float64")[0]
+
+
+def _official_sqlite_bag(out: Path, era: str, topics: list[tuple[str, str, int]], *,
+                         meta_counts: dict[str, int] | None = None, metadata: bool = True) -> Path:
+    """A rosbag2 sqlite3 bag as rosbag2 of ``era`` writes it; metadata.yaml's QoS text differs from the .db3's."""
+    import sqlite3
+
+    import yaml
+
+    out.mkdir()
+    db = sqlite3.connect(out / f"{out.name}_0.db3")
+    for sql in (*_SCHEMAS[era], *_MESSAGES):
+        db.execute(sql)
+    if era in ("v6", "v9"):
+        db.execute("INSERT INTO schema VALUES (?, ?)", (3 if era == "v6" else 4, "humble" if era == "v6" else "kilted"))
+    t0 = 1_585_866_235_112_411_371
+    for tid, (name, msgtype, n) in enumerate(topics, start=1):
+        row = [tid, name, msgtype, "cdr"] + ([_QOS_DB] if era != "v3" else []) + (["RIHS01_00"] if era == "v9" else [])
+        db.execute(f"INSERT INTO topics VALUES ({','.join('?' * len(row))})", row)
+        if era == "v9":
+            db.execute("INSERT INTO message_definitions (topic_type, encoding, encoded_message_definition, "
+                       "type_description_hash) VALUES (?, 'ros2msg', ?, 'RIHS01_00')",
+                       (msgtype, "string data" if msgtype.endswith("String") else "float64 data"))
+        for k in range(n):
+            db.execute("INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)",
+                       (tid, t0 + k * 100_000_000 + tid, _cdr(msgtype, k)))
+    db.commit()
+    db.close()
+    if metadata:
+        counts = {name: n for name, _, n in topics} | (meta_counts or {})
+        info = {"version": {"v3": 3, "v4": 4, "v6": 6, "v9": 9}[era], "storage_identifier": "sqlite3",
+                "relative_file_paths": [f"{out.name}_0.db3"], "duration": {"nanoseconds": 1},
+                "starting_time": {"nanoseconds_since_epoch": t0}, "message_count": sum(counts.values()),
+                "topics_with_message_count": [
+                    {"topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
+                                        **({"offered_qos_profiles": _QOS_META} if era != "v3" else {})},
+                     "message_count": counts[name]} for name, msgtype, _ in topics],
+                "compression_format": "", "compression_mode": ""}
+        (out / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}))
+    return out
+
+
+OFFICIAL = {
+    "talker": ("v4", [("/topic", "std_msgs/msg/String", 10), ("/dmm/tob", "std_msgs/msg/Float64", 10)], 20),
+    "convert_a": ("v6", [("/a_empty", "std_msgs/msg/Float64", 50), ("/a_basic", "std_msgs/msg/Float64", 100)], 150),
+    "cdr_test": ("v3", [("/test_topic", "std_msgs/msg/String", 3), ("/array_topic", "std_msgs/msg/Float64", 4)], 7),
+    "kilted": ("v9", [("/dmm/bit_speed", "std_msgs/msg/Float64", 12)], 12),
+}
+
+
+@pytest.mark.parametrize("name", sorted(OFFICIAL))
+def test_official_sqlite3_bags_read_every_message(tmp_path: Path, name: str) -> None:
+    era, topics, total = OFFICIAL[name]
+    bag = _official_sqlite_bag(tmp_path / name, era, topics)
+    if era != "v3":  # the reproduction: rosbags matches topics by QoS text too and reads none
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
+            assert sum(1 for _ in r.messages(connections=r.connections)) == 0
+    info = bag_info(bag)
+    assert info.format == "rosbag2/sqlite3" and info.message_count == total and info.warnings == ()
+    assert {t.name: t.count for t in info.topics} == {n: k for n, _, k in topics}
+    assert len(read_raw(bag)) == total
+    for topic, msgtype, n in topics:
+        if msgtype.endswith("Float64"):
+            s = read_float_series(bag, [topic])[topic]
+            np.testing.assert_array_equal(s.values, 0.5 * np.arange(n))
+    raw = read_raw(bag, ["/topic"]) if name == "talker" else None
+    if raw is not None:
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.ROS2_KILTED)
+        assert store.deserialize_cdr(raw.data[3], "std_msgs/msg/String").data == "Hello World: 3"
+        assert raw.topics[0].qos and raw.topics[0].qos[0]["reliability"] == 1  # the .db3's QoS, for the player
+
+
+def test_sqlite3_count_disagreeing_with_metadata_is_a_warning(tmp_path: Path, capsys) -> None:
+    bag = _official_sqlite_bag(tmp_path / "talker", "v4", OFFICIAL["talker"][1], meta_counts={"/topic": 12})
+    info = bag_info(bag)
+    assert info.message_count == 20
+    assert info.warnings == ("metadata.yaml counts 12 messages on /topic, the storage holds 10",)
+    assert cli_main(["bag", "info", str(bag)]) == 0
+    cap = capsys.readouterr()
+    assert "Messages:     20" in cap.out
+    assert "warning: metadata.yaml counts 12 messages on /topic, the storage holds 10" in cap.err.splitlines()
+
+
+@pytest.mark.parametrize("how", ["file", "directory"])
+def test_bare_db3_reads(tmp_path: Path, how: str) -> None:
+    bag = _official_sqlite_bag(tmp_path / "talker", "v4", OFFICIAL["talker"][1], metadata=False)
+    path = next(bag.glob("*.db3")) if how == "file" else bag
+    info = bag_info(path)
+    assert info.format == "rosbag2/sqlite3" and info.message_count == 20
+    np.testing.assert_array_equal(read_float_series(path, ["dmm/tob"])["dmm/tob"].values, 0.5 * np.arange(10))
+
+
+def test_export_keeps_messages_that_share_a_time_stamp(tmp_path: Path) -> None:
+    """A topic faster than /clock: several messages per stamp. Every one is a row of the CSV."""
+    t = T0_NS + np.repeat(np.arange(100, dtype=np.int64) * 10_000_000, 10)  # 1000 messages, 100 stamps
+    v = np.arange(1000.0)
+    bag = write_float_bag(tmp_path / "b", {"dmm/tob": (t, v), "dmm/wob": (t[::10], v[::10])})
+    csvf = tmp_path / "x.csv"
+    assert cli_main(["bag", "export", str(bag), "--out", str(csvf)]) == 0
+    lines = csvf.read_text().splitlines()
+    assert len(lines) == 1 + 1000
+    back = cli_main(["bag", "import", str(csvf), "--out", str(tmp_path / "c"), "--time-unit", "ns"])
+    assert back == 0
+    got = read_float_series(tmp_path / "c", ["dmm/tob", "dmm/wob"])
+    np.testing.assert_array_equal(got["dmm/tob"].values, v)
+    np.testing.assert_array_equal(got["dmm/tob"].t_ns, t)
+    np.testing.assert_array_equal(got["dmm/wob"].values, v[::10])
+
+
+def _mcap_chunks(path: Path) -> list:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        return sorted(make_reader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+@pytest.mark.parametrize("where", ["payload", "length"])
+def test_flipped_byte_in_one_chunk_loses_only_that_chunk(tmp_path: Path, compression: str, where: str,
+                                                         capsys) -> None:
+    n = 1600
+    t = T0_NS + np.arange(n, dtype=np.int64) * 20_000_000
+    good = write_float_mcap(tmp_path / "good.mcap", {"dmm/tob": (t, np.arange(n, dtype=float))},
+                            compression=compression, chunk_size=1500)
+    chunks = _mcap_chunks(good)
+    assert len(chunks) >= 35
+    c5 = chunks[4]
+    data = bytearray(good.read_bytes())
+    data[c5.chunk_start_offset + (c5.chunk_length - 40 if where == "payload" else 3)] ^= 0x10
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    s = read_float_series(bad, ["dmm/tob"])["dmm/tob"]
+    lost = (t >= c5.message_start_time) & (t <= c5.message_end_time)
+    assert 0 < lost.sum() < n / 10
+    np.testing.assert_array_equal(s.t_ns, t[~lost])  # every other chunk, the 29 after it included
+    info = bag_info(bad)
+    assert info.damage is not None and "chunk index" in info.damage and f"{lost.sum()} lost" in info.damage
+    assert "no footer" not in info.damage and "footer and summary intact" in info.damage
+    before = bad.read_bytes()
+    res = repair_bag(bad)
+    assert bad.read_bytes() == before and not (tmp_path / "bad.mcap.damaged").exists()  # the loss is not written
+    assert any(a.startswith("left bad.mcap as it is") for a in res.actions)
+
+
+def _hand_mcap(path: Path, chunks: list[bytes], encoding: str = "cdr", compression: str = "zstd") -> None:
+    """An MCAP file written record by record (the mcap library's record classes)."""
+    import zlib
+
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Schema
+
+    text, _ = __import__("drill_twin.io.mcapwrite", fromlist=["msgdef_for"]).msgdef_for("std_msgs/msg/Float64")
+    b = RecordBuilder()
+    Header(profile="ros2", library="test").write(b)
+    Schema(id=1, name="std_msgs/msg/Float64", encoding="ros2msg", data=text.encode()).write(b)
+    Channel(id=1, topic="/dmm/tob", message_encoding=encoding, metadata={}, schema_id=1).write(b)
+    for inner in chunks:
+        import zstandard
+
+        half = len(inner) // 2  # two zstd frames, as a streaming compressor may emit them
+        comp = (zstandard.ZstdCompressor().compress(inner[:half]) + zstandard.ZstdCompressor().compress(inner[half:])
+                if compression == "zstd" else inner)
+        Chunk(compression=compression if compression == "zstd" else "", data=comp, message_start_time=0,
+              message_end_time=0, uncompressed_crc=zlib.crc32(inner), uncompressed_size=len(inner)).write(b)
+    DataEnd(data_section_crc=0).write(b)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(b)
+    path.write_bytes(b"\x89MCAP0\r\n" + b.end() + b"\x89MCAP0\r\n")
+
+
+def _messages(values: list[float], t0: int) -> bytes:
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Message
+
+    b = RecordBuilder()
+    for k, v in enumerate(values):
+        Message(channel_id=1, log_time=t0 + k, data=encode_scalar_only(np.array([v]), "float64")[0],
+                publish_time=t0 + k, sequence=k).write(b)
+    return b.end()
+
+
+def test_zstd_chunk_of_two_frames_reads_fully(tmp_path: Path) -> None:
+    f = tmp_path / "two.mcap"
+    _hand_mcap(f, [_messages([float(k) for k in range(40)], T0_NS), _messages([100.0, 101.0], T0_NS + 100)])
+    s = read_float_series(f, ["dmm/tob"])["dmm/tob"]
+    np.testing.assert_array_equal(s.values, [*range(40), 100.0, 101.0])
+    assert bag_info(f).damage is None
+
+
+def test_unknown_message_encoding_is_an_error(tmp_path: Path) -> None:
+    f = tmp_path / "json.mcap"
+    _hand_mcap(f, [_messages([1.0, 2.0], T0_NS)], encoding="json", compression="none")
+    info = bag_info(f)
+    assert info.message_count == 2 and not info.topic("dmm/tob").numeric
+    with pytest.raises(BagError, match="message encoding 'json', which is not CDR"):
+        read_float_series(f, ["dmm/tob"])
+    with pytest.raises(BagError, match="message encoding 'json'"):
+        read_raw(f)
+    with pytest.raises(BagError, match="no topic with a numeric 'data' field"):
+        read_float_series(f)
+
+
+def test_writer_puts_records_in_time_order_across_topics(tmp_path: Path) -> None:
+    """The recorder's pattern: /clock written at once, a message held for its /clock written
+    after it with an earlier stamp, flushes in between. The file must be in log-time order
+    (the mcap library's reader in file order), with nothing late."""
+    from mcap.reader import make_reader
+
+    w = BagDirWriter(tmp_path / "rec")
+    a = w.add_topic("/clock_like", "std_msgs/msg/Float64")
+    b = w.add_topic("/dmm/tob", "std_msgs/msg/Float64")
+    raw = encode_scalar_only(np.array([1.0]), "float64")[0]
+    for k in range(100):
+        w.write(a, 1000 * (k + 1), raw)  # the clock k+1 arrives
+        w.write(b, 1000 * k + 500, raw)  # then the message stamped by clock k
+        if k % 10 == 9:
+            w.flush(hold_from_ns=1000 * (k + 1))  # what may still come is stamped >= the latest clock
+            assert w._mcap.held >= 1
+    w.close()
+    with open(w.mcap_path, "rb") as fh:
+        times = [m.log_time for _s, _c, m in make_reader(fh).iter_messages(log_time_order=False)]
+    assert len(times) == 200 and times == sorted(times)
+    assert w.late == 0
+    info = bag_info(tmp_path / "rec")
+    assert info.message_count == 200 and info.damage is None
+
+
+def test_writer_counts_a_message_too_late_to_place(tmp_path: Path) -> None:
+    w = BagDirWriter(tmp_path / "rec")
+    a = w.add_topic("/dmm/tob", "std_msgs/msg/Float64")
+    raw = encode_scalar_only(np.array([1.0]), "float64")[0]
+    w.write(a, 2000, raw)
+    w.flush()
+    w.write(a, 1000, raw)
+    w.close()
+    assert w.late == 1 and bag_info(tmp_path / "rec").message_count == 2

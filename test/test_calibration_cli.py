@@ -19,6 +19,7 @@ import pytest
 
 from drill_twin import topics
 from drill_twin.cli import main
+from drill_twin.cli.calibrate import read_calibration
 from drill_twin.config import TABLE3, BitRockParams, load_params, load_stochastic, twin_config
 from drill_twin.core.bitrock import friction_shape
 from drill_twin.io.bags import write_float_bag, write_float_bag1, write_float_mcap
@@ -73,17 +74,22 @@ def good(tmp_path_factory: pytest.TempPathFactory, arrays: dict) -> dict[str, Pa
 
 
 @pytest.fixture(scope="module")
-def reference(good: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> dict:
+def reference_file(good: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("cal_ref") / "ref.yaml"
     assert main(["calibrate", "--stick-slip", str(good["ss"]), "--steady", str(good["st"]), "--out", str(out)]) == 0
-    return load_params(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(reference_file: Path) -> dict:
+    return read_calibration(reference_file)
 
 
 def calibrate_ok(capsys: pytest.CaptureFixture[str], out: Path, *argv: str) -> dict:
     rc = main(["calibrate", *argv, "--out", str(out)])
     cap = capsys.readouterr()
     assert rc == 0, cap.err
-    return load_params(out)
+    return read_calibration(out)
 
 
 def calibrate_fails(capsys: pytest.CaptureFixture[str], out: Path, *argv: str) -> str:
@@ -101,7 +107,7 @@ REAL = ("a0", "a1", "a2", "a3", "nu1", "nu2", "a0m")
 
 
 # --------------------------------------------------------------------------- good input
-def test_recovers_known_parameters_and_file_loads_everywhere(reference: dict) -> None:
+def test_recovers_known_parameters_and_file_loads_everywhere(reference: dict, reference_file: Path) -> None:
     # a near noise-free sweep: what is left is the bias of averaging over 0.27 rad/s wide
     # intervals where the curve bends hardest (peak at 1/sqrt(a3) = 0.49 rad/s). It moves the
     # correlated pair a2/a3 by up to ~7 % while the curve itself stays within 1 % above 1 rad/s.
@@ -119,7 +125,7 @@ def test_recovers_known_parameters_and_file_loads_everywhere(reference: dict) ->
     assert reference["stochastic"] is True
     assert reference["calibration.iterations"] == 2
     assert reference["calibration.wob_kn_stick_slip"] == pytest.approx(245.0)
-    cfg = twin_config(reference)
+    cfg = twin_config(load_params(reference_file))  # as the CLIs load it: the metadata section is not read
     assert cfg.bitrock.a2 == pytest.approx(reference["a2"])
     assert cfg.stochastic is not None and cfg.stochastic.nu2 == pytest.approx(reference["nu2"])
     assert cfg.wob_kn == 245.0 and cfg.set_speed_rpm == 120.0  # the twin's defaults, not the data's
@@ -194,13 +200,21 @@ def test_report_and_validate(good: dict, tmp_path: Path, capsys: pytest.CaptureF
                "--report", str(rep), "--validate", "--validate-duration", "20", "--validate-runs", "2"])
     text = capsys.readouterr().out
     assert rc == 0
-    assert {p.name for p in rep.iterdir()} == {"tob_vs_bit_speed.png", "process.png", "psd_bit_speed.png", "summary.txt"}
+    assert {p.name for p in rep.iterdir()} == {"tob_vs_bit_speed.png", "process.png", "psd_bit_speed.png", "summary.txt",
+                                               "bitrock_fit.csv", "bitrock_residuals.png", "acf.png"}
+    fit_csv = np.genfromtxt(rep / "bitrock_fit.csv", delimiter=",", names=True)
+    assert fit_csv.dtype.names[:3] == ("bit_speed_rad_s", "tob_log_nm", "tob_model_nm")
+    assert fit_csv.size == 99  # the 100 intervals less the first
+    # the model column is the fitted law on the intervals: close to the log's means (a near noise-free sweep)
+    rel = np.abs(fit_csv["tob_model_nm"] - fit_csv["tob_log_nm"]) / np.mean(fit_csv["tob_log_nm"])
+    assert np.sqrt(np.mean(rel**2)) < 0.01
     for p in rep.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
     summary = (rep / "summary.txt").read_text()
     assert "nu1 =" in summary and "validation" in summary
     # the validation table: the steady log's own severity next to the twin's
-    assert "severity [-]" in text and text.count("bit speed std [rpm]") == 2
+    rows = [ln for ln in text.splitlines() if ln.startswith("  bit speed std [rpm]")]
+    assert "severity [-]" in text and len(rows) == 2  # one row per log
 
 
 # --------------------------------------------------------------------------- bad input
@@ -300,8 +314,7 @@ def test_steady_log_with_stick_slip(good: dict, tmp_path: Path, capsys: pytest.C
     assert "steady log shows stick-slip" in msg
 
 
-@pytest.mark.parametrize("opt, match", [(("--max-iterations", "1"), "did not converge in 1 iteration"),
-                                        (("--max-nfev", "1"), "did not converge from any of")])
+@pytest.mark.parametrize("opt, match", [(("--max-iterations", "1"), "did not converge in 1 iteration")])
 def test_fit_not_converging(opt: tuple[str, str], match: str, good: dict, tmp_path: Path,
                             capsys: pytest.CaptureFixture[str]) -> None:
     msg = calibrate_fails(capsys, tmp_path / "c.yaml", "--stick-slip", str(good["ss"]), "--steady", str(good["st"]), *opt)

@@ -98,12 +98,15 @@ def test_fit_respects_eq19_bounds() -> None:
     assert fit.bitrock.a0 <= 10.0 and fit.bitrock.a1 <= 5.0 and fit.bitrock.a2 <= 15.0 and fit.bitrock.a3 <= 10.0
 
 
-def test_fit_not_converging_raises() -> None:
+def test_fit_is_deterministic_and_global() -> None:
+    """The global search is seeded: the same bins give the same coefficients; starting far
+    from Table 2 does not matter (no start list to miss the optimum)."""
     w = np.linspace(0.3, 27.0, 50)
     tob = 245e3 * R_BIT * TABLE2.a0 * friction_shape(w, TABLE2) * 0.9
     bins = BinnedCurve(w, tob, np.ones(50, dtype=np.int64), np.linspace(0, 27, 51), 1)
-    with pytest.raises(CalibrationError, match="did not converge"):
-        fit_bitrock(bins, 245e3, R_BIT, max_nfev=1)
+    a, b = fit_bitrock(bins, 245e3, R_BIT, seed=3), fit_bitrock(bins, 245e3, R_BIT, seed=3)
+    assert a.bitrock == b.bitrock
+    assert a.bitrock.a0 == pytest.approx(0.9 * TABLE2.a0, rel=1e-5) and a.rms_rel < 1e-6
 
 
 def test_fit_needs_enough_intervals() -> None:
@@ -255,10 +258,10 @@ def test_calibrate_end_to_end_and_params_file_keys() -> None:
     assert res.deterministic.bitrock.a0 == pytest.approx(TABLE2.a0, rel=0.02)
     p = res.to_params()
     real = {k for k in p if not k.startswith("calibration.")}
-    assert real == {"a0", "a1", "a2", "a3", "stochastic", "nu1", "nu2", "a0m"}
-    assert real <= set(PARAMS_BY_NAME)
+    assert real == {"bitrock_law", "a0", "a1", "a2", "a3", "stochastic", "nu1", "nu2", "a0m"}
+    assert real <= set(PARAMS_BY_NAME) and p["bitrock_law"] == "eq5"
     assert not any(k in PARAMS_BY_NAME for k in p if k.startswith("calibration."))
-    cfg = twin_config(p)  # the twin accepts the file: stochastic, with the calibrated values
+    cfg = twin_config({k: p[k] for k in real})  # the twin accepts it: stochastic, with the calibrated values
     assert cfg.stochastic is not None and cfg.stochastic.nu1 == pytest.approx(p["nu1"])
     assert cfg.wob_kn == PARAMS_BY_NAME["wob_kn"].default  # the data's WOB does not override the user's
 
@@ -330,3 +333,69 @@ def test_corrupted_good_logs_give_a_result_or_a_calibration_error(which: str, fi
         calibrate(logs["ss"], logs["st"], R_BIT, omega_rad_s=OMEGA)
     except CalibrationError:
         pass
+
+
+# --------------------------------------------------------------------------- other laws
+LAW_TRUTH = {
+    "eq5": BitRockParams(),
+    "stribeck": BitRockParams(law="stribeck", mu_s=0.30, mu_c=0.12, v_s_rad_s=2.0, viscous_s_rad=0.004),
+    "linear": BitRockParams(law="linear", mu_s=0.35, gamma_s_rad=0.03, mu_min=0.15),
+}
+
+
+@pytest.mark.parametrize("law", sorted(LAW_TRUTH))
+def test_level_coefficients_scale_the_whole_law(law: str) -> None:
+    """Eq. 31's level ratio multiplies LEVEL_COEFFS[law]: that must scale bit_torque itself by m."""
+    from drill_twin.core.bitrock import bit_torque
+    from drill_twin.core.calibration import scale_level
+
+    p = LAW_TRUTH[law]
+    w = np.linspace(-3.0, 30.0, 301)
+    np.testing.assert_allclose(bit_torque(w, 700.0, 0.025, scale_level(p, 1.37)),
+                               1.37 * np.asarray(bit_torque(w, 700.0, 0.025, p)), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("law", sorted(LAW_TRUTH))
+def test_each_law_is_recovered_from_its_exact_curve(law: str) -> None:
+    from drill_twin.core.bitrock import LAW_COEFFS, bit_torque
+    from drill_twin.core.calibration import fit_law
+
+    p = LAW_TRUTH[law]
+    w = np.linspace(0.3, 12.0 if law != "eq5" else 27.0, 99)
+    tob = np.asarray(bit_torque(w, 700.0, 0.025, p))
+    bins = BinnedCurve(w, tob, np.ones(w.size, dtype=np.int64), np.linspace(0, w[-1], 101), 1)
+    f = fit_law(bins, 700.0, 0.025, law)
+    assert f.honest and f.rms_rel < 1e-5, f.problems
+    for k in LAW_COEFFS[law]:
+        assert f.coeffs[k] == pytest.approx(getattr(p, k), rel=1e-3, abs=1e-6), k
+
+
+@pytest.mark.parametrize("law", sorted(LAW_TRUTH))
+def test_auto_selects_the_generating_law(law: str) -> None:
+    from drill_twin.core.bitrock import bit_torque
+
+    rng = np.random.default_rng(9)
+    p = LAW_TRUTH[law]
+    w = np.linspace(0.3, 12.0, 99)
+    tob = np.asarray(bit_torque(w, 700.0, 0.025, p))
+    tob = tob * (1 + 0.005 * rng.standard_normal(w.size))
+    bins = BinnedCurve(w, tob, np.ones(w.size, dtype=np.int64), np.linspace(0, 12, 101), 1)
+    fit = fit_bitrock(bins, 700.0, 0.025, law="auto")
+    assert fit.law == law, [(c.law, c.bic, c.problems) for c in fit.candidates]
+    assert len(fit.candidates) == 3 and fit.selection == "auto (BIC)"
+
+
+def test_a_coefficient_on_its_bound_is_named_with_the_cause() -> None:
+    from drill_twin.core.bitrock import bit_torque
+    from drill_twin.core.calibration import fit_law
+
+    # a Stribeck-shaped curve (peak at rest) with Eq. 5: a1 runs to its bound trying to make a step
+    w = np.linspace(0.3, 12.0, 99)
+    tob = np.asarray(bit_torque(w, 700.0, 0.025, LAW_TRUTH["stribeck"]))
+    bins = BinnedCurve(w, tob, np.ones(w.size, dtype=np.int64), np.linspace(0, 12, 101), 1)
+    f = fit_law(bins, 700.0, 0.025, "eq5")
+    assert not f.honest and any(n == "a1" and side == "upper" for n, side, _v in f.on_bound)
+    assert any("a1 = " in p and "upper bound" in p and "likely cause: law" in p for p in f.problems)
+    # 1000x the torque (a kN.m / N.m slip): the level coefficient ends on its upper bound, cause: unit
+    g = fit_law(BinnedCurve(w, tob * 1e3, bins.counts, bins.edges_rad_s, 1), 700.0, 0.025, "stribeck")
+    assert any("mu_s = " in p and "upper bound" in p and "unit" in p for p in g.problems)

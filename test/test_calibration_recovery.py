@@ -34,7 +34,8 @@ import numpy as np
 import pytest
 
 from drill_twin.cli import main
-from drill_twin.config import TABLE3, BitRockParams, load_params
+from drill_twin.cli.calibrate import read_calibration
+from drill_twin.config import TABLE3, BitRockParams
 from drill_twin.core.bitrock import friction_shape
 from drill_twin.io.bags import read_float_series, write_float_bag
 
@@ -69,7 +70,7 @@ def check_recovery(p: dict, a0_tol: float = 0.025) -> None:
 def calibrate(tmp: Path, ss: Path, st: Path, *extra: str) -> dict:
     out = tmp / "calibrated.yaml"
     assert main(["calibrate", "--stick-slip", str(ss), "--steady", str(st), "--out", str(out), *extra]) == 0
-    return load_params(out)
+    return read_calibration(out)
 
 
 def test_sample_bags_recover_tables_2_and_3(tmp_path: Path) -> None:

@@ -36,12 +36,12 @@ def test_stochastic_seeded_json_is_reproducible():
 
 @pytest.mark.parametrize(("args", "needle"), [
     (["--controller", "pid"], "invalid choice: 'pid'"),
-    (["--wob-kn", "-10"], "--wob-kn must be >= 0"),
-    (["--rpm", "0"], "--rpm must be positive"),
-    (["--duration", "-1"], "--duration must be positive"),
+    (["--wob-kn", "-10"], "--wob-kn = -10 is outside [0, 2000] [kN]"),
+    (["--rpm", "0"], "--rpm = 0 is outside (0, 400] [rpm]"),
+    (["--duration", "-1"], "--duration = -1 is outside (0, 100000] [s]"),
     (["--stochastic", "BADFILE"], "config file not found"),
     (["--config", "/nonexistent.yaml"], "config file not found"),
-    (["--control-rate-hz", "0.1"], "control_rate_hz"),
+    (["--control-rate-hz", "0.1"], "--control-rate-hz = 0.1 is outside [1, 1000] [Hz]"),
 ])
 def test_user_mistakes_get_one_line(args, needle):
     r = _run("simulate", "--duration", "5", *args)

@@ -56,7 +56,7 @@ def test_stochastic_specs(tmp_path):
 @pytest.mark.parametrize(("params", "needle"), [
     ({"wob_kn": -1.0}, "wob_kn"),
     ({"strategy": "pid"}, "strategy"),
-    ({"n_pipe_elements": 2.5}, "n_pipe_elements must be int"),
+    ({"n_pipe_elements": 2.5}, "n_pipe_elements must be a finite integer"),
     ({"stochastic": "yes"}, "stochastic must be bool"),
     ({"stochastic": True, "nu1": 0.01, "nu2": 0.5}, "sqrt(2 nu1)"),
     ({"control_rate_hz": 300.0}, "whole multiple of dt_s"),

@@ -15,7 +15,7 @@ import pytest
 
 from drill_twin.config import TABLE3
 from drill_twin.errors import ConfigError
-from drill_twin.io.maparray import read_map
+from drill_twin.maps import read_map
 from drill_twin.maps import MapSpec, compute_point, parse_range, prepare_out_dir, reference_point, run_map
 
 RTOL = 1e-9  # fast vs plain: rounding only (see test_batch.py)
@@ -138,10 +138,10 @@ def test_one_run_per_directory(tmp_path):
 def test_realization_blowup_reported_by_point_and_realization(tmp_path, monkeypatch, capsys):
     """One realization starts non-finite (injected into the real kernel's start state): the
     CLI names its grid point and realization, the statistics use the other three."""
-    import drill_twin.maps as maps
+    import drill_twin.maps.point as point
     from drill_twin.cli import main
 
-    real = maps.run_batch
+    real = point.run_batch
 
     def poisoned(cfg, duration_s, x0, rngs, **kw):
         x = np.repeat(np.asarray(x0, float)[:, None], len(rngs), axis=1)
@@ -149,7 +149,7 @@ def test_realization_blowup_reported_by_point_and_realization(tmp_path, monkeypa
             x[-4, 2] = np.inf  # bit speed (index 2n - 1) of realization 2
         return real(cfg, duration_s, x, rngs, **kw)
 
-    monkeypatch.setattr(maps, "run_batch", poisoned)
+    monkeypatch.setattr(point, "run_batch", poisoned)
     args = ["severity-map", "--rpm", "120", "--wob-kn", "191:245:2", "--stochastic", "table3", "--realizations", "4",
             "--duration", "6", "--window", "3", "--workers", "1", "--no-progress", "--out", str(tmp_path / "m")]
     assert main(args) == 0

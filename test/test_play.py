@@ -94,7 +94,7 @@ def test_ros1_field_log_drives_the_controller_node(tmp_path: Path) -> None:
     ("argv", "pattern"),
     [
         (["play", "{tmp}/missing"], "error: no such bag"),
-        (["play", "{bag}", "--rate", "0"], "error: --rate must be > 0"),
+        (["play", "{bag}", "--rate", "0"], "error: --rate = 0 is outside"),
         (["play", "{bag}", "--remap", "top_drive/speed"], "error: --remap 'top_drive/speed' must look like OLD:=NEW"),
         (["play", "{bag}", "--topics", "dmm/tob"], "error: topic 'dmm/tob' not in"),
         (["play", "{bag}", "--start-s", "2", "--end-s", "1"], "error: --end-s (1.0 s) is before --start-s (2.0 s)"),

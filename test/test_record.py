@@ -45,8 +45,21 @@ def _publishers(probe: RosProbe, rate_hz: float = 100.0):
         state["i"] += 1
         state["last"] = now
 
-    probe.node.create_timer(1.0 / rate_hz, tick)
+    state["timer"] = probe.node.create_timer(1.0 / rate_hz, tick)
+    state["pubs"] = (speed, count)
     return state
+
+
+def _stop_and_await_acks(probe: RosProbe, state) -> None:
+    """Stop publishing, then wait until the recorder has acknowledged every message (a condition, not a sleep)."""
+    from rclpy.duration import Duration
+
+    state["timer"].cancel()
+    for pub in state["pubs"]:
+        assert pub.wait_for_all_acked(Duration(seconds=30)), f"{pub.topic_name}: not acknowledged in 30 s"
+
+
+_STATE: list = []
 
 
 def _anyreader_counts(bag: Path) -> dict[str, int]:
@@ -68,11 +81,12 @@ def test_sigint_closes_a_readable_bag_and_discovers_user_types(tmp_path: Path) -
         "drill_twin.ros.recorder_node", args=["--out", str(out), "--topics", "top_drive/speed", "custom/count"],
         name="recorder", namespace=ns,
     ) as rec:
-        _publishers(probe)
+        _STATE[:] = [_publishers(probe)]
         # the recorder knows top_drive/speed's type; custom/count's type it must find in the graph
         probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
         probe.wait_for_subscribers(f"{ns}/custom/count", timeout=30)
-        probe.spin_for(1.5)
+        probe.spin_for(1.5)  # let the stream flow
+        _stop_and_await_acks(probe, state := _STATE[0])
         assert rec.stop(signal.SIGINT) == 0, rec.output()
         log = rec.output()
     assert "Traceback" not in log and "recorded" in log
@@ -85,6 +99,7 @@ def test_sigint_closes_a_readable_bag_and_discovers_user_types(tmp_path: Path) -
     counter = got["custom/count"].values
     assert len(counter) > 20
     np.testing.assert_array_equal(np.diff(counter), 1.0)  # reliable, nothing dropped between first and last
+    assert counter[-1] == state["i"] - 1  # and nothing lost at the end: every acknowledged message is in the bag
     speed = got["top_drive/speed"]
     lag_s = speed.t_ns * 1e-9 - speed.values  # stamp = node (wall) clock at reception, after publishing
     assert np.all(lag_s > -1e-3) and np.median(lag_s) < 0.5
@@ -151,7 +166,10 @@ def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path, record_clock: b
                 clock.publish(msg)
                 speed.publish(Float64(data=float(k)))
                 probe.spin_for(0.002)
-            probe.spin_for(0.5)
+            from rclpy.duration import Duration
+
+            for pub in (clock, speed):  # every message acknowledged by the recorder before the stop
+                assert pub.wait_for_all_acked(Duration(seconds=30))
         proc.send_signal(signal.SIGTERM)
         output, _ = proc.communicate(timeout=30)
     finally:

@@ -20,7 +20,7 @@ def _sim_time(clock) -> float:
     return c.sec + 1e-9 * c.nanosec
 
 
-def test_controller_killed_watchdog_fallback_then_restart_resumes(tmp_path, ros_env):
+def test_controller_killed_watchdog_fallback_then_restart_resumes(tmp_path, private_domain, ros_env):
     summary = tmp_path / "summary.json"
     with RosProbe() as probe:
         diag = probe.collect("/diagnostics", DiagnosticArray, depth=1000)
@@ -103,5 +103,53 @@ def test_blow_up_is_a_fault_the_plant_holds_and_reports(ros_env, capfd):
     code = run_closed_loop("stiff", "lockstep", 60.0, overrides={"control_rate_hz": 50.0}, env=ros_env)
     out, err = capfd.readouterr()  # the children's logs too
     assert code == 1
-    assert "FAULT" in out and "non-finite" in out
+    assert "FAULT" in out and "blow-up" in out
+    assert "severity not reported" in out  # a faulted run prints no severity number
     assert "UNSTABLE" in out + err  # controller_node warned at start: KP dt / Ir >= 2
+
+
+def _plant_errors(diag):
+    return [d for d in diagnostics_values(diag, "plant") if d["level"] == "2"]
+
+
+def test_second_controller_lockstep_refuses_to_step_reports_and_resumes(tmp_path, ros_env):
+    """Two controllers on top_drive/torque_cmd: ERROR, no step taken, until one of them is gone."""
+    from drill_twin.runtime.supervisor import CONFLICT_TEXT
+
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        diag = probe.collect("/diagnostics", DiagnosticArray, depth=1000)
+        clock = probe.collect("/clock", Clock, depth=100000)
+        with start_plant({"wob_kn": 191.0, "summary_path": str(summary)}) as plant, \
+                start_controller({"wob_kn": 191.0}):
+            probe.spin_until(lambda: len(clock) and _sim_time(clock) > 1.0, 60.0, "1 s of sim time")
+            with start_controller({"wob_kn": 191.0}, ros_args=["-r", "__node:=second_controller"],
+                                  name="controller2") as second:
+                probe.spin_until(lambda: len(_plant_errors(diag)) >= 3, 60.0, "three ERROR diagnostics")
+                errors = _plant_errors(diag)
+                assert all(CONFLICT_TEXT in d["message"] for d in errors), errors
+                assert len({d["steps"] for d in errors}) == 1  # not one step while the conflict lasts
+                n_clock = len(clock)
+                probe.spin_until(lambda: CONFLICT_TEXT in plant.output(), 30.0, "the plant's log line")
+                assert len(clock) == n_clock  # no /clock tick either
+                stuck = int(errors[-1]["steps"])
+                assert second.stop(signal.SIGINT) == 0, second.output()
+            probe.spin_until(lambda: _sim_time(clock) > stuck * 0.01 + 1.0, 60.0, "lock-step to go on with one")
+            assert plant.stop(signal.SIGINT) == 0, plant.output()
+    rep = json.loads(summary.read_text())
+    assert rep["conflicts"] == 1 and rep["conflict"] is None and rep["fault"] is None
+
+
+def test_up_with_an_orphan_controller_on_the_graph_exits_non_zero(ros_env):
+    """A controller left over (an orphan of an earlier twin) + `up`: `up` says so and exits 1."""
+    import subprocess
+
+    from rosutil import PY
+    from drill_twin.runtime.supervisor import CONFLICT_TEXT
+
+    with start_controller({"wob_kn": 191.0}, ros_args=["-r", "__node:=orphan_controller"], name="orphan") as orphan:
+        r = subprocess.run([PY, "-m", "drill_twin", "up", "--duration", "60", "-p", "wob_kn:=191.0"],
+                           env=ros_env, capture_output=True, text=True, timeout=300)
+        assert orphan.alive()
+    assert r.returncode == 1, r.stdout[-3000:] + r.stderr[-3000:]
+    assert CONFLICT_TEXT in r.stderr and CONFLICT_TEXT in r.stdout, r.stderr[-3000:]

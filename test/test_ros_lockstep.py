@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import threading
 
 import numpy as np
@@ -22,20 +23,20 @@ from rosutil import ExternalController, RosProbe, finite, start_controller, star
 pytestmark = pytest.mark.ros
 TOL = 1e-12  # [rad/s]: DDS carries the doubles unchanged and the loop is the same
 PATIENT = {"reply_timeout_s": 5.0}  # exactness tests: a loaded machine's stall must not trip the watchdog
-# A sample dropped on a loaded machine is repaired once the reader sees a later one (gap ->
-# NACK); the last few of a run have no later one before the plant exits, so they may be lost.
-# The traces are compared sample for sample over what arrived: everything but at most LAST.
-LAST = 10
+# The plant (and the controller) start only once their writers have matched the probe's readers
+# (await_subscriber), and a bounded run ends only when every reader has acknowledged every
+# sample: the probe gets every sample, exactly once. Counts are exact.
+AWAIT_PROBE = {"await_subscriber": "test_probe"}
 
 
 def _wait_samples(probe, coll, n, plant=None):
     """Spin until ``coll`` holds ``n`` samples; on timeout say how many came (and the plant's log)."""
     try:
-        probe.spin_until(lambda: len(coll) >= n, 10.0, f"{n} samples of {coll.topic}")
+        probe.spin_until(lambda: len(coll) >= n, 30.0, f"{n} samples of {coll.topic}")
     except AssertionError as err:
         log = plant.output()[-2000:] if plant is not None else ""
         raise AssertionError(f"{err}: got {len(coll)}\n{log}") from None
-    probe.spin_for(0.2)
+    probe.spin_for(0.2)  # anything beyond n would show up now
 
 
 def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
@@ -46,27 +47,25 @@ def test_lockstep_reproduces_offline_core_stochastic(tmp_path, ros_env):
         bit = probe.collect("dmm/bit_speed")
         top = probe.collect("top_drive/speed")
         cmd = probe.collect("top_drive/torque_cmd")
-        with start_controller(case) as ctrl:
-            probe.wait_for_publishers("top_drive/torque_cmd")  # discovery can be slow: see the controller first
-            plant = start_plant({**case, **PATIENT, "duration_s": duration, "summary_path": str(summary),
-                                 "min_dmm_subscribers": 1})
-            probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish its duration")
-            _wait_samples(probe, bit, 151 - LAST, plant)
+        with start_controller({**case, **AWAIT_PROBE}) as ctrl:
+            plant = start_plant({**case, **PATIENT, **AWAIT_PROBE, "duration_s": duration,
+                                 "summary_path": str(summary)})
+            probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish its duration")
+            _wait_samples(probe, bit, 151, plant)
+            _wait_samples(probe, cmd, 300, plant)
             with plant:
                 assert plant.wait(5) == 0, plant.output()
             assert ctrl.alive(), ctrl.output()
     res = simulate(load_twin_config(overrides=case), duration, start="spinup", seed=7)
-    top_w = top.data
-    while len(top_w) > 1 and top_w[0] == top_w[1] == 0.0:  # sample 0 re-sent: its reply was slow
-        top_w = top_w[1:]
     ref_bit = res.w_bit[::2]  # DMM at 50 Hz = every second 100 Hz control period
-    assert len(ref_bit) == 151 and 151 - LAST <= len(bit) <= 151
-    assert 300 - 2 * LAST <= len(top_w) <= 300 and 300 - 2 * LAST <= len(cmd) <= 300
-    np.testing.assert_allclose(bit.data, ref_bit[:len(bit)], rtol=0, atol=TOL)
-    np.testing.assert_allclose(top_w, res.w_top[:len(top_w)], rtol=0, atol=TOL)
-    np.testing.assert_allclose(cmd.data, res.torque_top[1:len(cmd) + 1], rtol=0, atol=1e-6)  # [N m]
+    assert len(ref_bit) == 151 and len(bit) == 151
+    assert len(top) == 300 and len(cmd) == 300  # one sample per state 0..299, one reply each: no re-sends
+    np.testing.assert_allclose(bit.data, ref_bit, rtol=0, atol=TOL)
+    np.testing.assert_allclose(top.data, res.w_top[:300], rtol=0, atol=TOL)
+    np.testing.assert_allclose(cmd.data, res.torque_top[1:301], rtol=0, atol=1e-6)  # [N m]
     rep = json.loads(summary.read_text())
-    assert rep["complete"] and rep["fault"] is None and rep["watchdog_trips"] == 0
+    assert rep["complete"] and rep["fault"] is None and rep["watchdog_trips"] == 0 and rep["unacked_topics"] == []
+    assert rep["unsolicited_replies"] == 0 and rep["conflicts"] == 0
     assert rep["steps"] == 300 and math.isclose(rep["sim_time_s"], duration)
     w = res.w_bit
     assert math.isclose(rep["severity"], (w.max() - w.min()) / (2 * res.omega_set), rel_tol=1e-12)
@@ -78,34 +77,29 @@ def test_lockstep_ztorque_in_a_namespace_matches_offline_core(ros_env):
     with RosProbe() as probe:
         bit = probe.collect("/rig1/dmm/bit_speed")
         with start_controller(case, namespace="/rig1"):
-            probe.wait_for_publishers("/rig1/top_drive/torque_cmd")
-            with start_plant({**case, **PATIENT, "duration_s": 2.0, "min_dmm_subscribers": 1},
-                             namespace="/rig1") as plant:
-                probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to finish")
-                _wait_samples(probe, bit, 101 - LAST, plant)
+            with start_plant({**case, **PATIENT, **AWAIT_PROBE, "duration_s": 2.0}, namespace="/rig1") as plant:
+                probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish")
+                _wait_samples(probe, bit, 101, plant)
                 assert plant.wait(5) == 0, plant.output()
     ref = simulate(load_twin_config(overrides=case), 2.0, start="spinup").w_bit[::2]
-    assert 101 - LAST <= len(bit) <= 101
-    np.testing.assert_allclose(bit.data, ref[:len(bit)], rtol=0, atol=TOL)
+    assert len(bit) == 101
+    np.testing.assert_allclose(bit.data, ref, rtol=0, atol=TOL)
 
 
-def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
+def test_external_controller_in_the_controller_slot_nan_and_implausible_rejected(ros_env):
     """`up --controller none` + a third-party PI in the test process.
 
-    Its first reply is lost (the plant re-sends sample 0, no watchdog trip); NaN/inf replies
-    are rejected and counted, never integrated.
+    NaN/inf replies and one of 1e12 N m (no torque limit set) are rejected and counted, never
+    integrated; the law runs exactly once per sample (no re-sends).
     """
     from drill_twin.cli.up import closed_loop
 
     cfg = load_twin_config(overrides={"wob_kn": 200.0})
     kp, ki, dt, omega = 120e3, 120e3, 0.01, cfg.omega_set
-    state = {"z": 0.0, "k": 0, "dropped": False}
-    bad_at = {150: math.nan, 200: math.inf, 250: -math.nan}
+    state = {"z": 0.0, "k": 0}
+    bad_at = {150: math.nan, 200: math.inf, 220: 1e12, 250: -math.nan}
 
     def pi_law(w: float) -> float | None:  # an independent PI, not drill_twin's
-        if not state["dropped"]:  # the first sample is "lost": the plant must re-send it
-            state["dropped"] = True
-            return None
         k = state["k"]
         state["k"] += 1
         if k in bad_at:
@@ -120,15 +114,17 @@ def test_external_controller_in_the_controller_slot_and_nan_rejected(ros_env):
         ExternalController(probe, pi_law)
         bit = probe.collect("dmm/bit_speed")
         th = threading.Thread(target=lambda: out.update(r=closed_loop(
-            "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, "min_dmm_subscribers": 1, **PATIENT}, env=ros_env)), daemon=True)
+            "none", "lockstep", 3.0, overrides={"wob_kn": 200.0, **AWAIT_PROBE, **PATIENT}, env=ros_env)), daemon=True)
         th.start()
-        probe.spin_until(lambda: not th.is_alive(), 90.0, "drill-twin up to finish")
-        _wait_samples(probe, bit, 151 - LAST)
+        probe.spin_until(lambda: not th.is_alive(), 120.0, "drill-twin up to finish")
+        _wait_samples(probe, bit, 151)
     r = out["r"]
     assert r.exit_code == 0, r
     rep = r.report
-    assert rep["complete"] and rep["rejected_commands"] == 3 and rep["watchdog_trips"] == 0
-    assert finite(bit.data) and 151 - LAST <= len(bit) <= 151
+    assert rep["complete"] and rep["rejected_commands"] == 4 and rep["implausible_commands"] == 1
+    assert rep["watchdog_trips"] == 0 and rep["conflicts"] == 0
+    assert state["k"] == 300  # one law evaluation per sample
+    assert finite(bit.data) and len(bit) == 151
     # up to the first bad reply (step 150) the trace is the core's sampled simulation, bit for bit
     ref = simulate(cfg, 3.0, start="spinup").w_bit[::2]
     np.testing.assert_allclose(bit.data[:76], ref[:76], rtol=0, atol=TOL)
@@ -161,29 +157,29 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
         bit = probe.collect("dmm/bit_speed")
         wob = probe.collect("dmm/wob")
         results = []
-        with start_controller(case), start_plant({**case, **PATIENT, "duration_s": end, "min_dmm_subscribers": 1}) as plant:
+        with start_controller(case), start_plant({**case, **PATIENT, **AWAIT_PROBE, "duration_s": end}) as plant:
             for t_change, kn in plan:
                 probe.spin_until(lambda: len(bit) * 0.02 >= t_change, 120.0, f"sim time {t_change} s")
                 results += probe.set_params("/plant_node", {"wob_kn": kn})
             probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish")
-            _wait_samples(probe, bit, int(end * 50) + 1 - LAST, plant)
+            _wait_samples(probe, bit, int(end * 50) + 1, plant)
             assert plant.wait(5) == 0
+            log = plant.output()
     assert all(r.successful for r in results), results
     w = np.array(bit.data)
     wobs = np.array(wob.data)
-    # each change shows in the DMM stream; it took effect zero to two control steps before that
-    # sample (the parameter callback can run before the step's DMM sample is published, or while
-    # the plant waits for the step's reply), so the exact step is searched among those three
-    firsts = [int(np.argmax(np.isclose(wobs, kn * 1e3))) for _, kn in plan]
+    assert len(w) == len(wobs) == int(end * 50) + 1
+    # a change takes effect at a step boundary: the plant applies it just before it publishes
+    # state k (its log says "from step k"), so the step k -> k+1 is the first to use it and the
+    # first DMM sample showing it is that of state k (or k+1 when k is no DMM step)
+    steps = [int(m) for m in re.findall(r"WOB -> [0-9.]+ kN from step (\d+)", log)]
+    assert len(steps) == 2, log[-3000:]
+    for k, (_, kn) in zip(steps, plan):
+        assert int(np.argmax(np.isclose(wobs, kn * 1e3))) == (k + 1) // 2
     cfg = load_twin_config(overrides=case)
-    best = None
-    for d0 in (0, 1, 2):
-        for d1 in (0, 1, 2):
-            steps = [2 * firsts[0] - d0, 2 * firsts[1] - d1]
-            ref = _offline_with_wob_schedule(cfg, int(end * 100), list(zip(steps, [kn for _, kn in plan])))[::2]
-            err = np.max(np.abs(ref[:len(w)] - w))
-            best = err if best is None else min(best, err)
-    assert best <= TOL, f"DDS trace differs from the core by {best} rad/s"
+    ref = _offline_with_wob_schedule(cfg, int(end * 100), list(zip(steps, [kn for _, kn in plan])))[::2]
+    err = np.max(np.abs(ref - w))
+    assert err <= TOL, f"DDS trace differs from the core by {err} rad/s"
     sss = lambda a, b: np.ptp(w[int(a * 50):int(b * 50)]) / (2 * cfg.omega_set)  # noqa: E731
     high = sss(10.0, 24.0)
     assert high > 0.8  # into severe stick-slip at 245 kN

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import subprocess
 
@@ -53,17 +54,18 @@ def test_up_record_spawns_the_recorder_first_and_stops_it_last(tmp_path, ros_env
     from drill_twin.io.bags import bag_info
 
     counts = {t.name: t.count for t in bag_info(bag).topics}
-    # every sample from step 0 is in the bag (the last few, sent as the plant exits, may be
-    # lost on a loaded machine: see test_ros_lockstep.LAST)
-    assert 41 <= counts["/dmm/bit_speed"] <= 51 and 80 <= counts["/top_drive/speed"] <= 100
-    assert 80 <= counts["/top_drive/torque_cmd"] <= 100
+    # every sample from step 0 to the end is in the bag, exactly once: the plant and the
+    # controller start once they have matched the recorder, writers wait for every reader's
+    # acknowledgement before they exit, and the recorder takes what it holds before closing
+    assert counts["/dmm/bit_speed"] == 51 and counts["/top_drive/speed"] == 100
+    assert counts["/top_drive/torque_cmd"] == 100 and counts["/top_drive/torque"] == 101
     # and the bag starts at step 0: its first DMM samples are the core's
     from drill_twin.config import load_twin_config
     from drill_twin.core.simulate import simulate
     from drill_twin.io.bags import read_float_series
 
-    got = read_float_series(bag, ["/dmm/bit_speed"])["/dmm/bit_speed"].values[:40]
-    ref = simulate(load_twin_config(), 1.0, start="spinup").w_bit[::2][:40]
+    got = read_float_series(bag, ["/dmm/bit_speed"])["/dmm/bit_speed"].values
+    ref = simulate(load_twin_config(), 1.0, start="spinup").w_bit[::2]
     assert list(got) == list(ref)
 
 
@@ -94,3 +96,62 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
     assert "severity" in out and "recorded" in out, out[-3000:]
     info = bag_info(bag)
     assert info.damage is None and info.topic("/dmm/bit_speed").count > 25
+
+
+def _proc_stat(pid: int) -> tuple[int, str, int] | None:
+    """(parent pid, state, start time) of a process from /proc, None when it is gone."""
+    try:
+        text = open(f"/proc/{pid}/stat").read()
+    except OSError:
+        return None
+    fields = text[text.rindex(")") + 2:].split()
+    return int(fields[1]), fields[0], int(fields[19])
+
+
+def _children(pid: int) -> dict[int, tuple[int, str]]:
+    """{child pid: (start time, command line)} of the direct children of ``pid``."""
+    out = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            st = _proc_stat(int(d))
+            if st is not None and st[0] == pid:
+                try:
+                    cmd = open(f"/proc/{d}/cmdline").read().replace("\0", " ")
+                except OSError:
+                    continue
+                out[int(d)] = (st[2], cmd)
+    return out
+
+
+def _running(pid: int, start: int) -> bool:
+    st = _proc_stat(pid)
+    return st is not None and st[2] == start and st[1] != "Z"  # a zombie has exited
+
+
+def test_kill_9_of_up_takes_plant_controller_and_recorder_with_it(tmp_path, private_domain, ros_env):
+    """`kill -9` of `up` leaves no child running: each dies with its parent (PR_SET_PDEATHSIG -> SIGTERM)."""
+    from drill_twin.io.bags import bag_info
+
+    bag = tmp_path / "bag"
+    with RosProbe() as probe:
+        bit = probe.collect("dmm/bit_speed")
+        up = subprocess.Popen([PY, "-m", "drill_twin", "up", "--mode", "realtime", "--record", str(bag)],
+                              env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        kids: dict[int, tuple[int, str]] = {}
+        try:
+            probe.spin_until(lambda: len(bit) > 25, 90.0, "the twin to run")
+            kids = _children(up.pid)
+            names = " ".join(cmd for _, cmd in kids.values())
+            assert all(n in names for n in ("plant_node", "controller_node", "recorder_node")), names
+            up.kill()  # SIGKILL: up runs no clean-up at all
+            up.wait(10)
+            probe.spin_until(lambda: not any(_running(p, st) for p, (st, _) in kids.items()), 60.0,
+                             "every child of the killed `up` to exit")
+        finally:
+            if up.poll() is None:
+                up.kill()
+            for p, (st, _) in kids.items():
+                if _running(p, st):
+                    os.kill(p, signal.SIGKILL)
+    # SIGTERM is a clean stop for the recorder: the bag is closed, whole
+    assert bag_info(bag).damage is None

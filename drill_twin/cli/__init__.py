@@ -15,7 +15,7 @@ from ..errors import DrillTwinError
 
 __all__ = ["main", "OneLineParser"]
 
-_MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate")
+_MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate", "view", "tune")
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pm.add_argument("--time-column", default=None, help="header of the time column (default: the first)")
     pm.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default="s", help="unit of the time column")
     pm.add_argument("--t0-ns", type=int, default=0, help="add this to every time [ns] (e.g. the log's start)")
+    pm.add_argument("--rename", action="append", default=[], metavar="OLD=NEW",
+                    help="name column OLD's topic NEW (repeatable), e.g. 'Bit Speed [rpm]=dmm/bit_speed'; other "
+                         "headers that are not topic names are sanitised (Bit Speed [rpm] -> bit_speed_rpm)")
     pm.set_defaults(func=run_import)
 
 
@@ -57,6 +60,7 @@ def _info_dict(info: object) -> dict[str, object]:
         "end_ns": info.end_ns,
         "message_count": info.message_count,
         "damage": info.damage,
+        "warnings": list(info.warnings),
         "topics": [{"name": t.name, "type": t.msgtype, "count": t.count, "rate_hz": t.rate_hz,
                     "duration_s": t.duration_s, "numeric": t.numeric} for t in info.topics],
     }
@@ -67,7 +71,15 @@ def run_info(args: argparse.Namespace) -> int:
 
     info = bag_info(args.bag)
     print(json.dumps(_info_dict(info), indent=2) if args.json else format_info(info))
+    _warn(info)
     return 0
+
+
+def _warn(info: object) -> None:
+    import sys
+
+    for w in getattr(info, "warnings", ()):
+        sys.stderr.write(f"warning: {w}\n")
 
 
 def run_repair(args: argparse.Namespace) -> int:
@@ -77,11 +89,17 @@ def run_repair(args: argparse.Namespace) -> int:
     for a in res.actions:
         print(a)
     print(format_info(res.info))
+    _warn(res.info)
     return 0
 
 
 def run_export(args: argparse.Namespace) -> int:
     from ..io.csvlog import export_csv
+    from .common import check_out_file, check_ros_name
+
+    for t in args.topics or ():
+        check_ros_name("--topics", t)
+    check_out_file(args.out, "--out", overwrite=False)
 
     n = export_csv(args.bag, args.out, args.topics)
     print(f"wrote {n} rows to {args.out}")
@@ -92,6 +110,20 @@ def run_import(args: argparse.Namespace) -> int:
     from ..io.bags import format_info, bag_info
     from ..io.csvlog import import_csv
 
-    bag = import_csv(args.csv, args.out, time_column=args.time_column, time_unit=args.time_unit, t0_ns=args.t0_ns)
+    from ..errors import BagError
+
+    rename: dict[str, str] = {}
+    for r in args.rename:
+        old, sep, new = r.partition("=")
+        if not sep or not old.strip() or not new.strip():
+            raise BagError(f"--rename {r!r}: give OLD=NEW, e.g. --rename 'Bit Speed [rpm]=dmm/bit_speed'")
+        if old.strip() in rename:
+            raise BagError(f"--rename: column {old.strip()!r} renamed twice")
+        rename[old.strip()] = new.strip()
+    report: list[str] = []
+    bag = import_csv(args.csv, args.out, time_column=args.time_column, time_unit=args.time_unit, t0_ns=args.t0_ns,
+                     rename=rename, report=report)
+    for line in report:
+        print(line)
     print(format_info(bag_info(bag)))
     return 0

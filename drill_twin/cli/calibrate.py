@@ -24,10 +24,13 @@ import numpy as np
 
 from .. import topics
 from ..config import config_dir, load_params, twin_config
-from ..core.calibration import MIN_SAMPLES, CalibrationResult, LogData, calibrate, prepare_log, validation_runs
+from ..core.bitrock import LAWS
+from ..core.calibration import (MAX_RMS, MIN_SAMPLES, CalibrationResult, LogData, calibrate, parse_window, prepare_log,
+                                validation_runs)
 from ..errors import BagError, CalibrationError, ConfigError
 
-__all__ = ["register", "run", "read_log", "write_params_file", "UNITS"]
+__all__ = ["register", "run", "read_log", "resolve_rig", "write_params_file", "read_calibration", "UNITS", "RIG_KEYS",
+           "META_NODE"]
 
 #: unit name -> factor to SI, per quantity
 UNITS: dict[str, dict[str, float]] = {
@@ -39,16 +42,41 @@ UNITS: dict[str, dict[str, float]] = {
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "calibrate", help="calibrate a0..a3, nu1, nu2, a0m from a stick-slip log and a steady log",
-        description="Calibrate the twin from two downhole logs (paper Sec. 3): a0..a3 from the stick-slip log, "
-                    "nu1, nu2, a0m from the steady (no stick-slip) log. Reads rosbag2 (MCAP, sqlite3), .mcap and "
-                    "ROS 1 .bag files.")
+        "calibrate", help="calibrate the bit-rock law and the stochastic process from rig or field logs",
+        description="Calibrate the twin of your rig from its logs (paper Sec. 3, extended): the bit-rock law (Eq. 5, "
+                    "Stribeck or linear; --law auto picks by BIC) from a stick-slip log or window, nu1, nu2 (and a0m) "
+                    "from a steady (no stick-slip) log or window. Reads rosbag2 (MCAP, sqlite3), .mcap and ROS 1 "
+                    ".bag files ('drill-twin bag import' makes one from a CSV).")
     p.add_argument("--stick-slip", required=True, metavar="BAG", help="log with fully developed stick-slip")
-    p.add_argument("--steady", required=True, metavar="BAG", help="log without stick-slip (bit at ~ nominal speed)")
+    p.add_argument("--steady", default=None, metavar="BAG",
+                   help="log without stick-slip (bit at ~ nominal speed); default: the stick-slip log when "
+                        "--steady-window is given, else none (deterministic calibration only)")
+    p.add_argument("--stick-slip-window", default=None, metavar="A:B",
+                   help="use only A <= t < B seconds from the stick-slip log's start")
+    p.add_argument("--steady-window", default=None, metavar="A:B",
+                   help="use only A <= t < B seconds from the steady log's start (the same log may serve both)")
     p.add_argument("--out", required=True, metavar="FILE.yaml", help="params file to write (ROS 2 params format)")
-    p.add_argument("--report", metavar="DIR", help="write the paper's calibration figures and a summary here")
+    p.add_argument("--report", metavar="DIR", help="write the calibration figures, bitrock_fit.csv and a summary here")
     p.add_argument("--validate", action="store_true",
-                   help="simulate the calibrated twin at both logs' operating points and compare bit-speed statistics")
+                   help="simulate the calibrated twin of your rig at the logs' operating points and compare")
+    p.add_argument("--law", choices=(*LAWS, "auto"), default="eq5",
+                   help="bit-rock law to fit: eq5 (the paper's, default), stribeck, linear, or auto (all, best BIC)")
+    p.add_argument("--max-rms", type=float, default=100 * MAX_RMS, metavar="PCT",
+                   help=f"largest relative RMS residual of an accepted fit [%%] (default {100 * MAX_RMS:g})")
+    p.add_argument("--accept", action="store_true",
+                   help="write a fit that ends on a search bound or misses --max-rms anyway (with warnings)")
+    p.add_argument("--decimate-hz", type=float, default=None, metavar="F",
+                   help="fit nu1, nu2 on the steady log subsampled to about F Hz")
+    p.add_argument("--sign", choices=("auto", "+1", "-1"), default="auto",
+                   help="multiply bit speed and TOB by this (auto: -1 for a log whose speed is mostly negative)")
+    p.add_argument("--tob-sign", choices=("+1", "-1"), default="+1",
+                   help="multiply the TOB alone by this (a torque sensor that counts the other way)")
+    p.add_argument("--bit-radius-m", type=float, default=None, metavar="R",
+                   help="bit radius [m] (default: the string file's bit_radius_m)")
+    p.add_argument("--string", default=None, metavar="FILE",
+                   help="your string or rig: a string YAML (sections, bit, bit_radius_m; see config/drill_string.yaml) "
+                        "or a rig params file naming one (string_config_file, ir_kg_m2, gains, dt_s; see "
+                        "config/rig_lab.yaml); default: --config's, else the packaged 5.2 km field string")
     p.add_argument("--bit-speed-topic", default=topics.BIT_SPEED, metavar="T", help=f"default {topics.BIT_SPEED}")
     p.add_argument("--tob-topic", default=topics.TOB, metavar="T", help=f"default {topics.TOB}")
     wob = p.add_mutually_exclusive_group()
@@ -69,16 +97,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--skip-s", type=float, default=0.0, metavar="S",
                    help="ignore the first S seconds of each log (start-up transients; default 0)")
     p.add_argument("--config", default=None, metavar="FILE",
-                   help="twin params file for the drill string (bit radius) and the validation runs "
-                        "(default config/twin.yaml)")
+                   help="twin params file for the validation runs (string, inertia, gains; default config/twin.yaml)")
     p.add_argument("--min-samples", type=int, default=MIN_SAMPLES, help=f"fewest samples per log (default {MIN_SAMPLES})")
     p.add_argument("--max-iterations", type=int, default=50, help="h iterations of the stochastic step (default 50)")
-    p.add_argument("--max-nfev", type=int, default=2000, help="evaluations per start of the Eq. 19 fit (default 2000)")
+    p.add_argument("--max-nfev", type=int, default=2000,
+                   help="effort of the global law search: generations = max(20, N/50) (default 2000)")
     p.add_argument("--validate-duration", type=float, default=None, metavar="S",
                    help="simulated time of each validation run [s] (default: the log's duration, at most 600)")
     p.add_argument("--validate-runs", type=int, default=3, metavar="N",
                    help="stochastic realizations per validation point (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="first seed of the validation runs (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the law search and first seed of the validation runs")
     p.set_defaults(func=run)
 
 
@@ -86,24 +114,32 @@ def _t_seconds(t_ns: np.ndarray, t0: int) -> np.ndarray:
     return (np.asarray(t_ns, np.int64) - t0).astype(np.float64) * 1e-9
 
 
-def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | None) -> LogData:
-    """Read one bag's bit speed, TOB (and WOB) topics, convert to SI and check them."""
+def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | None,
+             window: tuple[float, float] | None = None, cache: dict[str, Any] | None = None) -> LogData:
+    """Read one bag's bit speed, TOB (and WOB) topics, convert to SI and condition them
+    (window, sign); ``cache`` keeps what was read per path (one log serving both steps)."""
     from ..io.bags import read_float_series
 
     if not Path(path).exists():
         raise BagError(f"{name} log not found: {path}")
     want = [args.bit_speed_topic, args.tob_topic]
     wob_topic = None if wob_kn is not None else (args.wob_topic or topics.WOB)
-    try:
-        series = read_float_series(path, want + ([wob_topic] if wob_topic else []))
-    except BagError as err:
-        if wob_topic and args.wob_topic is None:
-            try:
-                read_float_series(path, want)
-            except BagError:
-                raise err from None
-            raise BagError(f"{err}; if WOB was not logged, give it with --wob-kn") from None
-        raise
+    key = f"{path}|{wob_topic}"
+    if cache is not None and key in cache:
+        series = cache[key]
+    else:
+        try:
+            series = read_float_series(path, want + ([wob_topic] if wob_topic else []))
+        except BagError as err:
+            if wob_topic and args.wob_topic is None:
+                try:
+                    read_float_series(path, want)
+                except BagError:
+                    raise err from None
+                raise BagError(f"{err}; if WOB was not logged, give it with --wob-kn") from None
+            raise
+        if cache is not None:
+            cache[key] = series
     bit, tob = series[args.bit_speed_topic], series[args.tob_topic]
     wob = series.get(wob_topic) if wob_topic else None
     t0 = min(int(s.t_ns[0]) for s in (bit, tob, wob) if s is not None and len(s))
@@ -118,7 +154,8 @@ def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | Non
         kw = {"wob_n": float(wob_kn) * 1e3}  # type: ignore[arg-type]
     return prepare_log(f"{name} log {path}", *cut(bit, UNITS["bit speed"][args.bit_speed_unit]),
                        *cut(tob, UNITS["TOB"][args.tob_unit]), nan=args.nan, min_samples=args.min_samples,
-                       rate_hz=args.sample_rate_hz, skip_s=args.skip_s, **kw)
+                       rate_hz=args.sample_rate_hz, skip_s=args.skip_s, window_s=window, sign=args.sign,
+                       tob_sign=float(args.tob_sign), **kw)
 
 
 def _yaml_value(v: object) -> object:
@@ -127,11 +164,13 @@ def _yaml_value(v: object) -> object:
     return float(v)  # numpy scalars -> plain floats
 
 
-def write_params_file(path: str | os.PathLike[str], params: dict[str, object], header: str = "") -> Path:
-    """Write flat ``params`` as a ROS 2 params file (``/**: ros__parameters:``; dotted keys
-    nested) atomically: a temporary file in the same directory, then a rename."""
-    import yaml
+#: The params-file section that holds the calibration's metadata. No node has this name, so
+#: the twin (nodes and CLIs, whose loaders refuse unknown parameters) never reads it;
+#: :func:`read_calibration` does.
+META_NODE = "drill_twin_calibration"
 
+
+def _nest(params: dict[str, object]) -> dict[str, Any]:
     nested: dict[str, Any] = {}
     for k, v in params.items():
         node = nested
@@ -139,7 +178,21 @@ def write_params_file(path: str | os.PathLike[str], params: dict[str, object], h
         for part in parents:
             node = node.setdefault(part, {})
         node[leaf] = _yaml_value(v)
-    text = yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False, default_flow_style=False)
+    return nested
+
+
+def write_params_file(path: str | os.PathLike[str], params: dict[str, object], header: str = "") -> Path:
+    """Write flat ``params`` as a ROS 2 params file (``/**: ros__parameters:``; dotted keys
+    nested) atomically: a temporary file in the same directory, then a rename. Keys
+    ``calibration.*`` go to the section :data:`META_NODE` (prefix dropped)."""
+    import yaml
+
+    real = {k: v for k, v in params.items() if not k.startswith("calibration.")}
+    meta = {k[len("calibration."):]: v for k, v in params.items() if k.startswith("calibration.")}
+    doc: dict[str, Any] = {"/**": {"ros__parameters": _nest(real)}}
+    if meta:
+        doc[META_NODE] = {"ros__parameters": _nest(meta)}
+    text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)
     out = Path(path)
     if not out.parent.is_dir():
         raise ConfigError(f"cannot write {out}: directory {out.parent} does not exist")
@@ -157,22 +210,138 @@ def write_params_file(path: str | os.PathLike[str], params: dict[str, object], h
     return out
 
 
+def read_calibration(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """A calibrated file's twin parameters plus its metadata as ``calibration.*`` keys."""
+    out = load_params(path)
+    meta = load_params(path, node_names=(META_NODE,))
+    out.update({f"calibration.{k}": v for k, v in meta.items() if k not in out or meta[k] != out[k]})
+    return out
+
+
+#: Twin parameters that describe a rig (copied from --string's rig file or a non-default --config into the output).
+RIG_KEYS = ("string_config_file", "n_pipe_elements", "ir_kg_m2", "dt_s", "control_rate_hz", "dmm_rate_hz", "strategy",
+            "torque_limit_nm", "stiff.kp", "stiff.ki", "softspeed.kp", "softspeed.ki", "ztorque.kp", "ztorque.ki",
+            "ztorque.mobility", "ztorque.hp_tau_s", "sign_eps_rad_s", "wob_kn", "set_speed_rpm")
+
+
+def _unit(name: str) -> str:
+    from ..params import PARAMS_BY_NAME
+
+    spec = PARAMS_BY_NAME.get(name)
+    u = spec.unit if spec else ""
+    return "" if u in ("", "-") else f" {u}"
+
+
+def resolve_rig(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any], str, float]:
+    """(base params, rig params for the output, string file ('' = packaged), the string's bit radius [m]).
+
+    ``--string FILE`` is a string YAML (has ``sections``) or a rig params file naming one
+    in ``string_config_file`` (relative paths: from the working directory, else from the
+    rig file's directory)."""
+    import yaml
+
+    base = load_params(args.config or config_dir() / "twin.yaml")
+    out: dict[str, Any] = {}
+    if args.config:
+        from ..params import defaults
+
+        d = defaults()
+        out.update({k: base[k] for k in RIG_KEYS if k in base and base[k] != d.get(k)})
+    string_file = str(base.get("string_config_file") or "")
+    if args.string:
+        sp = Path(args.string)
+        if not sp.is_file():
+            raise ConfigError(f"--string {args.string}: no such file (give your string YAML or rig params file)")
+        try:
+            data = yaml.safe_load(sp.read_text(encoding="utf-8"))
+        except (yaml.YAMLError, UnicodeDecodeError) as err:
+            raise ConfigError(f"--string {args.string} is not a YAML file: {str(err).splitlines()[0]}") from None
+        if isinstance(data, dict) and "sections" in data:
+            string_file = str(sp.resolve())
+        else:
+            rig = load_params(sp)
+            unknown = [k for k in rig if k not in RIG_KEYS and not k.startswith("calibration.")]
+            from ..params import PARAMS_BY_NAME
+
+            bad = [k for k in unknown if k not in PARAMS_BY_NAME]
+            if bad:
+                raise ConfigError(f"--string {args.string}: unknown rig parameter(s) {', '.join(bad)} (a rig file holds "
+                                  f"{', '.join(RIG_KEYS)})")
+            sf = str(rig.get("string_config_file") or "")
+            if not sf:
+                raise ConfigError(f"--string {args.string}: neither a string YAML (no 'sections') nor a rig file "
+                                  "naming one (string_config_file)")
+            cand = Path(sf)
+            if not cand.is_absolute() and not cand.is_file():
+                # the working directory first (as the twin resolves it), then beside the rig file, then the
+                # packaged config (config/rig_lab.yaml names config/rig_lab_string.yaml from the repository root)
+                for c in (sp.parent / cand, config_dir().parent / cand, config_dir() / cand.name):
+                    if c.is_file():
+                        cand = c
+                        break
+            if not cand.is_file():
+                raise ConfigError(f"--string {args.string}: its string_config_file {sf} does not exist")
+            string_file = str(cand.resolve())
+            rig = {k: v for k, v in rig.items() if k in RIG_KEYS}
+            base.update(rig)
+            out.update(rig)
+    if string_file:
+        base["string_config_file"] = string_file
+        out["string_config_file"] = string_file
+    try:
+        r_string = twin_config(base).string.bit_radius_m
+    except ConfigError as err:
+        raise ConfigError(f"the twin's string/rig parameters are invalid: {err}") from None
+    return base, out, string_file, r_string
+
+
 def _print_result(res: CalibrationResult) -> None:
+    from ..core.calibration import fmt_force, fmt_torque
+
     d, s = res.deterministic, res.stochastic
-    b, sp = d.bitrock, s.params
-    print(f"stick-slip log: {res.stick_slip.n} samples, {res.stick_slip.duration_s:.1f} s, WOB "
-          f"{res.stick_slip.wob_n / 1e3:.1f} kN, severity {res.severity_stick_slip:.2f}")
-    print(f"steady log:     {res.steady.n} samples, {res.steady.duration_s:.1f} s, WOB "
-          f"{res.steady.wob_n / 1e3:.1f} kN, severity {res.severity_steady:.2f}; nominal {res.rpm:.2f} rpm")
+    ss = res.stick_slip
+    print(f"stick-slip log: {ss.n} samples, {ss.duration_s:.1f} s at {ss.rate_hz:.4g} Hz, WOB {fmt_force(ss.wob_n)}, "
+          f"severity {res.severity_stick_slip:.2f}")
+    if res.steady is not None:
+        st = res.steady
+        print(f"steady log:     {st.n} samples, {st.duration_s:.1f} s at {st.rate_hz:.4g} Hz, WOB {fmt_force(st.wob_n)}, "
+              f"severity {res.severity_steady:.2f}")
+    print(f"nominal speed {res.rpm:.2f} rpm, bit radius {d.r_bit_m:g} m")
     for log in (res.stick_slip, res.steady):
-        if log.n_dropped:
+        if log is not None and log.n_dropped:
             print(f"note: {log.name}: {log.n_dropped} samples dropped (NaN/inf or outside the other topics' span)")
     for n in res.notes:
         print(f"note: {n}")
-    print(f"a0 = {b.a0:.4f}  a1 = {b.a1:.4f} s/rad  a2 = {b.a2:.4f} s/rad  a3 = {b.a3:.4f} s^2/rad^2  "
-          f"(residual rms {d.residual_rms_nm:.1f} N m over {d.bins.w_rad_s.size} intervals)")
-    print(f"nu1 = {sp.nu1:.4f} +- {s.nu1_std:.4f} s^2/rad^2  nu2 = {sp.nu2:.5f} +- {s.nu2_std:.5f} s/rad  "
-          f"a0m = {sp.a0m:.4f}  ({s.iterations} iterations)")
+    if len(d.candidates) > 1:
+        print(f"bit-rock laws compared on {d.bins.w_rad_s.size} intervals (lower AIC/BIC is better):")
+        for c in d.candidates:
+            mark = "*" if c.law == d.law else " "
+            flag = "" if c.honest else "  (not trusted: " + ("bound" if c.on_bound and any(
+                "bound" in p for p in c.problems) else "residual") + ")"
+            print(f"  {mark} {c.law:9s} residual {100 * c.rms_rel:6.2f} %  AIC {c.aic:9.2f}  BIC {c.bic:9.2f}{flag}")
+    coeffs = "  ".join(f"{k} = {v:.4g}{_unit(k)}" for k, v in (d.chosen.coeffs if d.chosen else {}).items())
+    print(f"law {d.law} ({d.selection}): {coeffs}")
+    print(f"  residual rms {fmt_torque(d.residual_rms_nm)} = {100 * d.rms_rel:.2f} % of the mean TOB over "
+          f"{d.bins.w_rad_s.size} intervals (max {fmt_torque(d.residual_max_nm)})")
+    if s is not None:
+        sp = s.params
+        extra = f"  a0m = {sp.a0m:.4f}" if d.law == "eq5" else f"  level ratio {s.level:.4f}"
+        print(f"nu1 = {sp.nu1:.4g} +- {s.nu1_std:.2g} s^2/rad^2  nu2 = {sp.nu2:.4g} +- {s.nu2_std:.2g} s/rad{extra}  "
+              f"({s.iterations} iterations, {s.ou.n_pairs} pairs at {1 / s.ou.dt_s:.4g} Hz)")
+        if s.ou_check is not None and s.ou_check.ou_like:
+            c = s.ou_check
+            print(f"  OU check: nu1 {' / '.join(f'{v:.4g}' for v in c.nu1)}, nu2 {' / '.join(f'{v:.4g}' for v in c.nu2)} "
+                  f"at {' / '.join(f'{f}x' for f in c.factors)} decimation: consistent")
+    for w in res.warnings:
+        print(f"warning: {w}")
+
+
+def _validation_text(runs: Any, string_file: str) -> str:
+    from ..calibration_report import validation_table
+
+    head = (f"validation: the calibrated twin of {string_file} (continuous controller)" if string_file else
+            "validation: the calibrated twin of the PACKAGED field string (continuous controller)")
+    return head + "\n" + validation_table(runs)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -195,8 +364,16 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--max-iterations and --max-nfev must be >= 1")
     if args.validate_runs < 1:
         raise ConfigError(f"--validate-runs must be >= 1, got {args.validate_runs}")
-    if args.validate_duration is not None and not args.validate_duration > 0:
+    if args.validate_duration is not None and not (math.isfinite(args.validate_duration) and args.validate_duration > 0):
         raise ConfigError(f"--validate-duration must be positive [s], got {args.validate_duration}")
+    if not (math.isfinite(args.max_rms) and args.max_rms > 0):
+        raise ConfigError(f"--max-rms must be a positive percentage, got {args.max_rms}")
+    if args.bit_radius_m is not None and not (math.isfinite(args.bit_radius_m) and args.bit_radius_m > 0):
+        raise ConfigError(f"--bit-radius-m must be a positive radius [m], got {args.bit_radius_m}")
+    if args.decimate_hz is not None and not (math.isfinite(args.decimate_hz) and args.decimate_hz > 0):
+        raise ConfigError(f"--decimate-hz must be a positive rate [Hz], got {args.decimate_hz}")
+    w_ss = parse_window(args.stick_slip_window, "--stick-slip-window")
+    w_st = parse_window(args.steady_window, "--steady-window")
     out = Path(args.out)
     if not out.parent.is_dir():
         raise ConfigError(f"cannot write {out}: directory {out.parent.resolve()} does not exist")
@@ -204,37 +381,98 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out} is a directory; give a file name such as calibrated.yaml")
     if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
         raise ConfigError(f"--report {args.report} exists and is not a directory")
-    base = load_params(args.config or config_dir() / "twin.yaml")
-    r_bit = twin_config(base).string.bit_radius_m
+    base, rig_out, string_file, r_string = resolve_rig(args)
+    r_bit = args.bit_radius_m if args.bit_radius_m is not None else r_string
+    derived: Path | None = None
+    if args.bit_radius_m is not None and not math.isclose(args.bit_radius_m, r_string, rel_tol=1e-9):
+        derived = out.with_name(out.stem + ".string.yaml")
 
-    ss = read_log(args.stick_slip, "stick-slip", args, wob_ss)
-    st = read_log(args.steady, "steady", args, wob_st)
+    steady_path = args.steady if args.steady is not None else (args.stick_slip if w_st is not None else None)
+    cache: dict[str, Any] = {}
+    ss = read_log(args.stick_slip, "stick-slip", args, wob_ss, w_ss, cache)
+    st = read_log(steady_path, "steady", args, wob_st, w_st, cache) if steady_path is not None else None
     res = calibrate(ss, st, r_bit, omega_rad_s=None if args.rpm is None else args.rpm * math.pi / 30.0,
-                    max_nfev=args.max_nfev, max_iterations=args.max_iterations)
+                    max_nfev=args.max_nfev, max_iterations=args.max_iterations, law=args.law,
+                    max_rms=args.max_rms / 100.0, accept=args.accept, decimate_hz=args.decimate_hz, seed=args.seed,
+                    base=twin_config(base).bitrock)
     _print_result(res)
 
-    runs = ()
-    if args.validate or args.report:
-        which = ("stick_slip", "steady") if args.validate else ("steady",)
-        dur = args.validate_duration
-        if dur is None:
-            dur = min(600.0, max(getattr(res, k).duration_s for k in which))
-        runs = validation_runs(res, base, which=which, duration_s=dur, seed=args.seed, realizations=args.validate_runs)
-    if args.validate:
-        from ..calibration_report import validation_table
+    params = dict(res.to_params())
+    extra_notes: list[str] = []
+    if string_file and not ("wob_kn" in rig_out and "set_speed_rpm" in rig_out):
+        # a user's rig: the packaged operating point (245 kN, 120 rpm) would not suit it
+        for k, v in (("set_speed_rpm", round(res.rpm, 6)), ("wob_kn", ss.wob_n / 1e3)):
+            if k not in rig_out:
+                params[k] = v
+        extra_notes.append(f"operating point written as the stick-slip log's ({res.rpm:.4g} rpm, WOB "
+                           f"{ss.wob_n:.4g} N) where your rig file sets no wob_kn / set_speed_rpm")
+    twin_params = {**rig_out, **params}
+    tmp_string: Path | None = None
+    try:
+        if derived is not None:
+            import yaml
 
-        print("validation (calibrated stochastic twin, continuous controller):")
-        print(validation_table(runs))
-    if args.report:
-        from ..calibration_report import write_report
+            src = Path(string_file) if string_file else config_dir() / "drill_string.yaml"
+            data = yaml.safe_load(src.read_text(encoding="utf-8"))
+            data["bit_radius_m"] = float(args.bit_radius_m)
+            fd, name = tempfile.mkstemp(prefix=f".{derived.name}.", suffix=".tmp", dir=derived.parent)
+            with os.fdopen(fd, "w") as fh:
+                fh.write(f"# {src} with bit_radius_m = {args.bit_radius_m:g} m (--bit-radius-m), by drill-twin calibrate\n")
+                yaml.safe_dump(data, fh, sort_keys=False)
+            tmp_string = Path(name)
+            extra_notes.append(f"--bit-radius-m {args.bit_radius_m:g} differs from the string's {r_string:g} m: the "
+                               f"twin's string is {derived} (a copy with bit_radius_m = {args.bit_radius_m:g})")
+            twin_params["string_config_file"] = str(derived.resolve())
+        for n in extra_notes:
+            print(f"note: {n}")
+        run_params = {k: v for k, v in {**base, **twin_params}.items() if not k.startswith("calibration.")}
+        if tmp_string is not None:
+            run_params["string_config_file"] = str(tmp_string)
+        runs: tuple = ()
+        if args.validate or (args.report and st is not None):  # the report's PSD needs a twin run at the steady point
+            which = ("stick_slip", "steady") if args.validate else ("steady",)
+            dur = args.validate_duration
+            if dur is None:
+                dur = min(600.0, max(getattr(res, k).duration_s for k in which if getattr(res, k) is not None))
+            if args.validate and not string_file:
+                print("warning: --validate simulates the PACKAGED 5.2 km field string (config/drill_string.yaml, "
+                      "R = 0.108 m), not your rig: give --string FILE (your string or rig YAML) to validate against it")
+            runs = validation_runs(res, run_params, which=which, duration_s=dur, seed=args.seed,
+                                   realizations=args.validate_runs)
+        if args.validate:
+            print(_validation_text(runs, string_file))
+            for r in runs:
+                if not r.verdict:
+                    print(f"warning: the twin does not reproduce the {r.name.split(' log ')[0]} log within tolerance: "
+                          f"{', '.join(r.failed)} (wrong rig parameters, law or string file?)")
+        if args.report:
+            from ..calibration_report import write_report
 
-        paths = write_report(res, args.report, steady_run=runs[-1], runs=runs if args.validate else ())
-        print(f"report: {', '.join(str(p) for p in paths)}")
-    header = (f"# drill_twin calibration (paper Sec. 3), written by drill-twin calibrate\n"
-              f"# stick-slip log: {args.stick_slip}\n# steady log: {args.steady}\n"
-              f"# a0..a3: Eq. 19 fit on the stick-slip log; nu1, nu2, a0m: OU MLE on the steady log.\n"
-              f"# calibration.*: metadata of the fit (the data's rpm and WOB are not the twin's operating point).\n")
-    write_params_file(out, res.to_params(), header)
-    print(f"wrote {out}")
+            paths = write_report(res, args.report, steady_run=runs[-1] if runs and st is not None else None,
+                                 runs=runs if args.validate else ())
+            print(f"report: {', '.join(str(p) for p in paths)}")
+        meta = {"calibration.string_file": string_file or "(packaged config/drill_string.yaml)",
+                "calibration.stick_slip_log": str(args.stick_slip),
+                "calibration.steady_log": str(steady_path or ""),
+                "calibration.units.bit_speed": args.bit_speed_unit, "calibration.units.tob": args.tob_unit,
+                "calibration.units.wob": args.wob_unit, "calibration.sign": args.sign,
+                "calibration.tob_sign": args.tob_sign}
+        header = (f"# drill_twin calibration, written by drill-twin calibrate\n"
+                  f"# stick-slip log: {args.stick_slip}"
+                  + (f" [{args.stick_slip_window} s]" if args.stick_slip_window else "") + "\n"
+                  f"# steady log: {steady_path or '(none: deterministic only)'}"
+                  + (f" [{args.steady_window} s]" if args.steady_window else "") + "\n"
+                  f"# law {res.law}: fit on the stick-slip log; nu1, nu2: OU MLE on the steady log.\n"
+                  f"# string/rig: {twin_params.get('string_config_file') or 'the packaged field string'}; "
+                  f"bit radius {r_bit:g} m.\n"
+                  f"# calibration.*: metadata of the fit (the data's rpm and WOB are not the twin's operating point).\n")
+        if tmp_string is not None and derived is not None:
+            os.replace(tmp_string, derived)
+            tmp_string = None
+        write_params_file(out, {**twin_params, **meta}, header)
+    finally:
+        if tmp_string is not None and tmp_string.exists():
+            tmp_string.unlink()
+    print(f"wrote {out}" + (f" and {derived}" if derived is not None else ""))
     sys.stdout.flush()
     return 0

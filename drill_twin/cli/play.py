@@ -8,35 +8,47 @@ from __future__ import annotations
 
 import argparse
 
+from ..ros.args import add_play_args  # no rclpy: the arguments are shared with player_node
+
 __all__ = ["register", "run", "add_play_args"]
-
-
-def add_play_args(p: argparse.ArgumentParser) -> None:
-    """The player's arguments (shared with ``python -m drill_twin.ros.player_node``; no rclpy here)."""
-    p.add_argument("bag", help="bag: rosbag2 directory, .mcap file or ROS 1 .bag")
-    p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1.0)")
-    p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
-    p.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW", help="publish topic OLD as NEW")
-    p.add_argument("--loop", action="store_true", help="play again from the start at the end")
-    p.add_argument("--clock", action="store_true", help="also publish /clock with the bag's time")
-    p.add_argument("--start-s", type=float, default=None, metavar="S",
-                   help="start S seconds after the bag's first message (default: at its start)")
-    p.add_argument("--end-s", type=float, default=None, metavar="S",
-                   help="stop S seconds after the bag's first message (default: at its end)")
-    p.add_argument("--wait-s", type=float, default=2.0,
-                   help="wait up to this for subscribers on every played topic before starting [s] (default 2)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("play", help="republish a bag with its original timing",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_play_args(p)
+    p.add_argument("--view", action="store_true",
+                   help="also start the live view (Foxglove ws://127.0.0.1:8765, dashboard http://127.0.0.1:8080/)")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    help="ROS arguments for the node (e.g. -r __ns:=/rig1)")
     p.set_defaults(func=run)
 
 
+def check_play_args(args: argparse.Namespace) -> None:
+    """Every player argument checked before any node starts (ConfigError: one error line)."""
+    from .common import check_number, check_remap, check_ros_name
+
+    check_number("--rate", args.rate, 0.0, 1e6, lo_open=True)
+    check_number("--wait-s", args.wait_s, 0.0, 3600.0, "s")
+    for flag, v in (("--start-s", args.start_s), ("--end-s", args.end_s)):
+        if v is not None:
+            check_number(flag, v, 0.0, None, "s")
+    for t in args.topics or ():
+        check_ros_name("--topics", t)
+    for r in args.remap or ():
+        check_remap("--remap", r)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..ros.player_node import run as play
 
-    return play(args, ["--ros-args", *args.ros_args] if args.ros_args else [])
+    check_play_args(args)
+
+    ros_args = ["--ros-args", *args.ros_args] if args.ros_args else []
+    view_args = getattr(args, "view_args", [] if getattr(args, "view", False) else None)
+    if view_args is None:
+        return play(args, ros_args)
+    from .view import ViewProcess
+
+    with ViewProcess(extra=view_args, ready=True):  # servers up before the first message is played
+        return play(args, ros_args)

@@ -8,17 +8,15 @@ from __future__ import annotations
 
 import argparse
 
+from ..ros.args import add_record_args  # no rclpy: shared with recorder_node
+
 __all__ = ["register", "run"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("record", help="record the twin's topics (or --topics) into a rosbag2 MCAP bag",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", "-o", required=True, help="bag directory to create (must not exist)")
-    p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
-                   help="topics to record (default: the plant's and controller's, /clock, /diagnostics)")
-    p.add_argument("--duration-s", type=float, default=None, metavar="S",
-                   help="stop by itself after S seconds of wall time (default: until Ctrl-C/SIGTERM)")
+    add_record_args(p)
     p.add_argument("--use-sim-time", action="store_true", help="stamp with /clock (lock-step twin)")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    help="ROS arguments for the node (e.g. -r __ns:=/rig1)")
@@ -36,6 +34,10 @@ def run(args: argparse.Namespace) -> int:
     ros = ["--ros-args", *args.ros_args] if args.ros_args or args.use_sim_time else []
     if args.use_sim_time:
         ros += ["-p", "use_sim_time:=true"]
-    if args.duration_s is not None and not args.duration_s > 0:
-        raise ConfigError(f"--duration-s must be > 0 s, got {args.duration_s}")
+    from .common import check_number, check_ros_name
+
+    if args.duration_s is not None:
+        check_number("--duration-s", args.duration_s, 0.0, None, "s", lo_open=True)
+    for t in args.topics or ():
+        check_ros_name("--topics", t)
     return record(args.out, args.topics, ros, args.duration_s)

@@ -13,8 +13,14 @@ import time
 from pathlib import Path
 
 from ..errors import ConfigError
+from ..core.plugin import controller_choice
+from ..params import STRATEGIES
+from .common import PLOT_SUFFIXES, check_number, check_out_file, check_param_flag
 
 __all__ = ["register", "run"]
+
+START_MODES = ("spinup", "equilibrium")  # drill_twin.maps.spec.START_MODES (not imported: keeps --help light)
+MAX_WORKERS = 1024
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,7 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("compare", nargs="*", metavar="compare A B",
                    help="overlay two finished runs (directories or severity.nc files)")
-    p.add_argument("--controller", default="stiff", choices=("stiff", "softspeed", "ztorque"))
+    p.add_argument("--controller", default="stiff", type=controller_choice, metavar="|".join(STRATEGIES) + "|plugin:PATH.py:make_law",
+                   help="top-drive controller: a built-in one or a plug-in law (see drill_twin/core/plugin.py)")
     p.add_argument("--rpm", default="40:200:17", help="top-speed grid A:B:N [rpm] (default 40:200:17)")
     p.add_argument("--wob-kn", default="100:300:21", help="WOB grid A:B:N [kN] (default 100:300:21)")
     p.add_argument("--stochastic", default=None, metavar="table3|table4|config|FILE",
@@ -40,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (realization r at point g uses [seed, g, r])")
     p.add_argument("--control-rate-hz", type=float, default=None,
                    help="sampled top-drive control at this rate (default: the paper's continuous controller)")
-    p.add_argument("--start", default="spinup", choices=("spinup", "equilibrium"),
+    p.add_argument("--start", default="spinup", choices=START_MODES,
                    help="deterministic run's start: from rest (default) or on the steady rotation")
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -62,15 +69,24 @@ def _cores() -> int:
 
 def _spec(args: argparse.Namespace):
     from ..maps import MapSpec, parse_range, stochastic_from_arg
+    from ..maps.executors import check_scheduler
+    from ..maps.spec import MAX_DURATION_S, MAX_REALIZATIONS
 
-    rpm = parse_range(args.rpm, "--rpm", "rpm")
-    wob = parse_range(args.wob_kn, "--wob-kn", "kN")
-    if args.realizations < 1:
-        raise ConfigError(f"--realizations must be >= 1, got {args.realizations}")
-    if not (0.0 < args.percentile <= 100.0) or math.isnan(args.percentile):
-        raise ConfigError(f"--percentile must be in (0, 100], got {args.percentile:g}")
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    rpm = parse_range(args.rpm, "--rpm", "rpm", "set_speed_rpm", positive=True)
+    wob = parse_range(args.wob_kn, "--wob-kn", "kN", "wob_kn")
+    check_number("--realizations", args.realizations, 1, MAX_REALIZATIONS)
+    check_number("--percentile", args.percentile, 0.0, 100.0, lo_open=True)
+    check_number("--duration", args.duration, 0.0, MAX_DURATION_S, "s", lo_open=True)
+    check_number("--window", args.window, 0.0, None, "s", lo_open=True)
+    if args.window > args.duration:
+        raise ConfigError(f"--window {args.window:g} s is longer than --duration {args.duration:g} s")
+    check_number("--seed", args.seed, 0, 2**63 - 1)
+    if args.control_rate_hz is not None:
+        check_param_flag("--control-rate-hz", "control_rate_hz", args.control_rate_hz)
+    if args.workers is not None:
+        check_number("--workers", args.workers, 1, MAX_WORKERS)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     if args.config is not None and not Path(args.config).is_file():
         raise ConfigError(f"config file not found: {args.config}")
     sp = stochastic_from_arg(args.stochastic, args.config) if args.stochastic else None
@@ -80,6 +96,9 @@ def _spec(args: argparse.Namespace):
                    config_path=str(Path(args.config).resolve()) if args.config else None,
                    control_rate_hz=args.control_rate_hz, start=args.start)
     base = spec.base_config()  # config errors surface now, before any work
+    from ..core.plugin import probe
+
+    probe(spec.controller, spec.point_config(0, base))  # a bad plug-in is one error line now
     from ..core.controllers import check_sampled_stability
 
     warn = check_sampled_stability(base.controller, base.string.ir_kg_m2)
@@ -89,15 +108,14 @@ def _spec(args: argparse.Namespace):
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from ..io.maparray import read_map
-    from ..mapplot import plot_compare
-
     if len(args.compare) != 3:
         raise ConfigError("usage: drill-twin severity-map compare A B [--out PNG]")
+    out = check_out_file(args.out or "severity_compare.png", "--out", PLOT_SUFFIXES)
+    from ..maps import read_map
+    from ..mapplot import plot_compare
+
     a, b = read_map(args.compare[1]), read_map(args.compare[2])
-    out = Path(args.out or "severity_compare.png")
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
         plot_compare(a, b, out, label_a=f"A: {Path(args.compare[1]).name}", label_b=f"B: {Path(args.compare[2]).name}")
     except OSError as err:
         raise ConfigError(f"cannot write {out}: {err.strerror or err}") from err

@@ -9,9 +9,10 @@ from dataclasses import asdict
 
 import numpy as np
 
+from ..core.severity import SEVERE
 from ..core.simulate import simulate
 from ..errors import ConfigError
-from .common import add_case_args, case_config
+from .common import MAX_DURATION_S, PLOT_SUFFIXES, add_case_args, case_config, check_number, check_out_file
 
 __all__ = ["register", "run"]
 
@@ -32,16 +33,27 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.duration <= 0:
-        raise ConfigError(f"--duration must be positive, got {args.duration}")
+    check_number("--duration", args.duration, 0.0, MAX_DURATION_S, "s", lo_open=True)
     if args.window is None:
         args.window = min(60.0, args.duration / 2)
-    if not 0 < args.window <= args.duration:
-        raise ConfigError(f"--window must be in (0, --duration], got {args.window}")
+    check_number("--window", args.window, 0.0, None, "s", lo_open=True)
+    if args.window > args.duration:
+        raise ConfigError(f"--window {args.window:g} s is longer than --duration {args.duration:g} s")
+    if args.plot:
+        check_out_file(args.plot, "--plot", PLOT_SUFFIXES)
+    if args.csv:
+        check_out_file(args.csv, "--csv")
     cfg = case_config(args)
-    res = simulate(cfg, args.duration, start=args.start, window_s=args.window)
+    if cfg.controller.sampled and args.duration < cfg.controller.control_period_s:
+        raise ConfigError(f"--duration {args.duration:g} s is shorter than one control period "
+                          f"({cfg.controller.control_period_s:g} s)")
+    from ..core.plugin import is_plugin, probe
+
+    probe(args.controller, cfg)  # a bad plug-in is one error line before the run
+    res = simulate(cfg, args.duration, start=args.start, window_s=args.window, controller=args.controller)
+    name = args.controller if is_plugin(args.controller) else cfg.controller.strategy
     out = {
-        "controller": cfg.controller.strategy,
+        "controller": name,
         "rpm": cfg.set_speed_rpm,
         "wob_kn": cfg.wob_kn,
         "stochastic": None if cfg.stochastic is None else asdict(cfg.stochastic),
@@ -61,12 +73,12 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from ..plotting import plot_runs
 
-        plot_runs([(f"{cfg.controller.strategy}, {cfg.set_speed_rpm:g} rpm, {cfg.wob_kn:g} kN: SSS {res.severity:.2f}", res)],
+        plot_runs([(f"{name}, {cfg.set_speed_rpm:g} rpm, {cfg.wob_kn:g} kN: SSS {res.severity:.2f}", res)],
                   args.plot)
     if args.json:
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
     else:
-        print(f"{cfg.controller.strategy} at {cfg.set_speed_rpm:g} rpm, {cfg.wob_kn:g} kN: severity {res.severity:.3f}"
-              f" ({'stick-slip' if res.severity > 0.8 else 'no severe stick-slip'})")
+        print(f"{name} at {cfg.set_speed_rpm:g} rpm, {cfg.wob_kn:g} kN: severity {res.severity:.3f}"
+              f" ({'stick-slip' if res.severity > SEVERE else 'no severe stick-slip'})")
     return 0

@@ -10,7 +10,16 @@ exits by itself) or on Ctrl-C / SIGTERM: plant, then controller, then the record
 last, each with SIGINT, so the bag closes after the last sample.
 
 Children run in their own sessions: a terminal Ctrl-C reaches only ``up``, which then
-stops them in that order. When ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset, ``up`` sets
+stops them in that order. They also die with ``up``: each is started with
+``prctl(PR_SET_PDEATHSIG, SIGTERM)``, so a ``kill -9`` of ``up`` (or its crash) sends
+every child SIGTERM, which each node handles as a clean stop (the recorder closes its bag):
+no orphan is left to corrupt the next twin.
+
+The nodes' own parameters (``mode``, ``use_sim_time``...) come from
+:func:`drill_twin.runtime.graph.twin_node_params`, as in ``launch/twin_launch.py``.
+``up`` exits non-zero, printing ``FAULT: ...``, when the plant faults (a blow-up, or
+speeds beyond the physical bound) or reports more than one publisher on
+``top_drive/torque_cmd`` (a second controller: ``up`` stops the twin at once). When ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset, ``up`` sets
 it to ``LOCALHOST`` for its children (a local twin's sane default, as the Makefile's);
 a value you set is passed on unchanged.
 """
@@ -34,7 +43,8 @@ from typing import IO, Any, Mapping, Sequence
 
 from ..config import config_dir, load_params, twin_config
 from ..errors import ConfigError, DrillTwinError
-from ..params import PARAMS_BY_NAME, STRATEGIES
+from ..params import NODE_ONLY_PARAMS, PARAMS_BY_NAME
+from ..runtime.graph import CONTROLLERS, MODES, recorder_params, twin_node_params
 from ..topics import CONTROLLER_TOPICS, PLANT_TOPICS
 
 RECORDED = PLANT_TOPICS + CONTROLLER_TOPICS  # the recorder's default topics that up waits on
@@ -42,10 +52,7 @@ RECORDED = PLANT_TOPICS + CONTROLLER_TOPICS  # the recorder's default topics tha
 __all__ = ["register", "run", "run_closed_loop", "closed_loop", "ClosedLoopResult", "CONTROLLERS", "MODES",
            "ros_value"]
 
-CONTROLLERS = STRATEGIES + ("none",)
-MODES = ("lockstep", "realtime")
-_NODE_ONLY = {"mode", "reply_timeout_s", "watchdog_timeout_s", "fallback", "startup_timeout_s",
-              "severity_window_s", "diagnostics_period_s", "use_sim_time"}
+_NODE_ONLY = NODE_ONLY_PARAMS
 
 
 @dataclass
@@ -55,6 +62,7 @@ class ClosedLoopResult:
     exit_code: int
     report: dict[str, Any] | None
     returncodes: dict[str, int | None] = field(default_factory=dict)
+    conflict: str | None = None  # "more than one publisher on top_drive/torque_cmd ..." when seen
 
 
 def ros_value(v: Any) -> str:
@@ -104,16 +112,47 @@ def _params_file_arg(params_file: str | None, tmp: Path) -> list[str]:
         return []
     import yaml
 
+    from ..config import ros_params_document
+
     p = Path(params_file)
     if not p.is_file():
         raise ConfigError(f"params file not found: {p}")
-    data = yaml.safe_load(p.read_text()) or {}
-    if isinstance(data, dict) and any(isinstance(v, dict) and "ros__parameters" in v for v in data.values()):
-        return ["--params-file", str(p)]
-    flat = load_params(p)
+    # plain files wrapped in /**, integer-valued floats (wob_kn: 245) made floats as --config takes them
     wrapped = tmp / "params.yaml"
-    wrapped.write_text(yaml.safe_dump({"/**": {"ros__parameters": flat}}))
+    wrapped.write_text(yaml.safe_dump(ros_params_document(p), sort_keys=False))
     return ["--params-file", str(wrapped)]
+
+
+def _p_args(values: Mapping[str, Any]) -> list[str]:
+    return [a for k, v in values.items() for a in ("-p", f"{k}:={ros_value(v)}")]
+
+
+def node_ros_args(mode: str, controller: str) -> dict[str, list[str]]:
+    """{node: its own ``-p name:=value`` arguments}: :func:`drill_twin.runtime.graph.twin_node_params`,
+    the per-node parameters ``launch/twin_launch.py`` sets too."""
+    return {name: _p_args(values) for name, values in twin_node_params(mode, controller).items()}
+
+
+def _die_with_parent() -> Any:
+    """A ``preexec_fn``: the child gets SIGTERM when this process dies (Linux ``PR_SET_PDEATHSIG``).
+
+    If this process is already gone when the child runs it (a race with ``kill -9``), the
+    child exits at once. None where prctl does not exist (not Linux).
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    prctl = libc.prctl
+    parent = os.getpid()
+
+    def preexec() -> None:  # runs in the child between fork and exec: no allocation-heavy work
+        prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        if os.getppid() != parent:
+            os._exit(1)
+
+    return preexec
 
 
 class _Proc:
@@ -121,7 +160,9 @@ class _Proc:
                  stderr: IO[Any] | None) -> None:
         self.name = name
         self.cmd = cmd
-        self.p = subprocess.Popen(cmd, env=env, stdout=stdout, stderr=stderr, start_new_session=True)
+        # own session (a terminal Ctrl-C reaches only up), but dies with up (PR_SET_PDEATHSIG)
+        self.p = subprocess.Popen(cmd, env=env, stdout=stdout, stderr=stderr, start_new_session=True,
+                                  preexec_fn=_die_with_parent())
 
     def alive(self) -> bool:
         return self.p.poll() is None
@@ -181,13 +222,14 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                 record_dir: str | None = None, namespace: str | None = None,
                 record_topics: Sequence[str] | None = None, env: Mapping[str, str] | None = None,
                 stdout: IO[Any] | None = None, stderr: IO[Any] | None = None,
-                startup_timeout_s: float = 60.0) -> ClosedLoopResult:
+                startup_timeout_s: float = 60.0, view_args: Sequence[str] | None = None) -> ClosedLoopResult:
     """Start plant (and controller, and recorder) processes, wait for the end, stop them in order.
 
     ``duration_s`` is sim time (lock-step) or about wall time (real time); None runs until
     Ctrl-C. ``overrides`` are parameter values (``{'wob_kn': 191.0}``) given to both nodes
     after ``params_file``. ``controller='none'`` leaves the slot to an external controller.
     ``stdout``/``stderr`` receive the children's logs (default: inherited).
+    ``view_args`` (a list, even empty) also starts the live view (``drill-twin view`` with them) first.
     """
     if controller not in CONTROLLERS:
         raise ConfigError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
@@ -208,19 +250,19 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
         tmp = Path(tmpd)
         summary = tmp / "plant_summary.json"
         common = _params_file_arg(params_file, tmp)
-        if controller != "none":
-            ov["strategy"] = controller
         for k, v in ov.items():
             common += ["-p", f"{k}:={ros_value(v)}"]
-        ctrl_args = ["-p", "use_sim_time:=true"] if mode == "lockstep" else []  # the plant is the clock
+        own = node_ros_args(mode, controller)  # the launch file's too: the plant is the clock in lock-step
+        ctrl_args = own.get("controller_node", [])
         remap = ["-r", f"__ns:={ns}"] if ns else []
-        plant_args = ["-p", f"mode:={mode}", "-p", f"summary_path:={summary}",
-                      "-p", f"startup_timeout_s:={float(startup_timeout_s)!r}"]
+        plant_args = own["plant_node"] + ["-p", f"summary_path:={summary}",
+                                          "-p", f"startup_timeout_s:={float(startup_timeout_s)!r}"]
         if duration_s is not None:
             plant_args += ["-p", f"duration_s:={float(duration_s)!r}"]
 
         procs: dict[str, _Proc] = {}
         stopping = threading.Event()
+        conflict: str | None = None
 
         def on_term(signum: int, frame: Any) -> None:
             raise KeyboardInterrupt
@@ -230,11 +272,15 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             old_term = signal.signal(signal.SIGTERM, on_term)
         interrupted = False
         try:
+            if view_args is not None:  # the live view first, so that it sees the first samples
+                from .view import view_command
+
+                procs["view"] = _Proc("view", view_command(ns or None, view_args), child_env, stdout, stderr)
             if record_dir is not None:
                 rcmd = [py, "-m", "drill_twin.ros.recorder_node", "--out", str(record_dir)]
                 if record_topics:
                     rcmd += ["--topics", *record_topics]
-                rcmd += ["--ros-args"] + (["-p", "use_sim_time:=true"] if mode == "lockstep" else []) + remap
+                rcmd += ["--ros-args"] + _p_args(recorder_params(mode)) + remap
                 procs["recorder"] = _Proc("recorder", rcmd, child_env, stdout, stderr)
                 rec = _wait_for_recorder(ns, list(record_topics or RECORDED), procs["recorder"], child_env, 30.0)
                 # discovery can take seconds here: the plant and the controller wait until they
@@ -250,11 +296,25 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             procs["plant"] = _Proc("plant", [py, "-m", "drill_twin.ros.plant_node", "--ros-args", *common,
                                              *plant_args, *remap], child_env, stdout, stderr)
             warned: set[str] = set()
+            seen_mtime = None
+            fault_told = False
             while procs["plant"].alive():
                 for name, pr in procs.items():
                     if name != "plant" and not pr.alive() and name not in warned:
                         warned.add(name)
                         sys.stderr.write(f"warning: the {name} exited (code {pr.p.returncode}) while the plant runs\n")
+                # the plant writes its report on a fault and on a conflict too: act on it now
+                mtime = summary.stat().st_mtime_ns if summary.is_file() else None
+                if mtime != seen_mtime:
+                    seen_mtime = mtime
+                    live = _read_report(summary)
+                    if live and live.get("conflict"):
+                        conflict = live["conflict"]
+                        sys.stderr.write(f"FAULT: {conflict}; stopping the twin\n")
+                        break
+                    if live and live.get("fault") and not fault_told and duration_s is None:
+                        fault_told = True  # a bounded run exits by itself; an unbounded one holds until Ctrl-C
+                        sys.stderr.write(f"FAULT: {live['fault']}\n")
                 time.sleep(0.05)
         except KeyboardInterrupt:
             interrupted = True
@@ -262,28 +322,43 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             stopping.set()
             old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
             rcs: dict[str, int | None] = {}
-            for name, wait in (("plant", 10.0), ("controller", 10.0), ("recorder", 30.0)):
+            for name, wait in (("plant", 10.0), ("controller", 10.0), ("recorder", 30.0), ("view", 5.0)):
                 if name in procs:
                     rcs[name] = procs[name].stop(wait)
             if old_int is not None:
                 signal.signal(signal.SIGINT, old_int)
             if old_term is not None:
                 signal.signal(signal.SIGTERM, old_term)
-        report = json.loads(summary.read_text()) if summary.is_file() else None
+        report = _read_report(summary)
 
     code = 0
     if any(rc not in (0, None) for rc in rcs.values()):
         code = 1
-    if report is None or report.get("fault"):
+    if report is not None and report.get("conflict"):
+        conflict = conflict or report["conflict"]
+    if report is None or report.get("fault") or conflict:
         code = 1
     elif duration_s is not None and not report.get("complete") and not interrupted:
         code = 1
-    return ClosedLoopResult(exit_code=code, report=report, returncodes=rcs)
+    return ClosedLoopResult(exit_code=code, report=report, returncodes=rcs, conflict=conflict)
+
+
+def _read_report(path: Path) -> dict[str, Any] | None:
+    """The plant's JSON report, None when absent or unreadable (written atomically, so never half)."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def format_report(r: dict[str, Any]) -> str:
-    lines = [f"severity {r['severity']:.3f} over the last {r['severity_window_s']:.1f} s "
-             f"({'severe stick-slip' if r['severity'] > 0.8 else 'no severe stick-slip'}; SSS > 0.8 is severe)",
+    sev = r["severity"]
+    if r.get("fault"):  # a faulted run's severity is no result
+        head = "severity not reported: the run faulted (see FAULT below)"
+    else:
+        head = (f"severity {sev:.3f} over the last {r['severity_window_s']:.1f} s "
+                f"({'severe stick-slip' if sev > 0.8 else 'no severe stick-slip'}; SSS > 0.8 is severe)")
+    lines = [head,
              f"sim time {r['sim_time_s']:.2f} s in {r['wall_s']:.2f} s wall ({r['realtime_factor']:.1f}x real time, "
              f"{r['mode']}), WOB {r['wob_kn']:g} kN, {r['set_speed_rpm']:g} rpm",
              f"watchdog trips {r['watchdog_trips']}, rejected commands {r['rejected_commands']}, "
@@ -292,6 +367,13 @@ def format_report(r: dict[str, Any]) -> str:
         lines.append(f"DMM period jitter p50/p99/max {r['dmm_jitter_p50_ms']:.2f}/{r['dmm_jitter_p99_ms']:.2f}/"
                      f"{r['dmm_jitter_max_ms']:.2f} ms, missed periods {r['dmm_missed_periods']}, late commands "
                      f"{r['late_commands']}, slipped periods {r.get('slipped_periods', 0)}")
+    if r.get("implausible_commands"):
+        lines.append(f"warning: {r['implausible_commands']} torque commands beyond max_torque_cmd_nm = "
+                     f"{r.get('max_torque_cmd_nm', 0):g} N m were rejected")
+    if r.get("unacked_topics"):
+        lines.append(f"warning: readers of {', '.join(r['unacked_topics'])} did not acknowledge the last samples")
+    if r.get("conflict"):
+        lines.append(f"FAULT: {r['conflict']}")
     if r.get("fault"):
         lines.append(f"FAULT: {r['fault']}")
     return "\n".join(lines)
@@ -325,12 +407,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--namespace", default=None, help="run the twin under this namespace, e.g. /rig1")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="parameter for both nodes, e.g. -p wob_kn:=191.0 (repeatable)")
+    p.add_argument("--view", action="store_true",
+                   help="also start the live view (Foxglove ws://127.0.0.1:8765, dashboard http://127.0.0.1:8080/)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from .common import parse_ros_style
+    from .common import check_number, check_ros_name, parse_ros_style
+
+    if args.duration is not None:
+        check_number("--duration", args.duration, 0.0, 1e9, "s", lo_open=True)
+    if args.namespace is not None:
+        check_ros_name("--namespace", args.namespace, "namespace")
+    for t in args.topics or ():
+        check_ros_name("--topics", t)
 
     return run_closed_loop(controller=args.controller, mode=args.mode, duration_s=args.duration,
                            params_file=args.params_file, overrides=parse_ros_style(args.params),
-                           record_dir=args.record, namespace=args.namespace, record_topics=args.topics)
+                           record_dir=args.record, namespace=args.namespace, record_topics=args.topics,
+                           view_args=[] if getattr(args, "view", False) else None)

@@ -15,7 +15,7 @@ not to be used.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,8 +24,11 @@ from ..config import TwinConfig
 from .bitrock import burn_in_h
 from .plant import make_plant
 from .severity import severity_from_extrema
-from .step import (CONTINUOUS, REC_COLUMNS, SAMPLED, CompiledModel, advance, compile_twin, controller_coeffs,
+from .step import (CONTINUOUS, HELD, REC_COLUMNS, SAMPLED, CompiledModel, advance, compile_twin, controller_coeffs,
                    speed_bound)
+
+if TYPE_CHECKING:
+    from .plugin import PluginLaw
 
 __all__ = [
     "BatchResult",
@@ -79,14 +82,23 @@ class RunResult:
 
 def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Sequence[np.random.Generator] | None, *,
         window_s: float = 60.0, record_period_s: float = 0.01, burn_in: bool = True, time_chunk_s: float = 10.0,
-        record: bool = False) -> RunResult:
+        record: bool = False, law: "PluginLaw | None" = None) -> RunResult:
     """Run ``len(rngs)`` realizations of ``cfg`` (one deterministic run when ``rngs`` is None).
 
     Realization by realization this is ``simulate(cfg, duration_s, x0=x0, rng=rngs[r])``: H is
     burned in from ``rngs[r]`` first (when stochastic, ``burn_in`` and x0's H is 0), then the
     step consumes ``n_sub`` normals per chunk. ``x0`` is one state (S,) shared by all, or (S, R).
+
+    ``law`` (a :class:`~drill_twin.core.plugin.PluginLaw` for R realizations) replaces the
+    built-in PI: it is called at every control period of ``cfg`` (which must be sampled) and
+    the step holds its torques (mode HELD) over the period.
     """
-    mode, period = drive_mode(cfg, record_period_s)
+    if law is not None:
+        if not cfg.controller.sampled:
+            raise ValueError("a plug-in law needs a sampled controller (control_period_s > 0)")
+        mode, period = HELD, cfg.controller.control_period_s
+    else:
+        mode, period = drive_mode(cfg, record_period_s)
     cm = compile_twin(cfg, period)
     lay = cm.layout
     S = lay.size
@@ -119,6 +131,10 @@ def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Seque
     buf = np.zeros((R, chunk_records * cm.n_sub)) if stochastic else None  # per realization, contiguous
     w_bound = speed_bound(cfg.omega_set)
     done = 0
+    if law is not None:
+        _run_law(cm, cfg, law, x, rngs, buf, n_rec, chunk_records, ctrl, w_bound, i_win, wmax, wmin, blow, rec)
+        return RunResult(x=x, w_max=wmax, w_min=wmin, blowup_index=blow, records=rec, period_s=cm.period_s,
+                         compiled=cm)
     while done < n_rec:
         m = min(chunk_records, n_rec - done)
         steps = m * cm.n_sub
@@ -131,6 +147,31 @@ def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Seque
                 i_win=i_win, wmax=wmax, wmin=wmin, blow=blow, rec=None if rec is None else rec[done: done + m + 1])
         done += m
     return RunResult(x=x, w_max=wmax, w_min=wmin, blowup_index=blow, records=rec, period_s=cm.period_s, compiled=cm)
+
+
+def _run_law(cm, cfg, law, x, rngs, buf, n_rec, chunk_records, ctrl, w_bound, i_win, wmax, wmin, blow, rec):  # noqa: ANN001
+    """:func:`run`'s loop under a plug-in law: one call of the law, then one held control period."""
+    R = x.shape[1]
+    n_sub = cm.n_sub
+    top = cm.layout.top_w
+    zp = np.zeros((R, n_sub)) if buf is not None else None
+    period = cm.period_s
+    done = 0
+    while done < n_rec:
+        m = min(chunk_records, n_rec - done)
+        if buf is not None:
+            for r, g in enumerate(rngs):
+                g.standard_normal(out=buf[r, :m * n_sub])
+        for c in range(m):
+            i = done + c
+            with np.errstate(all="ignore"):
+                u = law.call_valid(x[top].copy(), ctrl[3].copy(), i * period, blow < 0)
+            ctrl[3] = u
+            if zp is not None:
+                zp[:] = buf[:, c * n_sub:(c + 1) * n_sub]
+            advance(cm, x, cfg.wob_n, 1, mode=HELD, ctrl=ctrl, normals=zp, w_bound=w_bound, rec0=i, i_win=i_win,
+                    wmax=wmax, wmin=wmin, blow=blow, rec=None if rec is None else rec[i: i + 2])
+        done += m
 
 
 @dataclass(frozen=True)
@@ -156,10 +197,11 @@ class BatchResult:
 
 def run_batch(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64],
               rngs: Sequence[np.random.Generator] | None, *, window_s: float = 60.0,
-              record_period_s: float = 0.01, burn_in: bool = True, time_chunk_s: float = 10.0) -> BatchResult:
+              record_period_s: float = 0.01, burn_in: bool = True, time_chunk_s: float = 10.0,
+              law: "PluginLaw | None" = None) -> BatchResult:
     """Severity of ``len(rngs)`` realizations (or one deterministic run when ``rngs`` is None); see :func:`run`."""
     res = run(cfg, duration_s, x0, rngs, window_s=window_s, record_period_s=record_period_s, burn_in=burn_in,
-              time_chunk_s=time_chunk_s)
+              time_chunk_s=time_chunk_s, law=law)
     sev = np.asarray(severity_from_extrema(res.w_max, res.w_min, cfg.omega_set), dtype=float)
     sev[res.blowup_index >= 0] = np.nan
     return BatchResult(severity=sev, w_max=res.w_max, w_min=res.w_min, blowup_index=res.blowup_index,
@@ -167,10 +209,11 @@ def run_batch(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64],
 
 
 def deterministic_run(cfg: TwinConfig, duration_s: float, *, window_s: float = 60.0,
-                      record_period_s: float = 0.01, x0: NDArray[np.float64] | None = None) -> BatchResult:
-    """The deterministic spin-up run (from rest unless ``x0``) of ``cfg`` without noise."""
+                      record_period_s: float = 0.01, x0: NDArray[np.float64] | None = None,
+                      law: "PluginLaw | None" = None) -> BatchResult:
+    """The deterministic spin-up run (from rest unless ``x0``) of ``cfg`` without noise (``law``: see :func:`run`)."""
     det = replace(cfg, stochastic=None)
     if x0 is None:
         x0 = make_plant(det).rest_state()
-    return run_batch(det, duration_s, x0, None, window_s=window_s, record_period_s=record_period_s)
+    return run_batch(det, duration_s, x0, None, window_s=window_s, record_period_s=record_period_s, law=law)
 

@@ -69,7 +69,8 @@ def make_controller(cfg: TwinConfig) -> PIController:
 
 def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None = None,
              x0: NDArray[np.float64] | None = None, seed: int | Sequence[int] | None = None, window_s: float = 60.0,
-             record_period_s: float = 0.01, rng: np.random.Generator | None = None) -> SimResult:
+             record_period_s: float = 0.01, rng: np.random.Generator | None = None,
+             controller: str | None = None) -> SimResult:
     """Simulate ``duration_s`` seconds.
 
     ``start``: ``spinup`` (string at rest, the top drive spins it up: the default when
@@ -80,9 +81,16 @@ def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None 
     ``seed`` (or a ready ``rng``) overrides ``cfg.seed``. Samples are taken every control
     period when the controller is sampled, else every ``record_period_s``.
 
+    ``controller``: a plug-in law ``plugin:PATH.py:make_law`` (:mod:`.plugin`) instead of
+    ``cfg``'s PI, sampled at ``cfg``'s control period; the stochastic run's law starts from
+    the deterministic run's end state, as a map point does. None or a built-in name: ``cfg``'s PI.
+
     Raises :class:`~drill_twin.errors.BlowUpError` when the state stops being finite or a
     node speed exceeds 100x the set speed.
     """
+    from .plugin import law_for
+
+    law = law_for(controller, cfg) if controller is not None else None
     if start is None:
         start = "deterministic" if cfg.stochastic is not None else "spinup"
     plant = make_plant(cfg)
@@ -90,8 +98,12 @@ def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None 
         if start == "equilibrium":
             x0 = plant.equilibrium_state(cfg.omega_set, cfg.wob_n, cfg.controller.ki)
         elif start == "deterministic" and cfg.stochastic is not None:
-            x0 = simulate(replace(cfg, stochastic=None), duration_s, start="spinup",
-                          record_period_s=record_period_s).x_final
+            if law is not None:  # the law's state after the deterministic run carries on, as in a map point
+                x0 = run(replace(cfg, stochastic=None), duration_s, plant.rest_state(), None, window_s=window_s,
+                         record_period_s=record_period_s, law=law).x[:, 0]
+            else:
+                x0 = simulate(replace(cfg, stochastic=None), duration_s, start="spinup",
+                              record_period_s=record_period_s).x_final
         elif start in ("spinup", "deterministic"):
             x0 = plant.rest_state()
         else:
@@ -100,7 +112,7 @@ def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None 
     if rng is None:
         rng = np.random.default_rng(cfg.seed if seed is None else seed)
     rngs = [rng] if cfg.stochastic is not None else None
-    res = run(cfg, duration_s, x0, rngs, window_s=window_s, record_period_s=record_period_s, record=True)
+    res = run(cfg, duration_s, x0, rngs, window_s=window_s, record_period_s=record_period_s, record=True, law=law)
     if res.blowup_index[0] >= 0:
         i = int(res.blowup_index[0])
         raise blowup_error(res.x[:, 0], res.compiled.layout, speed_bound(cfg.omega_set), t_s=i * res.period_s)

@@ -4,6 +4,9 @@ A rosbag2 MCAP directory whose ``metadata.yaml`` was never written (or cannot be
 or whose ``.mcap`` has no footer or a cut-off last chunk, becomes a complete bag again:
 every readable message is copied into a closed MCAP file (the original kept as
 ``NAME.mcap.damaged``) and ``metadata.yaml`` is rebuilt from the files' contents.
+A closed file (footer and summary intact) with a damaged chunk is left as it is: readers
+skip that chunk by the summary's chunk index, and a rewrite would only make the loss
+permanent.
 """
 
 from __future__ import annotations
@@ -13,7 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import BagError
-from .bags import RepairResult, _resolve, _typestore_from_mcap, bag_info
+from .bagformats import locate, typestore_from_schemas
+from .bagmodel import RepairResult
+from .bagread import bag_info
 from .mcapscan import scan_mcap
 from .mcapwrite import McapStreamWriter
 from .rosbag2meta import METADATA, TopicRecord, qos_from_text, write_metadata
@@ -32,7 +37,7 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
     """
     actions: list[str] = []
     try:
-        kind, p, files, note = _resolve(path)
+        loc = locate(path)
     except BagError:
         d = Path(path).expanduser()
         d = d.parent if d.name == METADATA else d
@@ -41,7 +46,8 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
         bad = d / (METADATA + ".bad")
         os.replace(d / METADATA, bad)  # unreadable metadata.yaml: rebuild it from the .mcap files
         actions.append(f"moved the unreadable metadata.yaml to {bad.name}")
-        kind, p, files, note = _resolve(d)
+        loc = locate(d)
+    kind, p, files, note = loc.kind, loc.path, loc.files, loc.note
     if kind not in ("mcap", "rosbag2/mcap"):
         raise BagError(f"repair handles MCAP bags only; {p} is {kind.replace('rosbag2/any', 'a rosbag2 sqlite3 bag')}")
     records: list[TopicRecord] = []
@@ -49,7 +55,10 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
     per_topic: dict[str, list[Any]] = {}
     for f in files:
         scan = scan_mcap(f, lambda _ch: False)
-        if scan.damage:
+        if scan.damage and scan.closed:
+            actions.append(f"left {f.name} as it is: it is closed (footer and summary intact) and readers skip its "
+                           f"damage ({scan.damage}); a rewrite would only make the loss permanent")
+        elif scan.damage:
             kept = _rewrite_mcap(f, f.with_name(f.name + ".damaged"))
             actions.append(f"rewrote {f.name} with {kept} messages read before the damage ({scan.damage}); "
                            f"original kept as {f.name}.damaged")
@@ -61,9 +70,11 @@ def repair_bag(path: str | os.PathLike[str]) -> RepairResult:
         for cid, ch in scan.channels.items():
             agg = per_topic.setdefault(ch.topic, [ch, 0])
             agg[1] += scan.messages[cid].count
+    rewrote = any(a.startswith("rewrote") or a.startswith("moved") for a in actions)
     if kind == "rosbag2/mcap":
-        if note is not None or actions:
-            store = _typestore_from_mcap([row[0] for row in per_topic.values()])
+        if note is not None or rewrote:
+            store = typestore_from_schemas((row[0].msgtype, row[0].schema_encoding, row[0].schema_text)
+                                           for row in per_topic.values())
             for topic, (ch, n) in per_topic.items():
                 try:
                     digest = store.hash_rihs01(ch.msgtype)

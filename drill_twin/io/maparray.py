@@ -5,7 +5,9 @@ The NetCDF file (NetCDF-3 64-bit offset, written by xarray with its scipy engine
 ``severity_stochastic`` (every realization), the percentile/mean/std maps, blow-up
 counts and a ``done`` mask; the run's full settings (grid, controller, stochastic
 parameters, seeds, every twin parameter) as JSON in the ``settings`` attribute.
-No ROS import here.
+No ROS import, and no import of :mod:`drill_twin.maps`: the writers take any object with
+a map's fields (:class:`MapLike`, e.g. :class:`drill_twin.maps.MapResult`) and
+:func:`read_arrays` returns those fields (``drill_twin.maps.read_map`` builds the result).
 """
 
 from __future__ import annotations
@@ -15,23 +17,40 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
+from ..core.severity import SEVERE
 from ..errors import ConfigError
 
-if TYPE_CHECKING:  # pragma: no cover
-    from ..maps import MapResult
+__all__ = ["MapLike", "write_csv", "write_netcdf", "read_arrays", "csv_columns"]
 
-__all__ = ["write_csv", "write_netcdf", "read_netcdf", "read_map", "write_outputs", "csv_columns"]
+
+class MapLike(Protocol):
+    """What the writers need of a map (:class:`drill_twin.maps.MapResult` is one)."""
+
+    spec_settings: dict[str, Any]
+    rpm: NDArray[np.float64]
+    wob_kn: NDArray[np.float64]
+    det: NDArray[np.float64]
+    sev: NDArray[np.float64] | None
+    percentile: float
+    done: NDArray[np.bool_]
+    blowups: tuple[tuple[float, float, int, float], ...]
+
+    @property
+    def stochastic(self) -> bool: ...
+
+    def stats(self) -> dict[str, NDArray[np.float64]]: ...
 
 
 def _pct_name(q: float) -> str:
     return f"severity_p{q:g}".replace(".", "_")
 
 
-def csv_columns(res: "MapResult") -> list[str]:
+def csv_columns(res: MapLike) -> list[str]:
     cols = ["rpm", "wob_kn", "severity_deterministic"]
     if res.stochastic:
         cols += [_pct_name(res.percentile), "severity_mean", "severity_std", "p_severe", "n_valid", "n_blown_up"]
@@ -42,7 +61,7 @@ def _fmt(v: float) -> str:
     return "nan" if not math.isfinite(v) else repr(float(v))
 
 
-def write_csv(res: "MapResult", path: str | os.PathLike) -> None:
+def write_csv(res: MapLike, path: str | os.PathLike) -> None:
     """One row per finished grid point (rpm outer, WOB inner), full float precision."""
     st = res.stats()
     tmp = Path(str(path) + ".tmp")
@@ -61,7 +80,7 @@ def write_csv(res: "MapResult", path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def write_netcdf(res: "MapResult", path: str | os.PathLike) -> None:
+def write_netcdf(res: MapLike, path: str | os.PathLike) -> None:
     import xarray as xr
 
     coords = {"rpm": ("rpm", res.rpm, {"units": "rpm", "long_name": "top-drive set speed"}),
@@ -82,7 +101,8 @@ def write_netcdf(res: "MapResult", path: str | os.PathLike) -> None:
         data["severity_mean"] = (("rpm", "wob_kn"), st["mean"], {"units": "1"})
         data["severity_std"] = (("rpm", "wob_kn"), st["std"], {"units": "1", "ddof": 1})
         data["p_severe"] = (("rpm", "wob_kn"), st["p_severe"],
-                            {"units": "1", "long_name": "fraction of valid realizations with severity > 0.8"})
+                            {"units": "1", "threshold": SEVERE,
+                             "long_name": f"fraction of valid realizations with severity > {SEVERE:g}"})
         data["n_blown_up"] = (("rpm", "wob_kn"), st["n_blown_up"].astype(np.int32), {})
     blow = np.array([b for b in res.blowups], dtype=float).reshape(-1, 4)
     ds = xr.Dataset({k: xr.Variable(*v) for k, v in data.items()},
@@ -103,11 +123,13 @@ def write_netcdf(res: "MapResult", path: str | os.PathLike) -> None:
     os.replace(tmp, path)
 
 
-def read_netcdf(path: str | os.PathLike) -> "MapResult":
-    """Read a ``severity.nc`` back into a :class:`~drill_twin.maps.MapResult`."""
-    import xarray as xr
+def read_arrays(path: str | os.PathLike) -> dict[str, Any]:
+    """The fields of the map in a ``severity.nc`` (keyword arguments of ``MapResult``).
 
-    from ..maps import MapResult
+    A file that is missing, not NetCDF, cut short or lacking a variable is a
+    :class:`ConfigError` saying so.
+    """
+    import xarray as xr
 
     p = Path(path)
     if not p.is_file():
@@ -115,30 +137,23 @@ def read_netcdf(path: str | os.PathLike) -> "MapResult":
     try:
         with xr.open_dataset(p, engine="scipy") as ds:
             ds = ds.load()
-    except (OSError, ValueError) as err:
-        raise ConfigError(f"{p} is not a readable severity map: {err}") from err
-    if "severity_deterministic" not in ds:
-        raise ConfigError(f"{p} is not a drill_twin severity map (no severity_deterministic)")
-    sev = ds["severity_stochastic"].values if "severity_stochastic" in ds else None
-    blow = tuple((float(a), float(b), int(c), float(d)) for a, b, c, d in ds["blowups"].values)
-    return MapResult(spec_settings=json.loads(ds.attrs.get("settings", "{}")), rpm=ds["rpm"].values,
-                     wob_kn=ds["wob_kn"].values, det=ds["severity_deterministic"].values, sev=sev,
-                     percentile=float(ds.attrs.get("percentile", 95.0)), done=ds["done"].values.astype(bool),
-                     blowups=blow)
-
-
-def read_map(path: str | os.PathLike) -> "MapResult":
-    """A map from a run directory (its ``severity.nc``) or a ``.nc`` file."""
-    p = Path(path)
-    return read_netcdf(p / "severity.nc" if p.is_dir() else p)
-
-
-def write_outputs(res: "MapResult", out_dir: str | os.PathLike, plot: bool = True) -> None:
-    """``severity.csv``, ``severity.nc`` and (when ``plot``) ``severity.png`` in ``out_dir``."""
-    d = Path(out_dir)
-    write_csv(res, d / "severity.csv")
-    write_netcdf(res, d / "severity.nc")
-    if plot:
-        from ..mapplot import plot_map
-
-        plot_map(res, d / "severity.png")
+    except Exception as err:  # noqa: BLE001 - scipy/xarray raise many types on a corrupt file
+        raise ConfigError(f"{p} is not a readable severity map ({type(err).__name__}: "
+                          f"{str(err).splitlines()[0] if str(err) else 'corrupt'})") from err
+    missing = [v for v in ("severity_deterministic", "done", "blowups", "rpm", "wob_kn") if v not in ds.variables]
+    if missing:
+        raise ConfigError(f"{p} is not a drill_twin severity map (no {', '.join(missing)})")
+    try:
+        sev = ds["severity_stochastic"].values if "severity_stochastic" in ds else None
+        blow = tuple((float(a), float(b), int(c), float(d)) for a, b, c, d in ds["blowups"].values)
+        settings = json.loads(ds.attrs.get("settings", "{}"))
+        fields = dict(spec_settings=settings if isinstance(settings, dict) else {}, rpm=ds["rpm"].values,
+                      wob_kn=ds["wob_kn"].values, det=ds["severity_deterministic"].values, sev=sev,
+                      percentile=float(ds.attrs.get("percentile", 95.0)), done=ds["done"].values.astype(bool),
+                      blowups=blow)
+    except (ValueError, TypeError, KeyError) as err:
+        raise ConfigError(f"{p} is a damaged severity map: {err}") from err
+    shape = (fields["rpm"].size, fields["wob_kn"].size)
+    if fields["det"].shape != shape or fields["done"].shape != shape or (sev is not None and sev.shape[:2] != shape):
+        raise ConfigError(f"{p} is a damaged severity map: array shapes disagree with the grid {shape}")
+    return fields

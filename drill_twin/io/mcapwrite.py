@@ -5,10 +5,18 @@
 closes the current chunk and flushes the file, so after ``kill -9`` everything up to the
 last flush is on disk as complete chunks. :class:`BagDirWriter` is a rosbag2 bag (one
 ``.mcap`` plus ``metadata.yaml`` written on close). No rclpy here.
+
+Order: records go to the file in log-time order across topics (what
+``mcap doctor --strict-message-order`` checks). With ``reorder=True`` (the recorder's
+:class:`BagDirWriter`) messages are held and sorted by log time; ``flush(hold_from_ns=T)``
+writes those before ``T`` and keeps the rest, for a caller (the recorder) that still
+expects messages stamped at ``T`` or later. A message that arrives older than what is
+already written cannot be placed in order: it is written and counted in ``late``.
 """
 
 from __future__ import annotations
 
+import heapq
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -47,13 +55,23 @@ class _Stat:
     count: int = 0
     start: int = 2**63 - 1
     end: int = 0
+    written: int = 0  # sequence number of the next message written
 
 
 class McapStreamWriter:
     """A ROS 2 MCAP file written message by message; ``flush()`` bounds what a crash loses."""
 
-    def __init__(self, path: Path, *, chunk_size: int = 256 * 1024, compression: str = "none") -> None:
+    #: With ``reorder``, at most this many messages are held; more are written (memory bound).
+    MAX_HELD = 1_000_000
+
+    def __init__(self, path: Path, *, chunk_size: int = 256 * 1024, compression: str = "none",
+                 reorder: bool = False) -> None:
         self.path = Path(path)
+        self.reorder = bool(reorder)
+        self._held: list[tuple[int, int, int, bytes, int]] = []  # heap of (t, arrival, channel, data, publish t)
+        self._arrival = 0
+        self._last_t = -1  # log time of the last message written
+        self.late = 0  # messages written after a later one (arrived too late to be placed in order)
         try:
             self._fh = open(self.path, "xb")  # noqa: SIM115 - closed in close()
         except OSError as err:
@@ -92,22 +110,54 @@ class McapStreamWriter:
         """Append one serialized message; times are int nanoseconds."""
         st = self.stats[channel_id]
         t = int(log_time_ns)
-        self._w.add_message(channel_id, t, bytes(data), int(publish_time_ns if publish_time_ns is not None else t), st.count)
+        if not 0 <= t < 2**63:
+            raise BagError(f"log time {t} ns is outside [0, 2^63) (topic {st.topic})")
+        pub = int(publish_time_ns if publish_time_ns is not None else t)
         st.count += 1
         st.start = min(st.start, t)
         st.end = max(st.end, t)
+        if self.reorder:
+            heapq.heappush(self._held, (t, self._arrival, channel_id, bytes(data), pub))
+            self._arrival += 1
+            if len(self._held) > self.MAX_HELD:
+                self._emit(heapq.heappop(self._held))
+        else:
+            self._emit((t, 0, channel_id, bytes(data), pub))
 
-    def flush(self) -> None:
-        """Close the current chunk and push it to the OS (survives the process being killed)."""
+    def _emit(self, rec: tuple[int, int, int, bytes, int]) -> None:
+        t, _a, cid, data, pub = rec
+        if t < self._last_t:
+            self.late += 1
+        else:
+            self._last_t = t
+        st = self.stats[cid]
+        self._w.add_message(cid, t, data, pub, st.written)
+        st.written += 1
+
+    def _release(self, hold_from_ns: int | None) -> None:
+        held = self._held
+        while held and (hold_from_ns is None or held[0][0] < hold_from_ns):
+            self._emit(heapq.heappop(held))
+
+    def flush(self, hold_from_ns: int | None = None) -> None:
+        """Write the held messages (those before ``hold_from_ns`` only, when given), close the
+        current chunk and push it to the OS (survives the process being killed)."""
+        self._release(hold_from_ns)
         self._w.flush()
         self._fh.flush()
 
+    @property
+    def held(self) -> int:
+        """Messages accepted but not yet in the file (``reorder`` only)."""
+        return len(self._held)
+
     def close(self) -> None:
-        """Write summary and footer, close the file (idempotent)."""
+        """Write every held message, the summary and the footer; close the file (idempotent)."""
         if self._closed:
             return
         self._closed = True
         try:
+            self._release(None)
             self._w.finish()
         finally:
             self._fh.close()
@@ -136,6 +186,7 @@ class BagDirWriter:
     out: Path
     chunk_size: int = 256 * 1024
     compression: str = "none"
+    reorder: bool = True
     _mcap: McapStreamWriter = field(init=False, repr=False)
     _topics: dict[str, int] = field(init=False, default_factory=dict, repr=False)
 
@@ -148,7 +199,7 @@ class BagDirWriter:
         except OSError as err:
             raise BagError(f"cannot create bag directory {self.out}: {err.strerror}") from err
         self._mcap = McapStreamWriter(self.out / f"{self.out.name}_0.mcap", chunk_size=self.chunk_size,
-                                      compression=self.compression)
+                                      compression=self.compression, reorder=self.reorder)
 
     @property
     def mcap_path(self) -> Path:
@@ -166,12 +217,18 @@ class BagDirWriter:
     def write(self, channel_id: int, log_time_ns: int, data: bytes) -> None:
         self._mcap.write(channel_id, log_time_ns, data)
 
-    def flush(self) -> None:
-        self._mcap.flush()
+    def flush(self, hold_from_ns: int | None = None) -> None:
+        """See :meth:`McapStreamWriter.flush`."""
+        self._mcap.flush(hold_from_ns)
 
     @property
     def message_count(self) -> int:
         return self._mcap.message_count
+
+    @property
+    def late(self) -> int:
+        """Messages that arrived too late to be written in log-time order."""
+        return self._mcap.late
 
     def close(self) -> Path:
         """Finish the MCAP file and write metadata.yaml; returns the bag directory."""

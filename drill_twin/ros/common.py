@@ -223,16 +223,19 @@ def spin_once(node: Node, executor: Executor, timeout_sec: float) -> None:
 
 
 def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] | None = None,
-             on_exit: Callable[[Node], None] | None = None, args: list[str] | None = None) -> int:
+             on_exit: Callable[[Node], int | None] | None = None, args: Sequence[str] | None = None) -> int:
     """Init rclpy, build the node, spin it (or run ``body(node, executor)``), and exit cleanly.
 
-    Ctrl-C (KeyboardInterrupt) and SIGTERM (rclpy shuts the context down, see
-    :func:`spin_once`) both end in ``on_exit(node)``, ``destroy_node()``,
-    ``rclpy.try_shutdown()`` and exit code 0. A configuration error at start-up is one
-    ``error: ...`` line and exit code 2. The return value is the node's own exit code
-    when ``body`` returns one (an int), else 0.
+    The one shutdown path of every node (plant, controller, player, recorder). Ctrl-C
+    (KeyboardInterrupt) and SIGTERM (rclpy shuts the context down, see :func:`spin_once`)
+    both end in ``on_exit(node)`` (the close hook: final report, closing a bag),
+    ``destroy_node()``, ``rclpy.try_shutdown()`` and exit code 0. A configuration error at
+    start-up is one ``error: ...`` line and exit code 2. The return value is the node's own
+    exit code when ``body`` returns one (an int), else 0; a close hook that returns an int
+    other than 0 replaces it, one that raises a :class:`DrillTwinError` prints ``error: ...``
+    and makes it 2 (any other error in it is a ``warning:`` line).
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     code = 0
     try:
@@ -244,7 +247,7 @@ def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] 
                 spin_once(node, executor, 0.5)
         else:
             r = body(node, executor)
-            code = int(r) if isinstance(r, int) else 0
+            code = int(r) if isinstance(r, int) and not isinstance(r, bool) else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except DrillTwinError as err:
@@ -261,9 +264,14 @@ def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] 
         if node is not None:
             if on_exit is not None:
                 try:
-                    on_exit(node)
+                    r = on_exit(node)
+                    if isinstance(r, int) and not isinstance(r, bool) and r != 0:
+                        code = r
+                except DrillTwinError as err:
+                    sys.stderr.write(f"error: {err}\n")
+                    code = 2
                 except Exception as err:  # never lose the clean exit over a report
-                    sys.stderr.write(f"warning: final report failed: {err}\n")
+                    sys.stderr.write(f"warning: close hook failed: {err}\n")
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -228,8 +228,17 @@ class ControllerNode(Node):
                                                             hardware_id=f"drill_twin{self.get_namespace().rstrip('/')}")]))
 
 
+    def on_exit(self) -> None:
+        """Before the process goes: let every reader acknowledge the last replies (at most 5 s)."""
+        if self.pub_cmd is not None and self.pub_cmd.get_subscription_count():
+            from rclpy.duration import Duration
+
+            if not self.pub_cmd.wait_for_all_acked(Duration(seconds=5)):
+                sys.stderr.write(f"warning: [{self.get_name()}] not every reader acknowledged the last torque_cmd\n")
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(ControllerNode, args=args)
+    return run_node(ControllerNode, on_exit=lambda node: node.on_exit(), args=args)
 
 
 if __name__ == "__main__":

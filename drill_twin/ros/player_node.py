@@ -16,7 +16,10 @@
 * Before the first message the player waits up to ``--wait-s`` (default 2 s) until every
   played topic has a subscriber, since DDS discovery takes time and the first messages
   would otherwise be lost.
-* SIGINT/SIGTERM stop playback; exit 0. The end of the bag (without ``--loop``) exits 0.
+* The end of the bag (without ``--loop``): the player waits until every matched subscriber
+  has acknowledged every message (up to ``--ack-timeout-s``, default 30 s; a topic whose
+  readers did not is named in a ``warning:`` line), so the last message is not lost with
+  the exiting process; exit 0. SIGINT/SIGTERM stop playback; exit 0.
 """
 
 from __future__ import annotations
@@ -28,13 +31,14 @@ from collections.abc import Sequence
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..errors import ConfigError, DrillTwinError
-from ..cli.play import add_play_args
 from ..io.bags import RawMessages, RawTopic, read_raw
+from .args import add_play_args
+from .common import run_node
 from .recorder_node import message_class
 
 __all__ = ["PlayerNode", "parse_remaps", "main", "add_play_args"]
@@ -69,13 +73,16 @@ class PlayerNode(Node):
 
     def __init__(self, bag: RawMessages, *, rate: float = 1.0, remap: dict[str, str] | None = None,
                  loop: bool = False, clock: bool = False, wait_s: float = 2.0, queue_depth: int = 1000,
-                 node_name: str = "player") -> None:
+                 node_name: str = "player", ack_timeout_s: float = 30.0) -> None:
         super().__init__(node_name)
         if not rate > 0:
             raise ConfigError(f"--rate must be > 0, got {rate}")
         if wait_s < 0:
             raise ConfigError(f"--wait-s must be >= 0 s, got {wait_s}")
+        if not ack_timeout_s >= 0:
+            raise ConfigError(f"--ack-timeout-s must be >= 0 s, got {ack_timeout_s}")
         self.bag, self.rate, self.loop, self.wait_s = bag, float(rate), bool(loop), float(wait_s)
+        self.ack_timeout_s = float(ack_timeout_s)
         remap = dict(remap or {})
         unknown = [old for old in remap if old not in {t.name.lstrip("/") for t in bag.topics}]
         if unknown:
@@ -149,7 +156,26 @@ class PlayerNode(Node):
                 self.published += 1
             if not self.loop:
                 break
+        self.await_acks()
         return self.published
+
+    def await_acks(self) -> list[str]:
+        """Wait (up to ``ack_timeout_s`` in all) until every matched reader has acknowledged every message.
+
+        The topics whose readers did not (named in a ``warning:`` line) are returned.
+        """
+        end = time.monotonic() + self.ack_timeout_s
+        late = []
+        for name, p in zip([*self.names, "/clock"], [*self.pubs, self.clock_pub]):
+            if p is None or not p.get_subscription_count():
+                continue
+            rem = max(0.0, end - time.monotonic())
+            if not p.wait_for_all_acked(Duration(nanoseconds=int(rem * 1e9))):
+                late.append(name)
+        if late:
+            sys.stderr.write(f"warning: not every subscriber acknowledged the last messages within "
+                             f"{self.ack_timeout_s:g} s on {', '.join(late)}: they may have lost some\n")
+        return late
 
 
 def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
@@ -171,26 +197,20 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
             raise DrillTwinError(f"bag {bag.path} has only /clock; nothing to play with --clock")
         bag = read_raw(ns.bag, keep)
     bag = bag.window(ns.start_s, ns.end_s)
-    rclpy.init(args=["player_node", *ros_args])
-    node: PlayerNode | None = None
-    code = 0
-    try:
-        node = PlayerNode(bag, rate=ns.rate, remap=remap, loop=ns.loop, clock=ns.clock, wait_s=ns.wait_s)
-        node.play()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    except DrillTwinError as err:
-        sys.stderr.write(f"error: {err}\n")
-        code = 2
-    finally:
-        import signal
+    ack = getattr(ns, "ack_timeout_s", 30.0)
 
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            sys.stderr.write(f"played {node.published} messages from {bag.path}\n")
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    def build() -> PlayerNode:
+        return PlayerNode(bag, rate=ns.rate, remap=remap, loop=ns.loop, clock=ns.clock, wait_s=ns.wait_s,
+                          ack_timeout_s=ack)
+
+    def body(node: PlayerNode, executor: Any) -> int:
+        node.play()
+        return 0
+
+    def close(node: PlayerNode) -> None:
+        sys.stderr.write(f"played {node.published} messages from {bag.path}\n")
+
+    return run_node(build, body=body, on_exit=close, args=["player_node", *ros_args])
 
 
 def main(args: list[str] | None = None) -> int:

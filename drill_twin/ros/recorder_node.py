@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import bisect
 import importlib
+import math
 import re
 import struct
 import sys
@@ -41,16 +42,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .. import topics as T
 from ..errors import DrillTwinError
 from ..io.mcapwrite import BagDirWriter, msgdef_for
+from .args import add_record_args
+from .common import run_node, spin_once
 
 __all__ = ["RecorderNode", "DEFAULT_TOPICS", "KNOWN_TYPES", "main", "build_arg_parser", "msgdef_from_class"]
 
@@ -62,6 +63,7 @@ KNOWN_TYPES: dict[str, str] = {
 }
 _CLOCK_HISTORY = 200_000  # /clock ticks kept to stamp late messages
 _WAIT_MAX_S = 0.3  # a message waits at most this long [s, wall] for the /clock after it
+_ACTIVE_S = 1.0  # a topic that gave a message within this [s, wall] may still give older-stamped ones
 
 
 def _clock_ns(raw: bytes) -> int | None:
@@ -162,6 +164,7 @@ class RecorderNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._t0 = time.monotonic()
         self._last_flush = time.monotonic()
+        self._latest: dict[int, tuple[int, float]] = {}  # channel -> (last stamp written [ns], when [monotonic s])
         # sim time: (publication wall time [ns], sim time [ns]) of each /clock, and messages waiting for theirs
         self._clock_src: list[int] = []
         self._clock_sim: list[int] = []
@@ -332,6 +335,7 @@ class RecorderNode(Node):
 
     def _write(self, cid: int, t_ns: int, raw: bytes) -> None:
         self.writer.write(cid, t_ns, raw)
+        self._latest[cid] = (t_ns, time.monotonic())
         if time.monotonic() - self._last_flush >= self.flush_period_s:
             self._flush()
 
@@ -344,16 +348,52 @@ class RecorderNode(Node):
                 self.get_logger().error(f"cannot write to the bag: {err}", throttle_duration_sec=5.0)
 
     def _flush(self) -> None:
-        self.writer.flush()
+        self.writer.flush(self._hold_from_ns())
         self._last_flush = time.monotonic()
+
+    def _hold_from_ns(self) -> int | None:
+        """The earliest stamp a message still to come may get; the writer holds those from it on,
+        so the file stays in log-time order. With sim time: the oldest of the latest stamps of the
+        topics active in the last second (a topic's stamps only grow; one whose messages queue up
+        behind the executor is behind), and the latest /clock while messages wait for theirs."""
+        if not self.sim_time:
+            return None  # stamped on arrival: in order already
+        now = time.monotonic()
+        marks = [t for t, seen in self._latest.values() if now - seen < _ACTIVE_S]
+        if self._waiting:
+            marks.append(self._clock_sim[-1] if self._clock_sim else 0)
+        return min(marks) if marks else None
 
     def close(self) -> Path:
         """Close the bag (summary + metadata.yaml); idempotent. Held messages get the last stamp, or 0."""
         if not self._closed:
+            self._drain()
             self._closed = True
             self._release(None)
             self.writer.close()
         return self.writer.out
+
+    def _drain(self) -> None:
+        """Take what the subscriptions still hold (received, acknowledged, not yet handed to us).
+
+        A stop (SIGINT/SIGTERM) can come while the executor has not yet served every message
+        the writers count as delivered: they go into the bag too, /clock first (stamps).
+        """
+        subs = list(self._subs.items())
+        clock = getattr(self, "_clock_sub", None)
+        if clock is not None:
+            subs.insert(0, (T.CLOCK, clock))
+        subs.sort(key=lambda item: item[0] != T.CLOCK)
+        for name, sub in subs:
+            for _ in range(10 * self.queue_depth):
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # noqa: BLE001 - a destroyed handle or context: nothing more to take
+                    break
+                if got is None:
+                    break
+                self._on_raw(name, got[0], got[1])
 
     @property
     def message_count(self) -> int:
@@ -366,52 +406,25 @@ def build_arg_parser() -> argparse.ArgumentParser:
     return p
 
 
-def add_record_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", "-o", required=True, help="bag directory to create (must not exist)")
-    p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
-                   help="topics to record (default: the plant's and controller's, /clock, /diagnostics)")
-    p.add_argument("--duration-s", type=float, default=None, metavar="S",
-                   help="stop by itself after S seconds of wall time (default: until Ctrl-C/SIGTERM)")
-
-
 def run(out: str, topics: Sequence[str] | None, ros_args: Sequence[str], duration_s: float | None = None) -> int:
     """Record until SIGINT/SIGTERM (or ``duration_s`` of wall time); the exit code (0 after a clean close)."""
-    if duration_s is not None and not duration_s > 0:
-        sys.stderr.write(f"error: --duration-s must be > 0 s, got {duration_s}\n")
+    if duration_s is not None and not (duration_s > 0 and math.isfinite(duration_s)):
+        sys.stderr.write(f"error: --duration-s must be a finite number of seconds > 0, got {duration_s}\n")
         return 2
-    rclpy.init(args=["recorder_node", *ros_args])
-    node: RecorderNode | None = None
-    code = 0
-    try:
-        node = RecorderNode(Path(out), topics)
-        if duration_s is None:
-            rclpy.spin(node)
-        else:
-            from rclpy.task import Future
 
-            done = Future()
-            node.create_timer(duration_s, lambda: done.set_result(True), clock=Clock(clock_type=ClockType.STEADY_TIME))
-            rclpy.spin_until_future_complete(node, done)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    except DrillTwinError as err:
-        sys.stderr.write(f"error: {err}\n")
-        code = 2
-    finally:
-        import signal
+    def body(node: RecorderNode, executor: Any) -> int:
+        end = None if duration_s is None else time.monotonic() + duration_s
+        while end is None or time.monotonic() < end:
+            spin_once(node, executor, 0.5 if end is None else max(0.0, min(0.5, end - time.monotonic())))
+        return 0
 
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            try:
-                path = node.close()
-                sys.stderr.write(f"recorded {node.message_count} messages to {path}"
-                                 + (f" ({node.dropped} dropped)" if node.dropped else "") + "\n")
-            except DrillTwinError as err:
-                sys.stderr.write(f"error: {err}\n")
-                code = 2
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    def close(node: RecorderNode) -> None:
+        path = node.close()  # a DrillTwinError here: one error line, exit 2 (run_node)
+        sys.stderr.write(f"recorded {node.message_count} messages to {path}"
+                         + (f" ({node.dropped} dropped)" if node.dropped else "") + "\n")
+
+    return run_node(lambda: RecorderNode(Path(out), topics), body=body, on_exit=close,
+                    args=["recorder_node", *ros_args])
 
 
 def main(args: list[str] | None = None) -> int:

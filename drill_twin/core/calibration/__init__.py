@@ -1,0 +1,39 @@
+"""Calibration of the twin from rig and field logs, after the paper's Section 3 (pure numpy/scipy).
+
+Split along its seams; every name is importable from here as before:
+
+* :mod:`.conditioning`: check, align, window and sign-condition one log, unit-slip checks,
+  bit-speed statistics and the spectral stick-slip period;
+* :mod:`.fits`: the bit-rock law fit (Eq. 19 binning; Eq. 5, Stribeck or linear law by a
+  seeded global search; AIC/BIC comparison; honest-fit checks) and the coupled-process fit
+  (Eq. 20-32, exact-discretisation OU estimate, decimation and autocorrelation checks);
+* :mod:`.pipeline`: both steps, plausibility warnings, :class:`CalibrationResult`;
+* :mod:`.validation`: the calibrated twin of the user's rig simulated next to the logs.
+
+All inputs are SI: time [s], bit speed [rad/s], torque [N m], WOB [N]. Every failure a
+user's data can cause raises :class:`~drill_twin.errors.CalibrationError` with a message
+that says what was found.
+"""
+
+from __future__ import annotations
+
+from .conditioning import (MIN_SAMPLES, STICK_FRACTION, LogData, NanPolicy, Sign, align_to, apply_sign,
+                           bit_speed_stats, fmt_force, fmt_torque, log_severity, parse_window, prepare_log,
+                           stick_slip_period_s, sticks)
+from .fits import (EQ19_BOUNDS, LEVEL_COEFFS, MAX_RMS, BinnedCurve, DeterministicFit, LawFit, OUCheck, OUEstimate,
+                   StochasticFit, acf, bin_tob, fit_bitrock, fit_law, fit_stochastic, ou_mle, scale_level, select_law,
+                   torque_ratio)
+from .pipeline import MU_RANGE, RPM_RANGE, CalibrationResult, calibrate
+from .validation import TOLERANCES, ValidationRun, compare_stats, validation_runs
+
+_sticks = sticks  # the old private name
+
+__all__ = [
+    "EQ19_BOUNDS", "LEVEL_COEFFS", "MAX_RMS", "MIN_SAMPLES", "STICK_FRACTION", "MU_RANGE", "RPM_RANGE", "TOLERANCES",
+    "NanPolicy", "Sign", "LogData", "BinnedCurve", "LawFit", "DeterministicFit", "OUEstimate", "OUCheck",
+    "StochasticFit", "CalibrationResult", "ValidationRun",
+    "prepare_log", "align_to", "apply_sign", "parse_window", "log_severity", "sticks", "bit_speed_stats",
+    "stick_slip_period_s", "fmt_force", "fmt_torque", "bin_tob", "fit_law", "fit_bitrock", "select_law",
+    "scale_level", "torque_ratio", "ou_mle", "acf", "fit_stochastic", "calibrate", "compare_stats",
+    "validation_runs",
+]

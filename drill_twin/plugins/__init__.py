@@ -1,0 +1,1 @@
+"""Example plug-in controller laws (see :mod:`drill_twin.core.plugin`)."""

@@ -1,0 +1,410 @@
+"""Supervision of one twin plant: watchdog, fallback, command checks, counters, severity, report.
+
+No ROS here. A plant node (or any other host: a test, a different middleware) owns a
+:class:`Supervisor` and calls it at the points of its loop:
+
+- per sample: :meth:`Supervisor.begin_sample` when it publishes state k, then
+  :meth:`Supervisor.offer` for each ``torque_cmd`` reply (value [N m], writer id);
+- per step: one of :meth:`lockstep_command` (closed lock-step loop),
+  :meth:`paced_command` (lock-step paced at real time on the fallback) or
+  :meth:`realtime_command` (real-time timer) picks the torque, then :meth:`step`;
+- on a parameter change: :meth:`queue_params` (any time) and :meth:`apply_pending`
+  (at the step boundary the host chooses: the plant node applies before it publishes
+  state k, so the step k -> k+1 is the first to use the change);
+- at the end: :meth:`finish`, :meth:`report`, :func:`write_summary`.
+
+**Commands.** A reply that is not a finite number is *rejected* (counted in
+``rejected_commands``, never integrated: the last good command is held). So is a reply
+whose magnitude exceeds ``max_torque_cmd_nm`` (default 1e7 N m: twice what the paper's
+ideal, unlimited stiff drive commands when spinning up to 400 rpm): it is counted in ``implausible_commands`` too, whether or not a torque
+limit is set. A good command beyond the drive's ``torque_limit_nm`` is clamped to it
+(``clamped_commands``).
+
+**Watchdog and fallback.** :meth:`trip` (no reply in time, or a conflict) switches to the
+fallback torque: ``hold`` (last applied), ``zero``, or ``internal`` (the drive's own PI
+speed loop at the set speed, taking over bumplessly: its integral starts so that its first
+torque equals the last applied one). In lock-step the host then paces at real time, and
+the loop resumes after ``sync_to_resume`` samples in a row each answered by exactly one
+reply from one writer; in real time, on the first good reply.
+
+**One controller.** Replies carry their writer's id (the DDS publisher GID). Two writers
+answering one sample, or a reply from another writer than the one that answered the
+previous sample while the loop is closed, is a *conflict*: "more than one publisher on
+top_drive/torque_cmd". The host refuses to step (lock-step) or falls back (real time)
+until :meth:`clear_conflict` (the graph shows one publisher again). A writer that takes
+over after a watchdog trip (a restarted controller) is no conflict.
+
+**Faults.** A :class:`~drill_twin.errors.BlowUpError` from the core's step (non-finite
+state, or a speed beyond the core's physical bound) is a fault: :meth:`step` returns
+False and ``fault`` says why. :meth:`finish` also faults a run whose severity is beyond
+what bounded speeds allow (``SEVERITY_BOUND``), so a huge severity is never reported as a
+normal result.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Hashable, Iterable, Mapping
+
+import numpy as np
+
+from ..config import ControllerConfig, TwinConfig
+from ..core.controllers import PIController
+from ..core.plant import TwinPlant, make_plant
+from ..errors import BlowUpError, ConfigError
+from ..topics import TORQUE_CMD
+
+__all__ = ["FALLBACKS", "DEFAULT_MAX_TORQUE_CMD_NM", "SEVERITY_BOUND", "CONFLICT_TEXT", "SupervisorSettings",
+           "Supervisor", "write_summary", "REBUILD_PARAMS"]
+
+FALLBACKS = ("internal", "hold", "zero")
+# [N m] plausibility bound of a torque command: twice the largest the paper's ideal stiff drive
+# commands (KP Omega = 5.0 MN m when spinning up to 400 rpm, the top of set_speed_rpm's range;
+# 1.5 MN m at 120 rpm), yet far below a garbage value (1e12 N m).
+DEFAULT_MAX_TORQUE_CMD_NM = 1e7
+# The core faults when a speed exceeds 100x the set speed, so SSS = (max - min) / (2 Omega) <= 100.
+SEVERITY_BOUND = 100.0
+CONFLICT_TEXT = f"more than one publisher on {TORQUE_CMD}"
+# parameters whose change needs a new bit-rock law (same state)
+REBUILD_PARAMS = frozenset({"a0", "a1", "a2", "a3", "stochastic", "nu1", "nu2", "a0m"})
+
+Log = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
+
+
+@dataclass(frozen=True)
+class SupervisorSettings:
+    """The supervisor's own settings (the plant node's parameters of the same names).
+
+    ``fallback``: internal | hold | zero. ``max_torque_cmd_nm`` [N m]: commands beyond it
+    are rejected. ``severity_window_s`` [s]: severity over the last window of the run.
+    ``sync_to_resume``: replies in a row before lock-step resumes after a trip.
+    """
+
+    fallback: str = "internal"
+    max_torque_cmd_nm: float = DEFAULT_MAX_TORQUE_CMD_NM
+    severity_window_s: float = 60.0
+    sync_to_resume: int = 3
+
+    def __post_init__(self) -> None:
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(f"fallback '{self.fallback}': choose one of {', '.join(FALLBACKS)}")
+        if not (math.isfinite(self.max_torque_cmd_nm) and self.max_torque_cmd_nm > 0):
+            raise ConfigError(f"max_torque_cmd_nm must be a positive finite torque [N m], got {self.max_torque_cmd_nm}")
+        if not (math.isfinite(self.severity_window_s) and self.severity_window_s > 0):
+            raise ConfigError(f"severity_window_s must be > 0 s, got {self.severity_window_s}")
+        if self.sync_to_resume < 1:
+            raise ConfigError(f"sync_to_resume must be >= 1, got {self.sync_to_resume}")
+
+
+def _nolog(level: str, text: str) -> None:
+    pass
+
+
+class Supervisor:
+    """Supervises one :class:`TwinPlant` (built here from ``cfg`` at ``period_s``)."""
+
+    def __init__(self, cfg: TwinConfig, period_s: float, settings: SupervisorSettings | None = None,
+                 log: Log | None = None) -> None:
+        self.cfg = cfg
+        self.settings = settings or SupervisorSettings()
+        self.log = log or _nolog
+        self.twin = TwinPlant(cfg, period_s)
+        self.period_s = self.twin.period_s
+        # health counters
+        self.watchdog_trips = 0
+        self.rejected_commands = 0
+        self.implausible_commands = 0
+        self.unsolicited_replies = 0
+        self.clamped_commands = 0
+        self.late_commands = 0
+        self.deadline_misses = 0
+        self.slipped_periods = 0
+        self.conflicts = 0
+        # state machine
+        self.fallback_active = False
+        self.fault: str | None = None
+        self.conflict: str | None = None
+        self.finished = False
+        self.replies: list[float | None] = []  # this sample's replies (None = rejected)
+        self._writers: set[Hashable] = set()  # writers that answered this sample
+        self._locked: Hashable | None = None  # the writer that answered the previous sample (closed loop)
+        self._sync = 0
+        self._sync_writer: Hashable | None = None
+        self.last_good_cmd = 0.0
+        self._internal: PIController | None = None
+        self._internal_live = False
+        self._pending: dict[str, Any] = {}
+        self._pending_cfg: TwinConfig | None = None
+        self._sev: deque[float] = deque(maxlen=max(2, int(round(self.settings.severity_window_s / self.period_s)) + 1))
+        self._sev.append(self.twin.bit_speed)
+
+    # ------------------------------------------------------------------ settings and parameters
+    @property
+    def fallback(self) -> str:
+        return self.settings.fallback
+
+    def set_fallback(self, kind: str) -> None:
+        self.settings = SupervisorSettings(kind, self.settings.max_torque_cmd_nm, self.settings.severity_window_s,
+                                           self.settings.sync_to_resume)
+        self._internal_live = False
+
+    def queue_params(self, cfg: TwinConfig, names: Iterable[str]) -> None:
+        """Remember a new configuration (changed ``names``) to apply at the next step boundary."""
+        self._pending_cfg = cfg
+        for n in names:
+            self._pending[n] = True
+
+    def apply_pending(self) -> list[str]:
+        """Apply the queued configuration now (a step boundary); the changed names, sorted."""
+        if self._pending_cfg is None:
+            return []
+        cfg, names = self._pending_cfg, set(self._pending)
+        self._pending_cfg, self._pending = None, {}
+        tw = self.twin
+        if "wob_kn" in names:
+            tw.wob_n = cfg.wob_n
+        if names & REBUILD_PARAMS:
+            tw.plant = make_plant(cfg)  # same state, new bit-rock law
+        tw.cfg = cfg
+        self.cfg = cfg
+        self._internal = None  # rebuilt (bumplessly) when next needed
+        self._internal_live = False
+        if "wob_kn" in names:
+            self.log("info", f"WOB -> {cfg.wob_kn:g} kN from step {tw.steps} (t = {tw.t:.3f} s)")
+        return sorted(names)
+
+    # ------------------------------------------------------------------ commands
+    def begin_sample(self) -> None:
+        """State k is being published: forget the replies to earlier samples."""
+        self.replies = []
+        self._writers = set()
+
+    def check_command(self, value: Any) -> float | None:
+        """A commanded torque [N m] if acceptable, else None (rejected and counted)."""
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok:
+            self.rejected_commands += 1
+            self.log("warning", f"rejected non-finite torque_cmd {value!r} (held the last good command)")
+            return None
+        if abs(value) > self.settings.max_torque_cmd_nm:
+            self.rejected_commands += 1
+            self.implausible_commands += 1
+            self.log("warning", f"rejected implausible torque_cmd {value:.6g} N m (beyond max_torque_cmd_nm = "
+                                f"{self.settings.max_torque_cmd_nm:g} N m; held the last good command)")
+            return None
+        return float(value)
+
+    def offer(self, value: Any, writer: Hashable | None = None) -> None:
+        """One ``torque_cmd`` reply to the current sample, from ``writer`` (None: unknown)."""
+        if writer is not None:
+            self._writers.add(writer)
+            other = (not self.fallback_active and self._locked is not None and writer != self._locked)
+            if len(self._writers) > 1 or other:
+                self.set_conflict(f"{len(self._writers) if len(self._writers) > 1 else 2} writers answering")
+        v = self.check_command(value)
+        self.replies.append(v)
+        if v is not None:
+            self.last_good_cmd = v
+
+    def set_conflict(self, detail: str) -> None:
+        """Start (or keep) a conflict: more than one controller publishes torque commands."""
+        if self.conflict is None:
+            self.conflicts += 1
+            self.conflict = f"{CONFLICT_TEXT} ({detail}): refusing its commands until one publisher is left"
+            self.log("error", f"{self.conflict} at t = {self.twin.t:.3f} s (step {self.twin.steps})")
+
+    def clear_conflict(self) -> bool:
+        """The graph shows one publisher again: accept commands again (after a re-sync). True if one was active."""
+        if self.conflict is None:
+            return False
+        self.conflict = None
+        self._locked = None
+        self._sync = 0
+        self.replies = []
+        self._writers = set()
+        self.log("info", f"one publisher on {TORQUE_CMD} again at t = {self.twin.t:.3f} s")
+        return True
+
+    def _lock(self) -> None:
+        if len(self._writers) == 1:
+            self._locked = next(iter(self._writers))
+
+    def limit(self, torque: float) -> float:
+        """Clamp to the drive's torque limit (counted)."""
+        lim = self.cfg.controller.torque_limit_nm
+        if abs(torque) > lim:
+            self.clamped_commands += 1
+            return math.copysign(lim, torque)
+        return torque
+
+    # ------------------------------------------------------------------ watchdog
+    def trip(self, why: str) -> None:
+        self.watchdog_trips += 1
+        self.fallback_active = True
+        self._sync = 0
+        self._locked = None
+        self.log("warning", f"watchdog: {why}; fallback '{self.fallback}' at t = {self.twin.t:.3f} s")
+
+    def resume(self) -> None:
+        self.fallback_active = False
+        self._internal_live = False
+        self._lock()
+        self.log("info", f"controller answers again: closed loop resumed at t = {self.twin.t:.3f} s")
+
+    def fallback_torque(self) -> float:
+        """The fallback's torque for the next period [N m]."""
+        kind = self.fallback
+        tw = self.twin
+        if kind == "zero":
+            self._internal_live = False
+            return 0.0
+        if kind == "hold":
+            self._internal_live = False
+            return tw.torque_nm
+        if self._internal is None or not self._internal_live:
+            c = self.cfg.controller
+            self._internal = PIController(ControllerConfig(strategy=c.strategy, kp=c.kp, ki=c.ki,
+                                                           torque_limit_nm=c.torque_limit_nm,
+                                                           control_period_s=self.period_s,
+                                                           mobility=c.mobility, hp_tau_s=c.hp_tau_s),
+                                          self.cfg.omega_set, self.cfg.string.ir_kg_m2, self.cfg.string.pipe_impedance)
+            e = self.cfg.omega_set - tw.top_speed
+            if c.ki > 0:  # bumpless: the integral carries the torque applied so far
+                self._internal.z = (tw.torque_nm - c.kp * e) / c.ki
+            self._internal_live = True
+        return self._internal.update(tw.top_speed, self.period_s)
+
+    # ------------------------------------------------------------------ choosing the torque
+    def lockstep_command(self, answered: bool, why: str = "no torque_cmd reply") -> float:
+        """Closed lock-step loop: the reply's torque (``answered``), or trip and take the fallback's."""
+        if not answered:
+            self.trip(why)
+            return self.fallback_torque()
+        self._lock()
+        v = self.replies[0]
+        return v if v is not None else self.last_good_cmd
+
+    def paced_command(self) -> float:
+        """Lock-step on the fallback, paced at real time: the newest good reply or the fallback; may resume."""
+        good = [v for v in self.replies if v is not None]
+        one = len(self.replies) == 1 and len(self._writers) <= 1
+        w = next(iter(self._writers)) if self._writers else None
+        if one and (self._sync == 0 or w == self._sync_writer):
+            self._sync += 1
+            self._sync_writer = w
+        else:
+            self._sync = 0
+        if self.conflict is not None:
+            return self.fallback_torque()
+        torque = good[-1] if good else self.fallback_torque()
+        if good:
+            self._internal_live = False
+        if self._sync >= self.settings.sync_to_resume:
+            self.resume()
+        return torque
+
+    def realtime_command(self, silent_s: float, watchdog_timeout_s: float, first: bool) -> float:
+        """Real time: the newest good reply (resuming if on the fallback), else hold / trip after the timeout.
+
+        ``silent_s`` [s]: wall time since the last reply; ``first``: the first step of this tick.
+        """
+        if self.conflict is not None:
+            if not self.fallback_active:
+                self.trip(self.conflict)
+            return self.fallback_torque()
+        good = [v for v in self.replies if v is not None]
+        if good:
+            if self.fallback_active:
+                self.resume()
+            self._lock()
+            self._internal_live = False
+            return good[-1]
+        if first and not self.replies:
+            self.late_commands += 1
+        if not self.fallback_active and silent_s > watchdog_timeout_s:
+            self.trip(f"no torque_cmd for {silent_s:.3f} s")
+        return self.fallback_torque() if self.fallback_active else self.last_good_cmd
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, torque: float) -> bool:
+        """Advance one period with ``torque`` (clamped); False (and ``fault`` set) on a blow-up."""
+        try:
+            self.twin.step(self.limit(torque))
+        except BlowUpError as err:
+            self.set_fault(str(err))
+            return False
+        self._sev.append(self.twin.bit_speed)
+        return True
+
+    def set_fault(self, why: str) -> None:
+        if self.fault is None:
+            self.fault = f"{why} at t = {self.twin.t:.3f} s (step {self.twin.steps})"
+            self.log("error", f"FAULT: {self.fault}; holding, no more data published")
+
+    def finish(self) -> None:
+        """The run is complete; a severity beyond the physical bound is a fault, not a result."""
+        self.finished = True
+        s = self.severity()
+        if self.fault is None and not (math.isnan(s) or s <= SEVERITY_BOUND):
+            self.set_fault(f"severity {s:.6g} beyond the physical bound {SEVERITY_BOUND:g} (speeds over "
+                           f"{SEVERITY_BOUND:g}x the set speed)")
+
+    # ------------------------------------------------------------------ results
+    def severity(self) -> float:
+        """Stick-slip severity (Eq. 33) over the window [-]; NaN before two states."""
+        if len(self._sev) < 2 or not self.cfg.omega_set > 0:
+            return float("nan")
+        w = np.fromiter(self._sev, float)
+        return float((w.max() - w.min()) / (2.0 * self.cfg.omega_set))
+
+    @property
+    def severity_window_s(self) -> float:
+        return (len(self._sev) - 1) * self.period_s
+
+    def counters(self) -> dict[str, int]:
+        return {
+            "watchdog_trips": self.watchdog_trips,
+            "rejected_commands": self.rejected_commands,
+            "implausible_commands": self.implausible_commands,
+            "unsolicited_replies": self.unsolicited_replies,
+            "clamped_commands": self.clamped_commands,
+            "late_commands": self.late_commands,
+            "deadline_misses": self.deadline_misses,
+            "slipped_periods": self.slipped_periods,
+            "conflicts": self.conflicts,
+        }
+
+    def report(self, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The run's report: state, severity, counters, flags (+ the host's ``extra`` timing figures)."""
+        tw = self.twin
+        r: dict[str, Any] = {
+            "sim_time_s": tw.t,
+            "steps": tw.steps,
+            "wob_kn": tw.wob_n / 1e3,
+            "set_speed_rpm": self.cfg.set_speed_rpm,
+            "severity": self.severity(),
+            "severity_window_s": self.severity_window_s,
+            "fallback": self.fallback,
+            "fallback_active": self.fallback_active,
+            "max_torque_cmd_nm": self.settings.max_torque_cmd_nm,
+            **self.counters(),
+            "complete": self.finished,
+            "conflict": self.conflict,
+            "fault": self.fault,
+        }
+        if extra:
+            r.update(extra)
+        return r
+
+
+def write_summary(path: str | os.PathLike[str], report: Mapping[str, Any]) -> None:
+    """Write ``report`` as JSON to ``path`` atomically (readers never see half a file)."""
+    p = Path(path)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(dict(report), indent=2, default=str))
+    os.replace(tmp, p)

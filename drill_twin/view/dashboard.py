@@ -1,0 +1,174 @@
+"""The dashboard's HTTP server: the self-contained page and its live stream (no rclpy).
+
+``GET /`` the page (``assets/index.html``, with ``app.js`` and ``style.css`` beside it:
+every asset ships in the package, nothing is fetched from elsewhere); ``GET /events``
+a Server-Sent-Events stream of :meth:`TwinView.snapshot` deltas, ``rate_hz`` a second
+while anything changes, once a second while nothing does (``?ns=/rig1`` picks a twin); ``GET /state.json`` one full snapshot; ``GET /healthz``.
+Read-only: every other method is refused (405).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from importlib import resources
+from typing import Any
+from urllib.parse import parse_qs, urlparse
+
+from .state import TwinView
+
+__all__ = ["DashboardServer", "ASSETS"]
+
+ASSETS = {"/": ("index.html", "text/html; charset=utf-8"),
+          "/index.html": ("index.html", "text/html; charset=utf-8"),
+          "/app.js": ("app.js", "text/javascript; charset=utf-8"),
+          "/style.css": ("style.css", "text/css; charset=utf-8"),
+          "/favicon.svg": ("favicon.svg", "image/svg+xml")}
+
+
+def _asset(name: str) -> bytes:
+    return resources.files("drill_twin.view").joinpath("assets", name).read_bytes()
+
+
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+    dashboard: "DashboardServer"
+
+
+class _Handler(BaseHTTPRequestHandler):
+    server: _Server
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, fmt: str, *args: Any) -> None:  # quiet: no line per request
+        pass
+
+    def _send(self, code: int, body: bytes, ctype: str) -> None:
+        self.send_response(code)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.wfile.write(body)
+
+    def do_GET(self) -> None:  # noqa: N802
+        url = urlparse(self.path)
+        q = parse_qs(url.query)
+        ns = q.get("ns", [None])[0]
+        dash = self.server.dashboard
+        if url.path in ASSETS:
+            name, ctype = ASSETS[url.path]
+            self._send(200, dash.assets[name], ctype)
+        elif url.path == "/state.json":
+            snap = dash.view.snapshot(ns, wall_s=time.monotonic())
+            self._send(200, json.dumps(snap, default=_nan_none).encode(), "application/json")
+        elif url.path == "/healthz":
+            self._send(200, b"ok\n", "text/plain")
+        elif url.path == "/events":
+            self._events(ns)
+        else:
+            self._send(404, b"not found\n", "text/plain")
+
+    def do_POST(self) -> None:  # noqa: N802
+        self._send(405, b"read-only\n", "text/plain")
+
+    do_PUT = do_DELETE = do_PATCH = do_POST
+
+    def _events(self, ns: str | None) -> None:
+        dash = self.server.dashboard
+        self.send_response(200)
+        self.send_header("Content-Type", "text/event-stream")
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("Connection", "keep-alive")
+        self.end_headers()
+        seq, epoch = 0, -1
+        period = 1.0 / dash.rate_hz
+        last_state, last_sent = "", 0.0
+        with dash._clients_lock:
+            dash.clients += 1
+        try:
+            self.wfile.write(b"retry: 1000\n\n")
+            while not dash.stopping.is_set():
+                t0 = time.monotonic()
+                snap = dash.view.snapshot(ns, since_seq=seq, epoch=epoch, wall_s=t0)
+                seq, epoch = snap["seq"], snap["epoch"]
+                # nothing new (a stopped twin): one event a second is enough, and spares the browser
+                state = json.dumps({k: v for k, v in snap.items() if k not in ("seq", "rows", "severity")},
+                                   separators=(",", ":"), default=_nan_none)
+                if snap["rows"] or snap["severity"] or state != last_state or t0 - last_sent >= 1.0:
+                    data = json.dumps(snap, separators=(",", ":"), default=_nan_none)
+                    self.wfile.write(f"data: {data}\n\n".encode())
+                    self.wfile.flush()
+                    last_state, last_sent = state, t0
+                dash.stopping.wait(max(0.0, period - (time.monotonic() - t0)))
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            pass
+        finally:
+            with dash._clients_lock:
+                dash.clients -= 1
+        self.close_connection = True
+
+
+def _nan_none(o: Any) -> Any:
+    return None
+
+
+class DashboardServer:
+    """Serves the page for ``view`` on ``host:port`` (port 0: any free one) in background threads.
+
+    ``start()`` binds (OSError when the port is taken), ``stop()`` ends it; ``port`` is
+    the bound port. A ticker thread calls ``view.tick`` at ``rate_hz``.
+    """
+
+    def __init__(self, view: TwinView, host: str = "127.0.0.1", port: int = 8080, rate_hz: float = 12.5) -> None:
+        if not 1.0 <= rate_hz <= 100.0:
+            raise ValueError(f"rate_hz must be in [1, 100] Hz, got {rate_hz}")
+        self.view, self.host, self.rate_hz = view, host, float(rate_hz)
+        self._want_port = int(port)
+        self.assets = {name: _asset(name) for name, _ in ASSETS.values()}
+        self.stopping = threading.Event()
+        self.clients = 0
+        self._clients_lock = threading.Lock()
+        self._httpd: _Server | None = None
+        self._threads: list[threading.Thread] = []
+
+    @property
+    def port(self) -> int:
+        return self._httpd.server_address[1] if self._httpd is not None else self._want_port
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}/"
+
+    def start(self) -> "DashboardServer":
+        if ":" in self.host:
+            import socket
+
+            class _V6(_Server):
+                address_family = socket.AF_INET6
+
+            self._httpd = _V6((self.host, self._want_port), _Handler)
+        else:
+            self._httpd = _Server((self.host, self._want_port), _Handler)
+        self._httpd.dashboard = self
+        for target, name in ((self._httpd.serve_forever, "dashboard-http"), (self._tick, "dashboard-tick")):
+            th = threading.Thread(target=target, name=name, daemon=True)
+            th.start()
+            self._threads.append(th)
+        return self
+
+    def _tick(self) -> None:
+        period = 1.0 / self.rate_hz
+        while not self.stopping.wait(period):
+            self.view.tick(time.monotonic())
+
+    def stop(self) -> None:
+        self.stopping.set()
+        if self._httpd is not None:
+            self._httpd.shutdown()
+            self._httpd.server_close()
+        for th in self._threads:
+            th.join(timeout=2.0)

@@ -1,0 +1,72 @@
+"""The Foxglove layout for the twin, live or from our bags (``config/foxglove_layout.json``).
+
+The file is what the Foxglove app imports with *Layouts > Import from file* (its
+``configById`` / ``layout`` export format). Speeds are plotted in rpm and torques in
+kN m with message-path functions (``.@mul`` / ``.@div``) over the SI topics; WOB in kN.
+The same topic names are in the bags ``drill-twin up --record`` writes, so one layout
+serves both. :func:`layout` builds it for any namespace; the shipped file is
+``layout('')`` (a test keeps the two equal).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from .. import topics
+
+__all__ = ["layout", "layout_json"]
+
+_RPM = 60.0 / (2.0 * math.pi)
+
+
+def _plot(title: str, series: list[tuple[str, str]], ymin: float | None = None) -> dict[str, Any]:
+    cfg: dict[str, Any] = {
+        "foxglovePanelTitle": title,
+        "paths": [{"value": v, "label": lab, "enabled": True, "timestampMethod": "receiveTime"} for v, lab in series],
+        "showXAxisLabels": True, "showYAxisLabels": True, "showLegend": True, "legendDisplay": "floating",
+        "showPlotValuesInLegend": True, "isSynced": True, "xAxisVal": "timestamp", "followingViewWidth": 60,
+        "sidebarDimension": 240,
+    }
+    if ymin is not None:
+        cfg["minYValue"] = ymin
+    return cfg
+
+
+def layout(namespace: str = "") -> dict[str, Any]:
+    """The layout as a dict, for the twin in ``namespace`` ('' or e.g. '/rig1')."""
+    ns = ("/" + namespace.strip("/")) if namespace.strip("/") else ""
+    t = lambda rel: f"{ns}/{rel}"  # noqa: E731
+    rpm = f".data.@mul({_RPM!r})"
+    config = {
+        "Plot!speed": _plot("Speed [rpm]", [(t(topics.BIT_SPEED) + rpm, "bit"), (t(topics.TOP_SPEED) + rpm, "top")], 0.0),
+        "Plot!tob": _plot("Torque on bit [kN m]", [(t(topics.TOB) + ".data.@div(1000)", "TOB")], 0.0),
+        "Plot!wob": _plot("Weight on bit [kN]", [(t(topics.WOB) + ".data.@div(1000)", "WOB")], 0.0),
+        "Plot!top": _plot("Top drive torque [kN m]", [(t(topics.TOP_TORQUE) + ".data.@div(1000)", "applied"),
+                                                       (t(topics.TORQUE_CMD) + ".data.@div(1000)", "command")]),
+        "DiagnosticSummary!diag": {"foxglovePanelTitle": "Health", "topicToRender": topics.DIAGNOSTICS,
+                                   "pinnedIds": [], "hardwareIdFilter": f"drill_twin{ns}", "sortByLevel": True},
+        "DiagnosticStatusPanel!plant": {"foxglovePanelTitle": "Plant", "topicToRender": topics.DIAGNOSTICS,
+                                        "selectedHardwareId": f"drill_twin{ns}",
+                                        "selectedName": "plant_node: plant", "collapsedSections": []},
+        "RawMessages!raw": {"foxglovePanelTitle": "Raw: bit speed [rad/s]", "topicPath": t(topics.BIT_SPEED),
+                            "diffEnabled": False, "diffMethod": "custom", "diffTopicPath": "", "showFullMessageForDiff": False,
+                            "expansion": "all"},
+    }
+    tree = {
+        "direction": "row", "splitPercentage": 68,
+        "first": {"direction": "column", "splitPercentage": 50,
+                  "first": {"direction": "row", "first": "Plot!speed", "second": "Plot!tob", "splitPercentage": 50},
+                  "second": {"direction": "row", "first": "Plot!wob", "second": "Plot!top", "splitPercentage": 50}},
+        "second": {"direction": "column", "splitPercentage": 45, "first": "DiagnosticSummary!diag",
+                   "second": {"direction": "column", "first": "DiagnosticStatusPanel!plant", "second": "RawMessages!raw",
+                              "splitPercentage": 65}},
+    }
+    return {"configById": config, "globalVariables": {}, "userNodes": {}, "playbackConfig": {"speed": 1.0},
+            "layout": tree}
+
+
+def layout_json(namespace: str = "") -> str:
+    """:func:`layout` as the text of the shipped file (2-space indent, trailing newline)."""
+    return json.dumps(layout(namespace), indent=2) + "\n"

@@ -1,0 +1,301 @@
+"""What the dashboard shows: per twin (namespace), the last minute of the DMM stream, the
+running severity, the health and controller state, sim time against wall time.
+
+Pure Python (no rclpy): the view node feeds decoded samples in (``on_float``,
+``on_clock``, ``on_diagnostics``, all with the wall time of arrival [s, monotonic]),
+the dashboard server reads :meth:`TwinView.snapshot`. Thread-safe (one lock).
+
+Rows: one per ``dmm/bit_speed`` sample, with the latest ``top_drive/speed``, ``dmm/tob``
+and ``dmm/wob`` of the same DMM sample (a row is final when the next bit-speed sample
+arrives, or ``pending_s`` of wall time later). Speeds are kept in rpm, TOB in N m, WOB
+in N; :func:`display_units` picks kN m / kN, or N m / N at lab scale.
+
+Time axis: the twin's sim time from ``/clock`` while ``/clock`` is fresh (lock-step,
+``play --clock``), else wall time since the stream started (real time: sim time is wall
+time). Severity (Eq. 33) is the core's :func:`drill_twin.core.severity.severity_from_extrema`
+over the last ``window_s`` of that time axis, with the plant's set speed.
+
+"Waiting": no DMM sample for ``stale_s`` of wall time. Data after a wait, or time going
+backwards, starts a new *epoch* (the twin restarted): the page clears its charts.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+from ..core.severity import SEVERE, severity_from_extrema
+from .. import topics
+
+__all__ = ["TwinView", "display_units", "RPM_PER_RAD_S", "split_topic", "StatusRecord"]
+
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+_LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+# relative names the dashboard reads, by role
+_ROLES = {topics.BIT_SPEED: "bit", topics.TOB: "tob", topics.WOB: "wob", topics.TOP_SPEED: "top"}
+
+
+def split_topic(name: str) -> tuple[str, str] | None:
+    """``'/rig1/dmm/bit_speed'`` -> ``('/rig1', 'dmm/bit_speed')``; None for topics the dashboard ignores."""
+    for rel in _ROLES:
+        if name == "/" + rel or name.endswith("/" + rel):
+            return name[: len(name) - len(rel) - 1], rel
+    return None
+
+
+def display_units(max_abs_tob_nm: float, max_abs_wob_n: float) -> dict[str, Any]:
+    """Display units: TOB in kN m (N m when |TOB| < 100 N m), WOB in kN (N when < 1 kN).
+
+    Returns ``{'tob': unit, 'tob_scale': factor from N m, 'wob': unit, 'wob_scale': factor from N}``.
+    """
+    lab_tob = max_abs_tob_nm < 100.0
+    lab_wob = max_abs_wob_n < 1000.0
+    return {"tob": "N m" if lab_tob else "kN m", "tob_scale": 1.0 if lab_tob else 1e-3,
+            "wob": "N" if lab_wob else "kN", "wob_scale": 1.0 if lab_wob else 1e-3}
+
+
+@dataclass(frozen=True)
+class StatusRecord:
+    """One ``diagnostic_msgs/DiagnosticStatus``, decoded (level as an int 0..3)."""
+
+    name: str
+    level: int
+    message: str
+    hardware_id: str
+    values: Mapping[str, str]
+
+
+@dataclass
+class _Twin:
+    ns: str
+    window_s: float
+    rows: deque = field(default_factory=deque)  # (seq, t_s, bit_rpm, top_rpm, tob_nm, wob_n)
+    sev: deque = field(default_factory=deque)  # (seq, t_s, sss)
+    pending: list | None = None  # [t_s, bit_rpm, top_rpm, tob_nm, wob_n, wall_s]
+    top_rpm: float | None = None
+    tob_nm: float | None = None
+    wob_n: float | None = None
+    last_data_wall: float | None = None
+    t0_wall: float = 0.0
+    base: str = ""  # 'clock' or 'wall'
+    epoch: int = 0
+    stale: bool = True
+    samples: int = 0
+    plant: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, Any] = field(default_factory=dict)
+    plant_wall: float | None = None
+    controller_wall: float | None = None
+
+
+class TwinView:
+    """Aggregates the twin(s) on the graph for the dashboard (see the module docstring)."""
+
+    def __init__(self, window_s: float = 60.0, stale_s: float = 2.0, pending_s: float = 0.1,
+                 clock_fresh_s: float = 1.0, max_rows: int = 20000) -> None:
+        if not (window_s > 0 and stale_s > 0):
+            raise ValueError(f"window_s ({window_s} s) and stale_s ({stale_s} s) must be > 0")
+        self.window_s, self.stale_s, self.pending_s = float(window_s), float(stale_s), float(pending_s)
+        self.clock_fresh_s, self.max_rows = float(clock_fresh_s), int(max_rows)
+        self._lock = threading.Lock()
+        self._twins: dict[str, _Twin] = {}
+        self._seq = 0
+        self._epochs = 0
+        self._clock_s: float | None = None
+        self._clock_wall: float | None = None
+        self.rejected = 0  # non-finite or undecodable samples
+
+    # ------------------------------------------------------------------ input
+    def _twin(self, ns: str) -> _Twin:
+        tw = self._twins.get(ns)
+        if tw is None:
+            tw = self._twins[ns] = _Twin(ns, self.window_s)
+        return tw
+
+    def on_clock(self, sim_ns: int, wall_s: float) -> None:
+        with self._lock:
+            self._clock_s, self._clock_wall = sim_ns * 1e-9, wall_s
+
+    def on_float(self, topic: str, value: float, wall_s: float) -> None:
+        """A sample of a dashboard topic (``dmm/*``, ``top_drive/speed``, any namespace) [SI]."""
+        where = split_topic(topic)
+        if where is None:
+            return
+        ns, rel = where
+        if not math.isfinite(value):
+            self.rejected += 1
+            return
+        role = _ROLES[rel]
+        with self._lock:
+            tw = self._twin(ns)
+            if role == "top":
+                tw.top_rpm = value * RPM_PER_RAD_S
+                if tw.pending is not None:
+                    tw.pending[2] = tw.top_rpm
+                return
+            if role == "tob":
+                tw.tob_nm = value
+                if tw.pending is not None:
+                    tw.pending[3] = value
+                return
+            if role == "wob":
+                tw.wob_n = value
+                if tw.pending is not None:
+                    tw.pending[4] = value
+                return
+            # a bit-speed sample: a new DMM sample; the previous one is final
+            self._finalize(tw)
+            clock_ok = self._clock_wall is not None and wall_s - self._clock_wall <= self.clock_fresh_s
+            base = "clock" if clock_ok else "wall"
+            restarted = tw.stale and tw.last_data_wall is not None
+            if tw.last_data_wall is None or restarted or base != tw.base:
+                self._new_epoch(tw, wall_s, base)
+            t = self._clock_s if base == "clock" else wall_s - tw.t0_wall
+            if tw.rows and t < tw.rows[-1][1] - 1e-9:  # time went backwards: a new run
+                self._new_epoch(tw, wall_s, base)
+                t = self._clock_s if base == "clock" else 0.0
+            tw.pending = [t, value * RPM_PER_RAD_S, tw.top_rpm, tw.tob_nm, tw.wob_n, wall_s]
+            tw.last_data_wall = wall_s
+            tw.stale = False
+            tw.samples += 1
+
+    def on_diagnostics(self, statuses: Iterable[StatusRecord], wall_s: float) -> None:
+        """The plant's and the controller's statuses (by name suffix ``: plant`` / ``: controller``)."""
+        with self._lock:
+            for st in statuses:
+                hw = st.hardware_id
+                ns = hw[len("drill_twin"):] if hw.startswith("drill_twin") else ""
+                d = dict(st.values)
+                d["level"] = _LEVELS.get(st.level, str(st.level))
+                d["message"] = st.message
+                d["name"] = st.name
+                if st.name.endswith(": plant"):
+                    tw = self._twin(ns)
+                    tw.plant, tw.plant_wall = d, wall_s
+                elif st.name.endswith(": controller"):
+                    tw = self._twin(ns)
+                    tw.controller, tw.controller_wall = d, wall_s
+
+    def _new_epoch(self, tw: _Twin, wall_s: float, base: str) -> None:
+        self._epochs += 1
+        tw.epoch = self._epochs
+        tw.rows.clear()
+        tw.sev.clear()
+        tw.pending = None
+        tw.t0_wall = wall_s
+        tw.base = base
+        tw.samples = 0
+
+    def _finalize(self, tw: _Twin) -> None:
+        p = tw.pending
+        if p is None:
+            return
+        tw.pending = None
+        self._seq += 1
+        tw.rows.append((self._seq, p[0], p[1], p[2], p[3], p[4]))
+        cut = p[0] - self.window_s * 1.05
+        while tw.rows and (tw.rows[0][1] < cut or len(tw.rows) > self.max_rows):
+            tw.rows.popleft()
+
+    # ------------------------------------------------------------------ periodic
+    def tick(self, wall_s: float) -> None:
+        """Finalize late rows, mark stale twins, append a running-severity point (call at ~10-20 Hz)."""
+        with self._lock:
+            for tw in self._twins.values():
+                if tw.pending is not None and wall_s - tw.pending[5] > self.pending_s:
+                    self._finalize(tw)
+                if tw.last_data_wall is None or wall_s - tw.last_data_wall > self.stale_s:
+                    tw.stale = True
+                    continue
+                omega = self._omega_rad_s(tw)
+                if omega is None or not tw.rows:
+                    continue
+                t_end = tw.rows[-1][1]
+                if tw.sev and tw.sev[-1][1] >= t_end:
+                    continue
+                lo = t_end - self.window_s
+                w = [r[2] for r in tw.rows if r[1] >= lo - 1e-9]
+                sss = float(severity_from_extrema(max(w) / RPM_PER_RAD_S, min(w) / RPM_PER_RAD_S, omega))
+                self._seq += 1
+                tw.sev.append((self._seq, t_end, sss))
+                while tw.sev and tw.sev[0][1] < t_end - self.window_s * 1.05:
+                    tw.sev.popleft()
+
+    @staticmethod
+    def _omega_rad_s(tw: _Twin) -> float | None:
+        for d in (tw.plant, tw.controller):
+            try:
+                rpm = float(d["set_speed_rpm"])
+            except (KeyError, TypeError, ValueError):
+                continue
+            if rpm > 0 and math.isfinite(rpm):
+                return rpm / RPM_PER_RAD_S
+        return None
+
+    # ------------------------------------------------------------------ output
+    def namespaces(self) -> list[str]:
+        with self._lock:
+            return sorted(self._twins)
+
+    def snapshot(self, ns: str | None = None, since_seq: int = 0, epoch: int = -1, wall_s: float = 0.0,
+                 max_points: int = 5000) -> dict[str, Any]:
+        """The dashboard's state of twin ``ns`` (default: the first) as a JSON-able dict.
+
+        Rows and severity points newer than ``since_seq`` when ``epoch`` is the twin's
+        current one (a delta), else all of them with ``reset: True``.
+        """
+        with self._lock:
+            names = sorted(self._twins)
+            if ns not in self._twins:
+                ns = "" if "" in self._twins else (names[0] if names else None)
+            tw = self._twins.get(ns) if ns is not None else None
+            out: dict[str, Any] = {"namespaces": names, "ns": ns, "seq": self._seq, "severe": SEVERE,
+                                   "window_s": self.window_s, "rejected": self.rejected}
+            if tw is None:
+                out.update(status="waiting", reason="nothing is publishing the twin's topics yet", epoch=0,
+                           reset=True, rows=[], severity=[], latest={}, units=display_units(1e9, 1e9),
+                           plant={}, controller={}, time={})
+                return out
+            stale = tw.stale or tw.last_data_wall is None or wall_s - tw.last_data_wall > self.stale_s
+            reset = epoch != tw.epoch
+            since = 0 if reset else since_seq
+            rows = [r for r in tw.rows if r[0] > since]
+            sev = [s for s in tw.sev if s[0] > since]
+            if len(rows) > max_points:
+                rows, reset = list(tw.rows)[-max_points:], True
+                sev = list(tw.sev)
+            tob_max = max((abs(r[4]) for r in tw.rows if r[4] is not None), default=abs(tw.tob_nm or 0.0))
+            wob_max = max((abs(r[5]) for r in tw.rows if r[5] is not None), default=abs(tw.wob_n or 0.0))
+            last = tw.rows[-1] if tw.rows else None
+            latest: dict[str, Any] = {}
+            if last is not None:
+                latest = {"t_s": last[1], "bit_rpm": last[2], "top_rpm": last[3], "tob_nm": last[4], "wob_n": last[5]}
+            if tw.sev:
+                latest["severity"] = tw.sev[-1][2]
+            plant_age = None if tw.plant_wall is None else float(round(wall_s - tw.plant_wall))  # [s], whole
+            t = {"base": tw.base, "sim_s": last[1] if (last is not None and tw.base == "clock") else None}
+            if tw.plant:
+                for k in ("sim_time_s", "wall_s", "realtime_factor", "mode"):
+                    t[k] = _num(tw.plant.get(k))
+                if t["sim_s"] is None:
+                    t["sim_s"] = t.get("sim_time_s")
+            if stale:
+                reason = "no DMM sample for %.0f s" % (wall_s - tw.last_data_wall) if tw.last_data_wall else \
+                    "no DMM sample yet"
+            else:
+                reason = ""
+            out.update(status="waiting" if stale else "live", reason=reason, epoch=tw.epoch, reset=reset,
+                       rows=rows, severity=sev, latest=latest, units=display_units(tob_max, wob_max),
+                       plant=dict(tw.plant, age_s=plant_age), controller=dict(tw.controller), time=t,
+                       samples=tw.samples)
+            return out
+
+
+def _num(v: Any) -> Any:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return v
+    return f if math.isfinite(f) else None

@@ -1,0 +1,169 @@
+"""The live view on the real graph: a real Foxglove WebSocket client against the real server,
+fed by a real view_node process watching real plant and controller processes."""
+
+from __future__ import annotations
+
+import json
+import signal
+import struct
+import time
+import urllib.request
+
+import pytest
+
+from rosutil import RosProbe, start_controller, start_plant
+from viewutil import SUBPROTOCOL, FoxgloveClient, start_view, view_urls
+
+pytestmark = pytest.mark.ros
+
+
+def _f64(payload: bytes) -> float:
+    assert payload[:2] == b"\x00\x01", payload[:4]  # little-endian CDR
+    return struct.unpack_from("<d", payload, 4)[0]
+
+
+def _state(http: str, ns: str | None = None) -> dict:
+    url = http + "state.json" + (f"?ns={ns}" if ns else "")
+    with urllib.request.urlopen(url, timeout=10) as r:
+        return json.load(r)
+
+
+def test_foxglove_stream_equals_what_an_rclpy_subscriber_receives(ros_env):
+    """serverInfo, advertise (ROS 2 schemas), subscribe, messageData at 50 Hz == the DDS samples."""
+    with RosProbe("view_test_probe") as probe, start_view() as view:
+        urls = view_urls(view)
+        bit = probe.collect("dmm/bit_speed")
+        with FoxgloveClient(urls["ws"]) as fg:
+            fg.wait_for(lambda: fg.server_info is not None, 30, "serverInfo")
+            info = fg.server_info
+            assert fg.ws.subprotocol == SUBPROTOCOL
+            assert info["capabilities"] == [] and info["supportedEncodings"] == ["cdr"]  # read-only: no publishing
+            fg.subscribe("/dmm/bit_speed")
+            with start_plant({"mode": "realtime", "wob_kn": 191.0}), start_controller({"wob_kn": 191.0}, lockstep=False):
+                fg.wait_for(lambda: len(fg.messages.get("/dmm/bit_speed", [])) >= 100, 60,
+                            "100 messageData of /dmm/bit_speed")
+                # the probe has every sample the view forwarded (same stream, same DDS writer)
+                got = [(t, _f64(p)) for t, p in fg.messages["/dmm/bit_speed"][:100]]
+                first = got[0][1]
+                probe.spin_until(lambda: first in bit.data and len(bit.data) - bit.data.index(first) >= 100, 30,
+                                 "the probe to hold the same 100 samples")
+                fg.wait_for(lambda: {"/diagnostics", "/top_drive/speed", "/top_drive/torque_cmd"} <= set(fg.channels),
+                            30, "diagnostics and top-drive channels")
+                chans = dict(fg.channels)
+        # the view node publishes nothing and has no publisher at all
+        names = {n for n, _ in probe.node.get_node_names_and_namespaces()}
+        assert "view" in names
+        assert probe.node.get_publisher_names_and_types_by_node("view", "/") == []
+    i = bit.data.index(first)
+    assert [v for _, v in got] == bit.data[i:i + 100]  # bit-identical values, none missing, same order
+    dt = sorted(b[0] - a[0] for a, b in zip(got, got[1:]))
+    assert 0.015 < dt[len(dt) // 2] * 1e-9 < 0.025, dt[len(dt) // 2]  # 50 Hz: median log-time step 20 ms
+    ch = chans["/dmm/bit_speed"]
+    assert (ch["encoding"], ch["schemaName"], ch["schemaEncoding"]) == ("cdr", "std_msgs/msg/Float64", "ros2msg")
+    assert ch["schema"].strip() == "float64 data"
+    d = chans["/diagnostics"]
+    assert d["schemaName"] == "diagnostic_msgs/msg/DiagnosticArray" and "MSG: diagnostic_msgs/DiagnosticStatus" in d["schema"]
+
+
+def test_old_subprotocol_name_alone_is_refused(ros_env):
+    """The SDK speaks the protocol under foxglove.sdk.v1; a client offering only the old name is refused."""
+    from websockets.exceptions import InvalidStatus
+
+    with start_view("--no-dashboard") as view:
+        urls = view_urls(view)
+        with pytest.raises(InvalidStatus):
+            FoxgloveClient(urls["ws"], subprotocols=("foxglove.websocket.v1",))
+        with FoxgloveClient(urls["ws"], subprotocols=("foxglove.websocket.v1", SUBPROTOCOL)) as fg:
+            fg.wait_for(lambda: fg.server_info is not None, 30, "serverInfo")
+        assert view.stop(signal.SIGINT) == 0, view.output()
+
+
+def _until(cond, timeout: float, what: str) -> None:
+    """Poll ``cond`` (an HTTP read of the view's state) until true; AssertionError after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(0.05)
+
+
+def test_dashboard_state_namespaced_twin_waiting_and_recovery(ros_env):
+    """A twin under /rig1 in lock-step: live with sim time, severity and controller; waiting when it stops; live again."""
+    with start_view("--no-foxglove", "--namespace", "/rig1", "--stale-s", "1.0") as view:
+        http = view_urls(view)["http"]
+        assert _state(http)["status"] == "waiting"
+        with start_controller({"strategy": "softspeed"}, namespace="/rig1"), start_plant(namespace="/rig1") as plant:
+            _until(lambda: (s := _state(http))["status"] == "live" and len(s["rows"]) > 50
+                   and s["latest"].get("severity") is not None and bool(s["controller"].get("strategy")),
+                   60, "the dashboard state to go live with severity and the controller")
+            s = _state(http)
+            assert plant.stop(signal.SIGINT) == 0, plant.output()
+        assert s["ns"] == "/rig1" and s["namespaces"] == ["/rig1"]
+        assert s["controller"]["strategy"] == "softspeed" and float(s["controller"]["set_speed_rpm"]) == 120.0
+        assert s["time"]["base"] == "clock"  # lock-step: the time axis is sim time from /clock
+        ts = [r[1] for r in s["rows"]]
+        assert ts == sorted(ts) and ts[-1] > ts[0]
+        steps = [round(b - a, 6) for a, b in zip(ts, ts[1:])]
+        assert sorted(steps)[len(steps) // 2] == 0.02  # one row per DMM sample, 20 ms of sim time apart
+        assert s["units"]["tob"] == "kN m" and s["units"]["wob"] == "kN"
+        assert s["rows"][-1][5] == 245000.0  # WOB [N]
+        epoch = s["epoch"]
+        _until(lambda: _state(http)["status"] == "waiting", 30, "'waiting' after the twin stopped")
+        with start_controller(namespace="/rig1"), start_plant(namespace="/rig1"):
+            _until(lambda: (s := _state(http))["status"] == "live" and s["epoch"] != epoch, 60,
+                   "the dashboard to recover (a new epoch) when the twin restarts")
+        assert view.stop(signal.SIGINT) == 0, view.output()
+
+
+def test_up_view_starts_and_stops_the_view_beside_the_twin(tmp_path, ros_env):
+    import subprocess
+
+    from drill_twin.cli.up import closed_loop
+
+    log = tmp_path / "up.log"
+    with open(log, "w") as out:
+        r = closed_loop("stiff", "lockstep", 2.0, env=ros_env, stdout=out, stderr=subprocess.STDOUT,
+                        view_args=["--foxglove-port", "0", "--http-port", "0"])
+    text = log.read_text()
+    assert r.exit_code == 0 and r.returncodes.get("view") == 0, (r, text[-3000:])
+    assert "view: dashboard http://127.0.0.1:" in text and "view: read-only" in text
+
+
+def test_play_view_streams_the_bag_values(tmp_path, ros_env):
+    """`play BAG --view`: the view is up before playback, and Foxglove gets the bag's own values."""
+    import subprocess
+
+    import numpy as np
+
+    from drill_twin.io.bagwrite import write_float_bag
+
+    from rosutil import PY
+
+    t = np.arange(100, dtype=np.int64) * 20_000_000 + 1_000_000_000
+    ref = [float(v) for v in np.sin(np.arange(100) * 0.1) * 10.0 + 12.0]
+    bag = write_float_bag(tmp_path / "bag", {"/dmm/bit_speed": (t, np.array(ref))})
+    code = ("import sys; from drill_twin.cli import build_parser; a = build_parser().parse_args(sys.argv[1:]); "
+            "a.view_args = ['--foxglove-port', '0', '--http-port', '0']; sys.exit(a.func(a))")
+    play = subprocess.Popen([PY, "-c", code, "play", str(bag), "--loop", "--wait-s", "5"], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    lines: list[str] = []
+    try:
+        assert play.stdout is not None
+        for line in play.stdout:  # the view's lines, relayed before playback starts
+            lines.append(line)
+            if line.startswith("view: read-only"):
+                break
+        ws = next((ln.split()[3] for ln in lines if ln.startswith("view: Foxglove WebSocket")), None)
+        assert ws is not None, "".join(lines)
+        with FoxgloveClient(ws) as fg:
+            fg.subscribe("/dmm/bit_speed")
+            fg.wait_for(lambda: len(fg.messages.get("/dmm/bit_speed", [])) >= 30, 60, "the recording over Foxglove")
+            got = [_f64(p) for _, p in fg.messages["/dmm/bit_speed"][:30]]
+        play.send_signal(signal.SIGINT)
+        rest, _ = play.communicate(timeout=60)
+    finally:
+        if play.poll() is None:
+            play.kill()
+    assert play.returncode == 0, "".join(lines) + rest
+    i = ref.index(got[0])
+    assert got == (ref + ref)[i:i + 30]  # the bag's values, in order (looping)

@@ -7,7 +7,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test test-fast bench clean
+.PHONY: venv browser demo test test-fast bench clean
 
 venv: $(STAMP)
 
@@ -21,7 +21,17 @@ $(STAMP): requirements.txt constraints.txt setup.py
 demo: venv
 	$(VENV)/bin/drill-twin demo
 
-test: venv
+# Debian's chromium for the dashboard's browser test (no browser download from elsewhere);
+# without apt-get (or root) it says so, and that test then fails rather than skips.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if command -v apt-get >/dev/null 2>&1; then \
+	    SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	    $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends chromium \
+	      || echo "warning: could not install chromium with apt-get: the dashboard browser test will fail"; \
+	  else echo "warning: chromium is missing and apt-get is not available: the dashboard browser test will fail"; fi; }
+
+test: venv browser
 	$(PY) -m pytest -q -p no:cacheprovider test
 
 test-fast: venv

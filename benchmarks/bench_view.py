@@ -105,11 +105,14 @@ def realtime_run(seconds: float, view: bool) -> dict[str, Any]:
             t = np.array(bit.t[n0:])
             plant.stop(signal.SIGINT)
     rep = json.loads(summary.read_text())
-    iv = np.diff(t)
+    if len(t) < 3:
+        print(f"warning: only {len(t)} DMM samples in {seconds:g} s (view {view}): the plant stalled; "
+              f"its report: {rep.get('slipped_periods')} slipped periods, load {os.getloadavg()[0]:.1f}")
+    iv = np.diff(t) if len(t) >= 3 else np.full(2, np.nan)  # nan: no figure, never a made-up one
     jit = np.abs(iv - 0.02) * 1e3
-    gaps = iv / 0.02
+    gaps = np.nan_to_num(iv / 0.02)
     out = {"view": view, "samples": int(len(t)), "rx_jitter_p50_ms": float(np.percentile(jit, 50)),
-           "rx_jitter_p99_ms": float(np.percentile(jit, 99)), "rx_jitter_max_ms": float(jit.max()),
+           "rx_jitter_p99_ms": float(np.percentile(jit, 99)), "rx_jitter_max_ms": float(np.max(jit)),
            "rx_missed_periods": int(sum(int(round(g)) - 1 for g in gaps if g > 1.5)),
            "plant_jitter_p99_ms": rep["dmm_jitter_p99_ms"], "plant_missed_periods": rep["dmm_missed_periods"],
            "plant_deadline_misses": rep["deadline_misses"], "load": os.getloadavg()[0]}
@@ -159,7 +162,7 @@ def main() -> int:
         for view in (False, True):
             sel = [r for r in rows if r["view"] == view]
             print(f"  {'with   ' if view else 'without'} the view: rx jitter p99 median of runs "
-                  f"{np.median([r['rx_jitter_p99_ms'] for r in sel]):.2f} ms, missed periods "
+                  f"{np.nanmedian([r['rx_jitter_p99_ms'] for r in sel]):.2f} ms, missed periods "
                   f"{sum(r['rx_missed_periods'] for r in sel)} in {sum(r['samples'] for r in sel)} samples")
         print("  json:", json.dumps(rows))
     if a.only in (None, "lockstep"):

@@ -3,11 +3,10 @@
 # rig independently; docs/calibration.md calibrates the twin from its log).
 # A ROS 2 params file: `drill-twin calibrate --string config/rig_lab.yaml ...` copies it into
 # the calibrated file, and `up --params-file`, `simulate --config`, `severity-map --config`
-# run it directly (string_config_file is resolved from the working directory: run from the
-# repository root, or give an absolute path).
+# run it directly (a relative string_config_file is taken from this file's directory).
 /**:
   ros__parameters:
-    string_config_file: config/rig_lab_string.yaml   # shaft + disk, bit radius 0.025 m
+    string_config_file: rig_lab_string.yaml          # shaft + disk, bit radius 0.025 m
     n_pipe_elements: 1          # the shaft is one element
     ir_kg_m2: 1.2               # motor + gearbox (reflected) + upper flywheel
     dt_s: 0.0005                # resolves the pad's slope at rest (Wob R mu_s / sign_eps) on the 0.12 kg m^2 disk

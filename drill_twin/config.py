@@ -51,6 +51,9 @@ def _nonneg(owner: str, name: str, value: float, unit: str) -> None:
         raise ConfigError(f"{owner}.{name} must be >= 0 and finite [{unit}], got {value!r}")
 
 
+_DEFAULT = defaults()  # dataclass defaults come from the one schema (params.py)
+
+
 @dataclass(frozen=True)
 class Section:
     """One drill-string section (Table 1 row)."""
@@ -87,7 +90,7 @@ class StringConfig:
     bit_radius_m: float = 0.108
     rayleigh_alpha_per_s: float = 0.25
     rayleigh_beta_s: float = 0.01
-    ir_kg_m2: float = 900.0
+    ir_kg_m2: float = _DEFAULT["ir_kg_m2"]
     lumping: str = "node"
 
     def __post_init__(self) -> None:
@@ -112,7 +115,6 @@ class StringConfig:
 
 
 LAWS: tuple[str, ...] = PARAMS_BY_NAME["bitrock_law"].choices
-_DEFAULT = defaults()
 
 
 @dataclass(frozen=True)
@@ -190,13 +192,13 @@ class ControllerConfig:
     samples it with a zero-order hold. ``torque_limit_nm = inf`` is an ideal drive.
     """
 
-    strategy: str = "stiff"
-    kp: float = 120e3  # [N m s/rad]
-    ki: float = 120e3  # [N m/rad]
+    strategy: str = _DEFAULT["strategy"]
+    kp: float = _DEFAULT["stiff.kp"]  # [N m s/rad]
+    ki: float = _DEFAULT["stiff.ki"]  # [N m/rad]
     torque_limit_nm: float = math.inf
     control_period_s: float = 0.0
-    mobility: float = 0.25  # ZTorque torque-feedback weight a [-]
-    hp_tau_s: float = 20.0  # ZTorque high-pass time constant [s]
+    mobility: float = _DEFAULT["ztorque.mobility"]  # ZTorque torque-feedback weight a [-]
+    hp_tau_s: float = _DEFAULT["ztorque.hp_tau_s"]  # ZTorque high-pass time constant [s]
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -222,11 +224,11 @@ class TwinConfig:
     bitrock: BitRockParams = field(default_factory=BitRockParams)
     stochastic: StochasticParams | None = None
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    set_speed_rpm: float = 120.0
-    wob_kn: float = 245.0
-    dt_s: float = 1e-3
-    seed: int = 0
-    dmm_rate_hz: float = 50.0
+    set_speed_rpm: float = _DEFAULT["set_speed_rpm"]
+    wob_kn: float = _DEFAULT["wob_kn"]
+    dt_s: float = _DEFAULT["dt_s"]
+    seed: int = _DEFAULT["seed"]
+    dmm_rate_hz: float = _DEFAULT["dmm_rate_hz"]
 
     def __post_init__(self) -> None:
         _nonneg("twin", "set_speed_rpm", self.set_speed_rpm, "rpm")
@@ -319,7 +321,7 @@ def load_params(path: str | os.PathLike, node_names: tuple[str, ...] = ("plant_n
         raise ConfigError(f"{path}: expected a mapping at the top level (name: value lines), got {type(data).__name__}")
     sections = {k: v for k, v in data.items() if isinstance(v, Mapping) and "ros__parameters" in v}
     if not sections:
-        return _flatten(data, where=str(path))
+        return _resolve_relative(_flatten(data, where=str(path)), path)
     stray = [str(k) for k in data if k not in sections]
     if stray:
         raise ConfigError(f"{path}: a ROS params file holds only node sections (NODE: ros__parameters: ...); "
@@ -335,7 +337,17 @@ def load_params(path: str | os.PathLike, node_names: tuple[str, ...] = ("plant_n
                 raise ConfigError(f"{path}: '{key}: ros__parameters' must be a mapping of parameters, "
                                   f"got {type(body).__name__}")
             out.update(_flatten(body, where=str(path)))
-    return out
+    return _resolve_relative(out, path)
+
+
+def _resolve_relative(params: dict[str, Any], path: str | os.PathLike) -> dict[str, Any]:
+    """A relative ``string_config_file`` is taken from the params file's directory when it is there."""
+    sf = params.get("string_config_file")
+    if isinstance(sf, str) and sf and not Path(sf).is_absolute():
+        beside = Path(path).resolve().parent / sf
+        if beside.is_file():
+            params["string_config_file"] = str(beside)
+    return params
 
 
 def _number(where: str, name: str, value: Any, unit: str, kind: type = float) -> Any:
@@ -458,6 +470,9 @@ def load_stochastic(spec: str | os.PathLike) -> StochasticParams:
         return TABLE3
     if s.lower() == "table4":
         return TABLE4
+    if not Path(s).exists():
+        raise ConfigError(f"stochastic parameters file not found: {s} (give table3, table4 or a YAML file with "
+                          "nu1, nu2, a0m)")
     raw = load_params(s)
     missing = [k for k in _STOCHASTIC_KEYS if k not in raw]
     if missing:

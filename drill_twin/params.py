@@ -39,7 +39,7 @@ _P = ParamSpec
 PARAMS: tuple[ParamSpec, ...] = (
     _P("string_config_file", "", "drill-string YAML (Table 1 layout); '' = packaged config/drill_string.yaml", read_only=True),
     _P("n_pipe_elements", 15, "number of equal drill-pipe elements", "-", 1, 200, read_only=True),
-    _P("ir_kg_m2", 900.0, "top-drive (rotary system) inertia; inferred, the paper does not state it", "kg m^2", 1.0, 1e5, read_only=True),
+    _P("ir_kg_m2", 900.0, "top-drive (rotary system) inertia; inferred, the paper does not state it", "kg m^2", 1e-6, 1e5, read_only=True),
     _P("wob_kn", 245.0, "weight on bit", "kN", 0.0, 2000.0),
     _P("set_speed_rpm", 120.0, "top-drive set speed", "rpm", 0.0, 400.0),
     _P("a0", 0.2290, "bit-rock a0 (Eq. 5)", "-", 0.0, 10.0),
@@ -94,4 +94,5 @@ NODE_ONLY_PARAMS = ROS_PARAMS | frozenset({
     "min_dmm_subscribers", "await_subscriber", "summary_path", "severity_window_s", "diagnostics_period_s",
     "flush_period_s", "discovery_period_s", "discovery_warn_s", "queue_depth",
     "max_torque_cmd_nm", "ack_timeout_s",  # plant_node (helper G, issue 9)
+    "plugin",  # controller_node's plug-in law (issue 11)
 })

@@ -25,9 +25,13 @@ def _nodes(context):
     controller = LaunchConfiguration("controller").perform(context)
     ns = LaunchConfiguration("namespace").perform(context)
     params = LaunchConfiguration("params_file").perform(context)
-    return [Node(package="drill_twin", executable=name, name=name, namespace=ns, output="screen",
-                 parameters=[params, own])
-            for name, own in twin_node_params(mode, controller).items()]
+    own = twin_node_params(mode, controller)
+    nodes = [Node(package="drill_twin", executable="plant_node", name="plant_node", namespace=ns, output="screen",
+                  parameters=[params, own["plant_node"]])]
+    if "controller_node" in own:  # not with controller:=none (your own controller takes the slot)
+        nodes.append(Node(package="drill_twin", executable="controller_node", name="controller_node", namespace=ns,
+                          output="screen", parameters=[params, own["controller_node"]]))
+    return nodes
 
 
 def generate_launch_description() -> LaunchDescription:

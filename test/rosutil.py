@@ -34,6 +34,11 @@ __all__ = ["PY", "loopback_env", "ros_value", "NodeProcess", "start_plant", "sta
            "Collector", "ExternalController", "diagnostics_values"]
 
 PY = sys.executable
+# Every timeout in these tests bounds how long a *condition* may take to come true (a node
+# on the graph, a sample, a process gone); none checks speed. On a loaded 2-core machine a
+# process start alone can take 10 s, so each bound is stretched by this factor. A test that
+# passes never waits for a bound; one that fails reports what it waited for.
+BOUND_SCALE = float(os.environ.get("DRILL_TWIN_TEST_BOUND_SCALE", "5"))
 
 
 def loopback_env(extra: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -77,14 +82,14 @@ class NodeProcess:
 
     def wait(self, timeout: float) -> int:
         """Wait for the process to exit by itself; its exit code (TimeoutExpired if it does not)."""
-        return self.proc.wait(timeout)
+        return self.proc.wait(timeout * BOUND_SCALE)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
         """Send ``sig`` and wait; the exit code. Raises TimeoutExpired (after a SIGKILL) on a hang."""
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
             try:
-                return self.proc.wait(timeout)
+                return self.proc.wait(timeout * BOUND_SCALE)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5)
@@ -182,12 +187,16 @@ class RosProbe:
         self.node.create_subscription(msg_type or Float64, topic, c._cb, qos)
         return c
 
-    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str = "condition") -> None:
-        """Serve callbacks until ``cond()``; AssertionError naming ``what`` after ``timeout`` s."""
-        deadline = time.monotonic() + timeout
+    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str = "condition",
+                   procs: Sequence["NodeProcess"] = ()) -> None:
+        """Serve callbacks until ``cond()``; AssertionError naming ``what`` (and the tails of
+        ``procs``' logs) after ``timeout`` x :data:`BOUND_SCALE` s."""
+        bound = timeout * BOUND_SCALE
+        deadline = time.monotonic() + bound
         while not cond():
             if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+                logs = "".join(f"\n--- {p.name}:\n{p.output()[-3000:]}" for p in procs)
+                raise AssertionError(f"timed out after {bound:g} s waiting for {what}{logs}")
             self.executor.spin_once(timeout_sec=0.02)
 
     def spin_for(self, seconds: float) -> None:

@@ -82,13 +82,13 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     (["--control-rate-hz", "300"], "whole multiple of dt_s"),
     (["--torque-limit-knm", "0"], "--torque-limit-knm = 0 is outside (0, 10000] [kN m]"),
     (["--torque-limit-knm", "inf"], "--torque-limit-knm must be a finite number"),
-    (["--controller", "pid"], "invalid choice: 'pid'"),
+    (["--controller", "pid"], "'pid'"),
     (["--start", "rest"], "invalid choice: 'rest'"),
     (["--plot", "x.xyz"], "--plot x.xyz: unsupported file type '.xyz'"),
     (["--plot", "no_such_dir/x.png"], "directory no_such_dir does not exist"),
     (["--plot", str(READ_ONLY_DIR / "x.png")], "cannot write --plot /sys/x.png"),
     (["--csv", str(READ_ONLY_DIR / "x.csv")], "cannot write --csv /sys/x.csv"),
-    (["--stochastic", "table5"], "config file not found: table5"),
+    (["--stochastic", "table5"], "stochastic parameters file not found: table5 (give table3, table4"),
     (["--config", "/nonexistent.yaml"], "config file not found"),
     (["--config", "/"], "is not a file"),
 ])
@@ -291,7 +291,7 @@ QUICK = ["severity-map", "--duration", "4", "--window", "2", "--no-progress"]
     (["--control-rate-hz", "0.5"], "--control-rate-hz = 0.5 is outside [1, 1000]"),
     (["--workers", "100000"], "--workers = 100000 is outside [1, 1024]"),
     (["--scheduler", "somewhere"], "--scheduler 'somewhere': give 'local' or an address"),
-    (["--controller", "pid"], "invalid choice: 'pid'"),
+    (["--controller", "pid"], "'pid'"),
     (["--stochastic", "NONUTF"], "is not UTF-8 text"),
     (["--stochastic", "config", "--config", "BADCFG"], "unknown parameter 'wob_kN'"),
     (["--config", "BADCFG"], "unknown parameter 'wob_kN'"),
@@ -358,10 +358,13 @@ def small_bag(tmp_path: Path) -> Path:
     (["export", "BAG", "--out", "EXISTS"], "exists already"),
     (["export", "BAG", "--out", "x.csv", "--topics", "bad topic"], "--topics 'bad topic' is not a valid ROS topic"),
     (["export", "BAG", "--out", "x.csv", "--topics", "/no/such"], "not in"),
+    (["import", "HUGE_T", "--out", "NEW"], "past 2262"),
+    (["import", "CSV", "--out", "NEW", "--t0-ns", "100000000000000000000"], "past 2262"),
 ])
 def test_bag_arguments(tmp_path, capsys, small_bag, args, needle):
     subst = {"MISSING": str(tmp_path / "none"), "NOTABAG": _file(tmp_path, "x.txt", "hello"), "BAG": str(small_bag),
-             "EXISTS": _file(tmp_path, "e.csv", "t_ns\n")}
+             "EXISTS": _file(tmp_path, "e.csv", "t_ns\n"), "HUGE_T": _file(tmp_path, "h.csv", "t,a\n1e30,1\n"),
+             "CSV": _file(tmp_path, "ok.csv", "t,a\n0,1\n1,2\n"), "NEW": str(tmp_path / "new_bag")}
     rc, err = _cli(["bag", *[subst.get(a, a) for a in args]], capsys)
     _one_error_line(rc, err, needle)
 
@@ -394,3 +397,13 @@ def test_override_values_are_checked_like_file_values():
     with pytest.raises(ConfigError, match="unknown parameter 'wob_kN': did you mean 'wob_kn'"):
         twin_config({"wob_kN": 200.0})
     assert math.isclose(twin_config({"wob_kn": 200}).wob_kn, 200.0)
+
+
+@pytest.mark.parametrize(("out", "needle"), [(str(READ_ONLY_DIR / "cal.yaml"), "cannot write --out"),
+                                             ("cal.txt", "unsupported file type")])
+def test_calibrate_out_is_checked_before_any_work(tmp_path, capsys, out, needle):
+    root = Path(__file__).resolve().parent.parent / "bags"
+    rc, err = _cli(["calibrate", "--stick-slip", str(root / "sample_stick_slip_245kn"), "--steady",
+                    str(root / "sample_steady_191kn"), "--out", out if out.startswith("/") else str(tmp_path / out)],
+                   capsys)
+    _one_error_line(rc, err, needle)

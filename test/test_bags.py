@@ -679,3 +679,21 @@ def test_writer_counts_a_message_too_late_to_place(tmp_path: Path) -> None:
     w.write(a, 1000, raw)
     w.close()
     assert w.late == 1 and bag_info(tmp_path / "rec").message_count == 2
+
+
+def test_recorded_twin_bag_is_in_time_order_across_topics(tmp_path: Path, ros_env) -> None:
+    """The real recorder behind `up --record` (lock-step, sim-time stamps, several topics at
+    100 Hz and 50 Hz, /clock): the file, read in file order by the mcap library, is in
+    log-time order."""
+    from mcap.reader import make_reader
+
+    out = tmp_path / "rec"
+    r = subprocess.run([sys.executable, "-m", "drill_twin", "up", "--duration", "3", "--record", str(out)],
+                       env=ros_env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    f = next(out.glob("*.mcap"))
+    with open(f, "rb") as fh:
+        rows = [(c.topic, m.log_time) for _s, c, m in make_reader(fh).iter_messages(log_time_order=False)]
+    times = [t for _, t in rows]
+    assert len({topic for topic, _ in rows}) >= 4 and len(rows) > 900
+    assert [k for k in range(1, len(times)) if times[k] < times[k - 1]] == []

@@ -229,9 +229,7 @@ def test_windows_select_the_segments_of_one_log(tmp_path: Path, capsys: pytest.C
     w = OMEGA + 0.02 * rng.standard_normal(n)
     st = {"t": np.arange(n) / RATE + 10.0, "w": w, "tob": stribeck_nm(w, 300.0) * (1 + 0.03 * rng.standard_normal(n)),
           "wob": np.full(n, 300.0)}
-    both = {k: np.concatenate([st[k], ss[k]]) if k != "t" else np.concatenate([ss["t"] + 10.0, st["t"] - 10.0])
-            for k in ss}
-    both = {k: np.concatenate([ss[k] if k != "t" else ss["t"], st[k]]) for k in ss}
+    both = {k: np.concatenate([ss[k], st[k]]) for k in ss}  # 0-10 s stick-slip at 700 N, 10-20 s steady at 300 N
     p = bag(tmp_path, "both", both)
     out = tmp_path / "c.yaml"
     rc, text, err = run(capsys, out, "--stick-slip", str(p), "--stick-slip-window", "1:10", "--steady-window", "11:20",
@@ -293,3 +291,21 @@ def test_bag_import_warns_on_a_time_unit_slip(tmp_path: Path, capsys: pytest.Cap
     assert main(["bag", "import", str(csv), "--out", str(tmp_path / "b")]) == 0  # ms read as s
     text = capsys.readouterr().out
     assert "warning:" in text and "--time-unit ms" in text and "1 Hz" in text
+
+
+def test_residual_above_max_rms_is_refused(lab: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "c.yaml"
+    rc, _o, err = run(capsys, out, "--stick-slip", str(lab["ok"]), "--law", "linear", "--bit-radius-m", "0.025",
+                      "--max-rms", "0.5")
+    msg = one_error(rc, err, out)
+    assert "relative RMS residual" in msg and "above --max-rms 0.5 %" in msg and "law" in msg
+
+
+def test_wob_unit_slip_names_the_unit_and_the_implausible_level(lab: dict, tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    # a log in N read as kN: the friction level comes out 1000x too small
+    out = tmp_path / "c.yaml"
+    rc, _o, err = run(capsys, out, "--stick-slip", str(lab["ok"]), "--law", "stribeck", "--bit-radius-m", "0.025",
+                      "--wob-unit", "kN")
+    msg = one_error(rc, err, out)
+    assert "bound" in msg and "unit" in msg and "--wob-unit" in msg and "outside 0.01-2" in msg

@@ -35,11 +35,11 @@ def test_stochastic_seeded_json_is_reproducible():
 
 
 @pytest.mark.parametrize(("args", "needle"), [
-    (["--controller", "pid"], "invalid choice: 'pid'"),
+    (["--controller", "pid"], "invalid choice 'pid'"),
     (["--wob-kn", "-10"], "--wob-kn = -10 is outside [0, 2000] [kN]"),
     (["--rpm", "0"], "--rpm = 0 is outside (0, 400] [rpm]"),
     (["--duration", "-1"], "--duration = -1 is outside (0, 100000] [s]"),
-    (["--stochastic", "BADFILE"], "config file not found"),
+    (["--stochastic", "BADFILE"], "stochastic parameters file not found: BADFILE"),
     (["--config", "/nonexistent.yaml"], "config file not found"),
     (["--control-rate-hz", "0.1"], "--control-rate-hz = 0.1 is outside [1, 1000] [Hz]"),
 ])

@@ -140,13 +140,14 @@ def test_realization_blowup_reported_by_point_and_realization(tmp_path, monkeypa
     CLI names its grid point and realization, the statistics use the other three."""
     import drill_twin.maps.point as point
     from drill_twin.cli import main
+    from drill_twin.core.state import StateLayout
 
     real = point.run_batch
 
     def poisoned(cfg, duration_s, x0, rngs, **kw):
         x = np.repeat(np.asarray(x0, float)[:, None], len(rngs), axis=1)
         if cfg.wob_kn == 245.0:
-            x[-4, 2] = np.inf  # bit speed (index 2n - 1) of realization 2
+            x[StateLayout((x.shape[0] - 3) // 2).bit_w, 2] = np.inf  # bit speed of realization 2
         return real(cfg, duration_s, x, rngs, **kw)
 
     monkeypatch.setattr(point, "run_batch", poisoned)
@@ -154,7 +155,7 @@ def test_realization_blowup_reported_by_point_and_realization(tmp_path, monkeypa
             "--duration", "6", "--window", "3", "--workers", "1", "--no-progress", "--out", str(tmp_path / "m")]
     assert main(args) == 0
     err = capsys.readouterr().err
-    assert "blow-up (non-finite state) at rpm=120, wob_kn=245, realization 2, t=0.01 s" in err
+    assert "blow-up (state non-finite or a speed beyond 100x the set speed) at rpm=120, wob_kn=245, realization 2, t=0.01 s" in err
     res = read_map(tmp_path / "m")
     st = res.stats()
     assert st["n_blown_up"].tolist() == [[0.0, 1.0]]

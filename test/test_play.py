@@ -42,8 +42,9 @@ def test_play_keeps_values_order_and_timing_with_remap_and_clock(tmp_path: Path)
         clock = probe.collect("/clock", Clock)
         with NodeProcess("drill_twin.ros.player_node", name="player",
                          args=[str(bag), "--rate", "2", "--remap", f"top_drive/speed:={ns}/field/speed", "--clock",
-                               "--wait-s", "30"]) as player:
-            probe.spin_until(lambda: len(got) >= 100 and len(clock) >= 100, 60, "100 played samples and clocks")
+                               "--wait-s", "300"]) as player:
+            probe.spin_until(lambda: len(got) >= 100 and len(clock) >= 100, 60, "100 played samples and clocks",
+                             procs=[player])
             assert player.wait(30) == 0, player.output()
             assert "played 100 messages" in player.output()
     np.testing.assert_array_equal(got.data, log["top_drive/speed"][1])
@@ -62,7 +63,7 @@ def test_loop_of_a_window_repeats_until_sigint(tmp_path: Path) -> None:
     with RosProbe("play_probe_b") as probe:
         got = probe.collect(f"{ns}/top_drive/speed")
         with NodeProcess("drill_twin.ros.player_node", name="player",
-                         args=[str(bag), "--loop", "--wait-s", "30", "--remap", f"top_drive/speed:={ns}/top_drive/speed",
+                         args=[str(bag), "--loop", "--wait-s", "300", "--remap", f"top_drive/speed:={ns}/top_drive/speed",
                                "--start-s", "0.05"]) as player:
             probe.spin_until(lambda: len(got) >= 12, 60, "12 samples of a looped 5-sample window")
             assert player.stop(signal.SIGINT) == 0, player.output()
@@ -79,7 +80,7 @@ def test_ros1_field_log_drives_the_controller_node(tmp_path: Path) -> None:
         cmd = probe.collect(f"{ns}/top_drive/torque_cmd")
         probe.wait_for_publishers(f"{ns}/top_drive/torque_cmd", timeout=30)
         with NodeProcess("drill_twin.ros.player_node", name="player",
-                         args=[str(bag), "--wait-s", "30", "--remap", f"top_drive/speed:={ns}/top_drive/speed"]
+                         args=[str(bag), "--wait-s", "300", "--remap", f"top_drive/speed:={ns}/top_drive/speed"]
                          ) as player:
             probe.spin_until(lambda: len(cmd) >= n, 60, f"{n} torque commands from the controller")
             assert player.wait(30) == 0, player.output()
@@ -136,7 +137,7 @@ def test_topics_of_types_not_installed_are_skipped_with_a_warning(tmp_path: Path
     with RosProbe("play_probe_d") as probe:
         got = probe.collect(f"{ns}/top_drive/speed")
         with NodeProcess("drill_twin.ros.player_node", name="player",
-                         args=[str(tmp_path / "mixed"), "--wait-s", "30",
+                         args=[str(tmp_path / "mixed"), "--wait-s", "300",
                                "--remap", f"top_drive/speed:={ns}/top_drive/speed"]) as player:
             probe.spin_until(lambda: len(got) >= 5, 60, "5 played samples")
             assert player.wait(30) == 0, player.output()

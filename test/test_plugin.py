@@ -129,3 +129,43 @@ def test_cli_map_with_the_example_plugin_on_two_workers(tmp_path):
                         "--control-rate-hz", "100", "--out", "b", *common], cwd=tmp_path, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a" / "severity.csv").read_text() == (tmp_path / "b" / "severity.csv").read_text()
+
+
+HALF_PI = '''
+import numpy as np
+def make_law(cfg):
+    """A PI with half the configured KP (so that it is not the built-in stiff PI)."""
+    omega, kp, ki, period = cfg.omega_set, 0.5 * cfg.controller.kp, cfg.controller.ki, cfg.controller.control_period_s
+    def law(w_top, torque_top, t_s, state):
+        z = state.setdefault("z", np.zeros_like(w_top))
+        e = omega - w_top
+        u = kp * e + ki * z
+        z += period * e
+        return u
+    return law
+'''
+
+
+@pytest.mark.ros
+def test_the_same_plugin_runs_in_controller_node_over_dds(tmp_path, ros_env):
+    """`controller_node -p strategy:=plugin -p plugin:=PATH.py:make_law` over real DDS == simulate(controller=...)."""
+    from rosutil import RosProbe, start_controller, start_plant
+
+    law = tmp_path / "half_pi.py"
+    law.write_text(HALF_PI)
+    case = {"wob_kn": 245.0}
+    await_probe = {"await_subscriber": "test_probe"}
+    with RosProbe() as probe:
+        bit = probe.collect("dmm/bit_speed")
+        with start_controller({**case, "strategy": "plugin", "plugin": f"{law}:make_law"}) as ctrl:
+            with start_plant({**case, "reply_timeout_s": 5.0, **await_probe, "duration_s": 2.0}) as plant:
+                probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish")
+                probe.spin_until(lambda: len(bit) >= 101, 30.0, "101 bit-speed samples")
+                assert plant.wait(5) == 0, plant.output()
+            assert ctrl.alive(), ctrl.output()
+    cfg = load_twin_config(overrides={**case, "control_rate_hz": 100.0})
+    ref = simulate(cfg, 2.0, start="spinup", controller=f"plugin:{law}:make_law").w_bit[::2]
+    stiff = simulate(cfg, 2.0, start="spinup").w_bit[::2]
+    assert len(bit) == 101
+    np.testing.assert_allclose(bit.data, ref, rtol=0, atol=1e-12)
+    assert np.max(np.abs(ref - stiff)) > 1e-3  # the plug-in, not the built-in PI, ran on the graph

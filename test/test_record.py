@@ -59,9 +59,6 @@ def _stop_and_await_acks(probe: RosProbe, state) -> None:
         assert pub.wait_for_all_acked(Duration(seconds=30)), f"{pub.topic_name}: not acknowledged in 30 s"
 
 
-_STATE: list = []
-
-
 def _anyreader_counts(bag: Path) -> dict[str, int]:
     from rosbags.highlevel import AnyReader
 
@@ -81,12 +78,12 @@ def test_sigint_closes_a_readable_bag_and_discovers_user_types(tmp_path: Path) -
         "drill_twin.ros.recorder_node", args=["--out", str(out), "--topics", "top_drive/speed", "custom/count"],
         name="recorder", namespace=ns,
     ) as rec:
-        _STATE[:] = [_publishers(probe)]
+        state = _publishers(probe)
         # the recorder knows top_drive/speed's type; custom/count's type it must find in the graph
         probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
         probe.wait_for_subscribers(f"{ns}/custom/count", timeout=30)
         probe.spin_for(1.5)  # let the stream flow
-        _stop_and_await_acks(probe, state := _STATE[0])
+        _stop_and_await_acks(probe, state)
         assert rec.stop(signal.SIGINT) == 0, rec.output()
         log = rec.output()
     assert "Traceback" not in log and "recorded" in log
@@ -158,6 +155,10 @@ def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path, record_clock: b
             clock = probe.node.create_publisher(Clock, "/clock", qos)
             probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
             probe.wait_for_subscribers("/clock", timeout=30)
+            # our writers must have matched every reader the graph shows (the recorder's /clock
+            # readers: its time source's and, when recorded, its own), or the first ticks are lost
+            probe.spin_until(lambda: all(p.get_subscription_count() >= max(1, probe.node.count_subscribers(p.topic_name))
+                                         for p in (speed, clock)), 30, "our writers to match the recorder's readers")
             t0_ns = 500 * 10**9
             n = 200
             for k in range(n):  # sim time advances 10 ms per sample, much faster than wall time

@@ -140,16 +140,62 @@ def test_second_controller_lockstep_refuses_to_step_reports_and_resumes(tmp_path
     assert rep["conflicts"] == 1 and rep["conflict"] is None and rep["fault"] is None
 
 
-def test_up_with_an_orphan_controller_on_the_graph_exits_non_zero(ros_env):
-    """A controller left over (an orphan of an earlier twin) + `up`: `up` says so and exits 1."""
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_up_with_an_orphan_controller_on_the_graph_exits_non_zero(mode, ros_env):
+    """A controller left over (an orphan of an earlier twin) + `up`: `up` says so and exits 1.
+
+    (Lock-step refuses to step; real time falls back: either way the plant reports the
+    conflict at once and `up` stops the twin.)"""
     import subprocess
 
     from rosutil import PY
     from drill_twin.runtime.supervisor import CONFLICT_TEXT
 
-    with start_controller({"wob_kn": 191.0}, ros_args=["-r", "__node:=orphan_controller"], name="orphan") as orphan:
-        r = subprocess.run([PY, "-m", "drill_twin", "up", "--duration", "60", "-p", "wob_kn:=191.0"],
+    with start_controller({"wob_kn": 191.0}, lockstep=mode == "lockstep", ros_args=["-r", "__node:=orphan_controller"],
+                          name="orphan") as orphan:
+        r = subprocess.run([PY, "-m", "drill_twin", "up", "--mode", mode, "--duration", "60", "-p", "wob_kn:=191.0"],
                            env=ros_env, capture_output=True, text=True, timeout=300)
         assert orphan.alive()
     assert r.returncode == 1, r.stdout[-3000:] + r.stderr[-3000:]
     assert CONFLICT_TEXT in r.stderr and CONFLICT_TEXT in r.stdout, r.stderr[-3000:]
+
+
+_FROZEN_READER = """
+import sys, rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+rclpy.init()
+n = Node("frozen_reader")
+n.create_subscription(Float64, "dmm/bit_speed", lambda m: None, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+rclpy.spin(n)
+"""
+
+
+def test_a_reader_that_never_acknowledges_is_reported_and_not_waited_for_forever(tmp_path, private_domain, ros_env):
+    """The end of a bounded run waits for every reader's acknowledgement, bounded by ack_timeout_s, and says who did not."""
+    import subprocess
+
+    from rosutil import PY, loopback_env
+
+    summary = tmp_path / "summary.json"
+    reader = subprocess.Popen([PY, "-c", _FROZEN_READER], env=loopback_env(), stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        with RosProbe() as probe:
+            clock = probe.collect("/clock", Clock, depth=100000)
+            probe.wait_for_subscribers("dmm/bit_speed", timeout=60)
+            with start_controller({"wob_kn": 191.0}), \
+                    start_plant({"wob_kn": 191.0, "duration_s": 30.0, "ack_timeout_s": 2.0, "min_dmm_subscribers": 1,
+                                 "summary_path": str(summary), "reply_timeout_s": 5.0}) as plant:
+                probe.spin_until(lambda: len(clock) and _sim_time(clock) > 0.5, 60.0, "the run to start")
+                reader.send_signal(signal.SIGSTOP)  # alive and matched, but it acknowledges nothing more
+                probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to end its run", procs=[plant])
+                assert plant.wait(5) == 0, plant.output()
+                log = plant.output()
+    finally:
+        reader.kill()
+        reader.wait(10)
+    rep = json.loads(summary.read_text())
+    assert rep["complete"] and "/dmm/bit_speed" in rep["unacked_topics"], rep["unacked_topics"]
+    assert "not every reader acknowledged" in log and "ack_timeout_s" in log

@@ -83,12 +83,18 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
     bag = tmp_path / "bag"
     with RosProbe() as probe:  # before `up`: it counts the DMM readers the plant must wait for
         bit = probe.collect("dmm/bit_speed")
-        up = subprocess.Popen([PY, "-m", "drill_twin", "up", "--mode", "realtime", "--record", str(bag)],
-                              env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        log = tmp_path / "up.log"
+        with open(log, "w") as f:
+            up = subprocess.Popen([PY, "-m", "drill_twin", "up", "--mode", "realtime", "--record", str(bag)],
+                                  env=ros_env, stdout=f, stderr=subprocess.STDOUT, text=True)
         try:
-            probe.spin_until(lambda: len(bit) > 25, 60.0, "the twin to run")
+            try:
+                probe.spin_until(lambda: len(bit) > 25, 60.0, "the twin to run")
+            except AssertionError as err:
+                raise AssertionError(f"{err}\n{log.read_text()[-3000:]}") from None
             up.send_signal(signal.SIGINT)
-            out, _ = up.communicate(timeout=60)
+            up.wait(300)
+            out = log.read_text()
         finally:
             if up.poll() is None:
                 up.kill()

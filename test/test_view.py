@@ -59,6 +59,8 @@ def test_split_topic_and_units():
     lab = display_units(3.2, 450.0)  # a lab rig: N m and N
     assert (lab["tob"], lab["tob_scale"], lab["wob"], lab["wob_scale"]) == ("N m", 1.0, "N", 1.0)
     assert display_units(100.0, 1000.0)["tob"] == "kN m"
+    assert display_units(0.5, 245e3)["tob"] == "kN m"  # a field string at rest: still kN m
+    assert display_units(50.0, 5e3) == {"tob": "N m", "tob_scale": 1.0, "wob": "kN", "wob_scale": 1e-3}
 
 
 def _feed(view: TwinView, t: np.ndarray, w_bit: np.ndarray, wall0: float = 100.0, ns: str = "") -> None:

@@ -44,7 +44,7 @@ def test_dashboard_in_chromium_live_waiting_recovery(tmp_path, ros_env):
             assert br.evaluate("document.querySelector('.overlay .big').textContent") == "Waiting for the twin"
             assert br.evaluate("document.querySelectorAll('canvas').length") == 4
             _png_ok(br.screenshot(shots / "dashboard_waiting.png"))
-            with start_plant({"mode": "realtime"}), start_controller(lockstep=False):
+            with start_plant(), start_controller():  # lock-step: fast, so the charts fill quickly
                 br.wait_for(f"{_STATUS} === 'live' && {_TOTAL} > 50", 60, "the speed chart to receive points")
                 n1 = br.evaluate(_TOTAL)
                 _png_ok(br.screenshot(shots / "dashboard_live_1.png"))
@@ -56,13 +56,14 @@ def test_dashboard_in_chromium_live_waiting_recovery(tmp_path, ros_env):
                 assert br.evaluate("document.getElementById('v-bit').textContent") not in ("", "—")
                 assert br.evaluate("document.getElementById('v-ctrl').textContent") == "stiff"
                 assert br.evaluate("document.getElementById('u-tob').textContent") == "kN m"
+                assert br.evaluate("document.getElementById('base').textContent") == "sim time"  # /clock
                 epoch = br.evaluate("document.getElementById('probe').dataset.epoch")
             # the twin stopped: the page says so
             br.wait_for(f"{_STATUS} === 'waiting' && !document.getElementById('waiting').hidden", 30,
                         "'waiting' after the twin stopped")
             _png_ok(br.screenshot(shots / "dashboard_stopped.png"))
             # and recovers, with fresh charts, when it starts again
-            with start_plant({"mode": "realtime"}), start_controller(lockstep=False):
+            with start_plant(), start_controller():  # lock-step: fast, so the charts fill quickly
                 br.wait_for(f"{_STATUS} === 'live' && document.getElementById('probe').dataset.epoch !== '{epoch}' && "
                             "Number(document.getElementById('probe').dataset.speedPoints) > 10", 60,
                             "the page to recover when the twin restarts")

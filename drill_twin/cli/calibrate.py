@@ -28,6 +28,7 @@ from ..core.bitrock import LAWS
 from ..core.calibration import (MAX_RMS, MIN_SAMPLES, CalibrationResult, LogData, calibrate, parse_window, prepare_log,
                                 validation_runs)
 from ..errors import BagError, CalibrationError, ConfigError
+from .common import check_out_file
 
 __all__ = ["register", "run", "read_log", "resolve_rig", "write_params_file", "read_calibration", "UNITS", "RIG_KEYS",
            "META_NODE"]
@@ -374,11 +375,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--decimate-hz must be a positive rate [Hz], got {args.decimate_hz}")
     w_ss = parse_window(args.stick_slip_window, "--stick-slip-window")
     w_st = parse_window(args.steady_window, "--steady-window")
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise ConfigError(f"cannot write {out}: directory {out.parent.resolve()} does not exist")
-    if out.is_dir():
-        raise ConfigError(f"--out {out} is a directory; give a file name such as calibrated.yaml")
+    out = check_out_file(args.out, "--out", (".yaml", ".yml"))
     if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
         raise ConfigError(f"--report {args.report} exists and is not a directory")
     base, rig_out, string_file, r_string = resolve_rig(args)

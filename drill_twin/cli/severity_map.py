@@ -99,6 +99,10 @@ def _spec(args: argparse.Namespace):
     from ..core.plugin import probe
 
     probe(spec.controller, spec.point_config(0, base))  # a bad plug-in is one error line now
+    from ..core.plugin import start_warning
+
+    if start_warning(spec.controller, spec.start):
+        sys.stderr.write(f"warning: {start_warning(spec.controller, spec.start)}\n")
     from ..core.controllers import check_sampled_stability
 
     warn = check_sampled_stability(base.controller, base.string.ir_kg_m2)
@@ -156,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     for rpm, wob, r, t in res.blowups:
         who = "deterministic run" if r < 0 else f"realization {r}"
-        sys.stderr.write(f"warning: blow-up (non-finite state) at rpm={rpm:g}, wob_kn={wob:g}, {who}, t={t:g} s; "
+        sys.stderr.write(f"warning: blow-up (state non-finite or a speed beyond 100x the set speed) at rpm={rpm:g}, wob_kn={wob:g}, {who}, t={t:g} s; "
                          "excluded from the statistics\n")
     print(f"wrote {Path(args.out) / 'severity.csv'}, severity.nc, severity.png ({wall:.1f} s)")
     return 0

@@ -50,6 +50,10 @@ def run(args: argparse.Namespace) -> int:
     from ..core.plugin import is_plugin, probe
 
     probe(args.controller, cfg)  # a bad plug-in is one error line before the run
+    from ..core.plugin import start_warning
+
+    if start_warning(args.controller, args.start):
+        sys.stderr.write(f"warning: {start_warning(args.controller, args.start)}\n")
     res = simulate(cfg, args.duration, start=args.start, window_s=args.window, controller=args.controller)
     name = args.controller if is_plugin(args.controller) else cfg.controller.strategy
     out = {

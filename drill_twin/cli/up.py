@@ -282,7 +282,7 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                     rcmd += ["--topics", *record_topics]
                 rcmd += ["--ros-args"] + _p_args(recorder_params(mode)) + remap
                 procs["recorder"] = _Proc("recorder", rcmd, child_env, stdout, stderr)
-                rec = _wait_for_recorder(ns, list(record_topics or RECORDED), procs["recorder"], child_env, 30.0)
+                rec = _wait_for_recorder(ns, list(record_topics or RECORDED), procs["recorder"], child_env, 120.0)
                 # discovery can take seconds here: the plant and the controller wait until they
                 # have matched the recorder's readers before the first sample / reply
                 wait_rec = ["-p", f"await_subscriber:={rec}"]
@@ -322,7 +322,7 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             stopping.set()
             old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
             rcs: dict[str, int | None] = {}
-            for name, wait in (("plant", 10.0), ("controller", 10.0), ("recorder", 30.0), ("view", 5.0)):
+            for name, wait in (("plant", 30.0), ("controller", 30.0), ("recorder", 60.0), ("view", 5.0)):
                 if name in procs:
                     rcs[name] = procs[name].stop(wait)
             if old_int is not None:

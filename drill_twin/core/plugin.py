@@ -30,7 +30,7 @@ import importlib
 import importlib.util
 import math
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -40,8 +40,9 @@ from numpy.typing import NDArray
 from ..config import TwinConfig
 from ..errors import ConfigError
 
-__all__ = ["PREFIX", "is_plugin", "parse_plugin", "load_factory", "PluginLaw", "make_plugin_law", "plugin_config",
-           "law_for", "base_strategy", "period_ok", "probe", "controller_choice"]
+__all__ = ["PREFIX", "is_plugin", "parse_plugin", "load_factory", "PluginLaw", "make_plugin_law",
+           "law_for", "base_strategy", "period_ok", "probe", "controller_choice", "PLUGIN_STRATEGY", "plugin_values",
+           "SampleLaw", "start_warning"]
 
 PREFIX = "plugin:"
 
@@ -109,13 +110,6 @@ def load_factory(spec: str) -> Callable[[TwinConfig], Law]:
     if not callable(fac):
         raise ConfigError(f"plug-in '{spec}': '{attr}' in {src} is not callable (it must be make_law(cfg))")
     return fac
-
-
-def plugin_config(cfg: TwinConfig, rate_hz: float | None = None) -> TwinConfig:
-    """``cfg`` for a plug-in run: sampled (at ``rate_hz``, else the config's rate, else 100 Hz)."""
-    c = cfg.controller
-    period = 1.0 / rate_hz if rate_hz is not None else (c.control_period_s if c.sampled else 0.01)
-    return replace(cfg, controller=replace(c, control_period_s=period))
 
 
 @dataclass
@@ -246,3 +240,45 @@ def controller_choice(text: str) -> str:
         return s
     raise argparse.ArgumentTypeError(f"invalid choice '{s}' (choose from {', '.join(STRATEGIES)} or "
                                      f"plugin:PATH.py:make_law)")
+
+
+#: ``controller_node``'s ``strategy`` value that selects the plug-in named by its ``plugin`` parameter.
+PLUGIN_STRATEGY = "plugin"
+
+
+def plugin_values(values: dict[str, Any]) -> dict[str, Any]:
+    """Flat parameter values with ``strategy: plugin`` read as stiff's (the plug-in's gains and limit)."""
+    if values.get("strategy") == PLUGIN_STRATEGY:
+        return {**values, "strategy": base_strategy(PREFIX)}
+    return values
+
+
+class SampleLaw:
+    """A plug-in law for one drill string, called once per control sample (``controller_node``).
+
+    :meth:`update` passes arrays of length 1 (the same law a map runs over R realizations) and
+    the sample's simulated time ``k * period``; ``torque_top`` is the command held over the
+    period that ended (as in the offline run). Raises ConfigError on a bad law output.
+    """
+
+    def __init__(self, spec: str, cfg: TwinConfig) -> None:
+        src = spec if is_plugin(spec) else PREFIX + str(spec)
+        law = law_for(src, cfg)
+        assert law is not None
+        self.law = law
+        self.spec = src
+        self.period_s = cfg.controller.control_period_s
+        self.samples = 0
+
+    def update(self, w_top: float, torque_top: float) -> float:
+        u = self.law(np.array([float(w_top)]), np.array([float(torque_top)]), self.samples * self.period_s)
+        self.samples += 1
+        return float(u[0])
+
+
+def start_warning(controller: str | None, start: str | None) -> str | None:
+    """The warning for an equilibrium start under a plug-in (its own state starts empty, not in equilibrium)."""
+    if is_plugin(controller) and start == "equilibrium":
+        return ("the equilibrium start pre-twists the string for the built-in PI; a plug-in law's own state "
+                "starts empty (e.g. its integral at 0), so the run does not start in the plug-in's equilibrium")
+    return None

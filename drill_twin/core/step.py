@@ -231,7 +231,7 @@ def _record(sc, law, lc, cc, mode, cphi, cw, wr, x, held, rec, row, n, R, yb, tb
         rec[row, 4, r] = H
 
 
-BLOCK = 128  # realizations per cache block: 4 working arrays of (2n+3) x 32 doubles fit in L1
+BLOCK = 32  # realizations per cache block: 4 working arrays of (2n+3) x 32 doubles fit in L1
 
 
 @njit(cache=True, error_model="numpy", nogil=True)

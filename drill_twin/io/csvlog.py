@@ -189,6 +189,9 @@ def import_csv(src: str | os.PathLike[str], out: str | os.PathLike[str], *, time
         t = t0_ns + (int(text) * scale if re.fullmatch(r"[+-]?\d+", text) else round(tv * scale))
         if t < 0:
             raise BagError(f"{src}:{line}: time {row[ti]!r} {time_unit} is before 0 (give --t0-ns)")
+        if t > _MAX_NS:
+            raise BagError(f"{src}:{line}: time {row[ti]!r} {time_unit} (+ t0) is past 2262 (bag times are int64 ns); "
+                           f"check --time-unit and --t0-ns")
         for k, h in enumerate(header):
             if k == ti or k >= len(row) or not row[k].strip():
                 continue
@@ -204,6 +207,9 @@ def import_csv(src: str | os.PathLike[str], out: str | os.PathLike[str], *, time
     if report is not None:
         report.extend(_time_check(series, time_unit))
     return write_float_bag(out, series, storage=storage)
+
+
+_MAX_NS = 2**63 - 1
 
 
 def _time_check(series: Mapping[str, tuple[np.ndarray, np.ndarray]], time_unit: str) -> list[str]:

@@ -34,6 +34,7 @@ from std_msgs.msg import Float64
 from ..config import TwinConfig
 from ..core.controllers import PIController, check_sampled_stability
 from ..core.plant import substeps_per_period
+from ..core.plugin import PLUGIN_STRATEGY, SampleLaw, plugin_values
 from ..core.simulate import make_controller
 from ..errors import ConfigError
 from .. import topics
@@ -55,6 +56,8 @@ CONTROLLER_RUNTIME_PARAMS: tuple[str, ...] = (
 CONTROLLER_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("diagnostics_period_s", 1.0, "publish /diagnostics every this much (sim) time", "s", 0.01, 3600.0,
               read_only=True),
+    NodeParam("plugin", "", "plug-in law PATH.py:make_law or module:attr, run when strategy is 'plugin' "
+              "(its gains: stiff.kp/stiff.ki)", read_only=True),
     NodeParam("await_subscriber", "", "advertise top_drive/torque_cmd only once the node of this name (e.g. recorder) "
               "subscribes to it (at most 5 s), and reply once every subscriber on the graph is matched; "
               "'' = only the plant", read_only=True),
@@ -69,9 +72,10 @@ class ControllerNode(Node):
         super().__init__("controller_node", **kwargs)
         declare_schema_params(self, CONTROLLER_SCHEMA_PARAMS, CONTROLLER_RUNTIME_PARAMS)
         declare_node_params(self, CONTROLLER_NODE_PARAMS)
-        self.cfg: TwinConfig = build_config(live_values(self, CONTROLLER_SCHEMA_PARAMS))
+        self.cfg: TwinConfig = build_config(plugin_values(live_values(self, CONTROLLER_SCHEMA_PARAMS)))
         self.period_s = substeps_per_period(self.cfg.controller.control_period_s, self.cfg.dt_s) * self.cfg.dt_s
         self.ctrl: PIController = make_controller(self.cfg)
+        self.plugin: SampleLaw | None = self._load_plugin()
         self.stability_warning = self._check_stability()
         self.replies = 0
         self.rejected_inputs = 0
@@ -110,7 +114,7 @@ class ControllerNode(Node):
             if isinstance(p.value, float) and not math.isfinite(p.value):
                 return reject(f"{p.name} must be finite, got {p.value}")
         try:
-            build_config(live_values(self, CONTROLLER_SCHEMA_PARAMS, params))
+            build_config(plugin_values(live_values(self, CONTROLLER_SCHEMA_PARAMS, params)))
         except ConfigError as err:
             return reject(str(err))
         return accept()
@@ -120,7 +124,7 @@ class ControllerNode(Node):
         if not names:
             return
         old = self.ctrl
-        self.cfg = build_config(live_values(self, CONTROLLER_SCHEMA_PARAMS))
+        self.cfg = build_config(plugin_values(live_values(self, CONTROLLER_SCHEMA_PARAMS)))
         if names == {"set_speed_rpm"}:
             old.set_speed(self.cfg.omega_set)  # bumpless
         elif names <= {"set_speed_rpm", "torque_limit_nm"}:
@@ -128,6 +132,7 @@ class ControllerNode(Node):
             old.cfg = replace(old.cfg, torque_limit_nm=self.cfg.controller.torque_limit_nm)
         else:  # new law: carry the torque on through the integral
             new = make_controller(self.cfg)
+            self.plugin = self._load_plugin()
             c = new.cfg
             if old._prev_w is not None and c.ki > 0:
                 new.z = (self._last_torque - c.kp * (new.omega_set - old._prev_w)) / c.ki
@@ -163,12 +168,41 @@ class ControllerNode(Node):
                                       throttle_duration_sec=5.0)
             torque = self._last_torque
         else:
-            applied = self._applied if self.ctrl.cfg.strategy == "ztorque" else None
-            torque = self.ctrl.update(float(w), self.period_s, applied_torque=applied)
+            torque = self._plugin_torque(float(w)) if self.plugin is not None else None
+            if torque is None:
+                applied = self._applied if self.ctrl.cfg.strategy == "ztorque" else None
+                torque = self.ctrl.update(float(w), self.period_s, applied_torque=applied)
             self._last_w = float(w)
         self._last_torque = torque
         self.pub_cmd.publish(Float64(data=torque))
         self.replies += 1
+
+    def _load_plugin(self) -> SampleLaw | None:
+        """The plug-in law when ``strategy`` is 'plugin' (None otherwise, or when it cannot load: then the
+        stiff PI runs and the error is logged)."""
+        if self.get_parameter("strategy").value != PLUGIN_STRATEGY:
+            return None
+        spec = str(self.get_parameter("plugin").value)
+        try:
+            if not spec:
+                raise ConfigError("strategy 'plugin' needs -p plugin:=PATH.py:make_law")
+            law = SampleLaw(spec, self.cfg)
+        except ConfigError as err:
+            self.get_logger().error(f"{err}; running the stiff PI instead")
+            return None
+        self.get_logger().info(f"controller: plug-in law {law.spec}")
+        return law
+
+    def _plugin_torque(self, w: float) -> float | None:
+        """One sample of the plug-in law (the command held over the last period goes in); None when
+        the law fails (logged; the built-in PI answers this sample)."""
+        assert self.plugin is not None
+        try:
+            return self.plugin.update(w, self._last_torque)
+        except ConfigError as err:
+            self.rejected_inputs += 1
+            self.get_logger().error(f"{err}; the stiff PI answers", throttle_duration_sec=5.0)
+            return None
 
     def use_sim_time(self) -> bool:
         return bool(self.get_parameter("use_sim_time").value)
@@ -216,6 +250,7 @@ class ControllerNode(Node):
         p50, p99, jmax = self.speed_stats.jitter_ms()
         values = {
             "strategy": self.ctrl.cfg.strategy, "kp": self.ctrl.cfg.kp, "ki": self.ctrl.cfg.ki,
+            "plugin": self.plugin.spec if self.plugin is not None else "",
             "set_speed_rpm": self.cfg.set_speed_rpm, "control_period_s": self.period_s,
             "replies": self.replies, "rejected_inputs": self.rejected_inputs,
             "deadline_misses": self.deadline_misses, "speed_jitter_p50_ms": p50, "speed_jitter_p99_ms": p99,

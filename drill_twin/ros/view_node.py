@@ -14,9 +14,10 @@ are always read, and those of the watched namespace (``--namespace``, else the r
 subscribed at start-up, before the twin exists, so that a plant started after the view
 matches them in its handshake and the view sees the run from step 0. The other
 ``top_drive/*`` topics (``torque``, ``torque_cmd``) are read only while a Foxglove client
-is subscribed to them. QoS: ``dmm/*`` and ``/diagnostics`` reliable (every sample, as
-recorded); the lock-step's fast control-path streams (``/clock``, ``top_drive/*``) best
-effort, so a busy view never costs the plant an acknowledgement or a resend.
+is subscribed to them. QoS: ``dmm/*``, ``/clock`` (the dashboard's time base) and
+``/diagnostics`` reliable (every sample, in order); the control-path streams
+(``top_drive/*``) best effort, so a busy view never costs the lock-step's round trip an
+acknowledgement or a resend.
 
 It never publishes: no rosout, no parameter services, and rclpy's ``/parameter_events``
 publisher is destroyed as the node is built (the node has no publisher at all). It
@@ -141,7 +142,7 @@ class ViewNode(Node):
 
     def _subscribe(self, name: str, msgtype: str, role: str, qos: QoSProfile | None = None) -> None:
         if qos is None:
-            fast = role == "clock" or name.split("/")[-2:-1] == ["top_drive"]
+            fast = name.split("/")[-2:-1] == ["top_drive"]
             qos = _FAST_QOS if fast else DIAGNOSTICS_QOS if role == "diag" else DMM_QOS
         self.subs[name] = self.create_subscription(_TYPES[msgtype], name, self._callback(name, role), qos, raw=True)
 
@@ -168,6 +169,31 @@ class ViewNode(Node):
                                           throttle_duration_sec=5.0)
 
         return cb
+
+
+def _spin_events(node: Node, executor: Any) -> None:
+    """Spin on rclpy's EventsExecutor (a fraction of the CPU per message of the default one).
+
+    Ctrl-C / SIGTERM: rclpy's signal handler shuts the context down; the loop then ends
+    in ExternalShutdownException, which run_node turns into a clean exit 0.
+    """
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    executor.remove_node(node)
+    ev = EventsExecutor(context=node.context)
+    ev.add_node(node)
+    try:
+        while rclpy.ok(context=node.context):
+            ev.spin_once(timeout_sec=0.5)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        raise
+    except Exception:
+        if rclpy.ok(context=node.context):
+            raise
+    finally:
+        ev.shutdown()
+    raise ExternalShutdownException()
 
 
 def _level(v: Any) -> int:
@@ -213,7 +239,9 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
     out = sys.stdout
     try:
         if not ns.no_foxglove:
-            bridge = FoxgloveBridge(ns.host, ns.foxglove_port)
+            if not ns.max_rate_hz >= 0:
+                raise ConfigError(f"--max-rate-hz must be >= 0 (0: every message), got {ns.max_rate_hz}")
+            bridge = FoxgloveBridge(ns.host, ns.foxglove_port, max_rate_hz=ns.max_rate_hz)
             out.write(f"view: Foxglove WebSocket {bridge.url} (Foxglove app: Open connection > Foxglove WebSocket; "
                       f"layout config/foxglove_layout.json)\n")
         if not ns.no_dashboard:
@@ -231,7 +259,8 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
         out.write(f"view: read-only (publishes nothing on the ROS graph); watching "
                   f"{'namespace ' + (namespace or '/') if namespace is not None else 'every twin on the graph'}\n")
         out.flush()
-        return run_node(lambda: ViewNode(view, bridge, namespace), args=["view_node", *ros_args])
+        return run_node(lambda: ViewNode(view, bridge, namespace), body=_spin_events if ns.executor == "events" else None,
+                        args=["view_node", *ros_args])
     finally:
         if dash is not None:
             dash.stop()

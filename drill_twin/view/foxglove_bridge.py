@@ -32,7 +32,8 @@ SUBPROTOCOL = "foxglove.sdk.v1"
 class FoxgloveBridge:
     """A Foxglove WebSocket server on ``host:port`` (0: any free port) with one channel per topic."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8765, name: str = "drill_twin view") -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = 8765, name: str = "drill_twin view",
+                 max_rate_hz: float = 200.0, burst: int = 50) -> None:
         try:
             import foxglove
         except ImportError as err:  # pragma: no cover - pinned in requirements.txt
@@ -43,6 +44,11 @@ class FoxgloveBridge:
         self._ctx = foxglove.Context()
         self._channels: dict[str, Any] = {}
         self._lock = threading.Lock()
+        if max_rate_hz < 0 or burst < 1:
+            raise DrillTwinError(f"max_rate_hz must be >= 0 (0: no cap), got {max_rate_hz}; burst >= 1, got {burst}")
+        self.max_rate_hz, self.burst = float(max_rate_hz), float(burst)
+        self._bucket: dict[str, list[float]] = {}  # topic -> [tokens, last log time ns]
+        self.thinned = 0  # messages not forwarded by the rate cap
         try:
             self._server = foxglove.start_server(name=name, host=host, port=int(port), capabilities=[],
                                                  supported_encodings=["cdr"], context=self._ctx)
@@ -84,10 +90,27 @@ class FoxgloveBridge:
         return ch is not None and ch.has_sinks()
 
     def log(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        """Forward one message (CDR bytes as received) to the subscribed clients."""
+        """Forward one message (CDR bytes as received) to the subscribed clients.
+
+        Rate cap (a token bucket per topic, ``max_rate_hz`` a second, bursts of ``burst``):
+        a twin at real time (50 and 100 Hz streams, catch-up bursts of a few samples) is
+        forwarded whole; a lock-step twin running many times faster than real time is
+        thinned evenly to about ``max_rate_hz`` per topic, as no screen shows more.
+        """
         ch = self._channels.get(topic)
-        if ch is not None and ch.has_sinks():
-            ch.log(bytes(data), log_time=log_time_ns)
+        if ch is None or not ch.has_sinks():
+            return
+        if self.max_rate_hz > 0:
+            b = self._bucket.get(topic)
+            if b is None:
+                b = self._bucket[topic] = [self.burst, float(log_time_ns)]
+            b[0] = min(self.burst, b[0] + (log_time_ns - b[1]) * 1e-9 * self.max_rate_hz)
+            b[1] = float(log_time_ns)
+            if b[0] < 1.0:
+                self.thinned += 1
+                return
+            b[0] -= 1.0
+        ch.log(bytes(data), log_time=log_time_ns)
 
     def stop(self) -> None:
         self._server.stop()

@@ -47,11 +47,13 @@ def split_topic(name: str) -> tuple[str, str] | None:
 
 
 def display_units(max_abs_tob_nm: float, max_abs_wob_n: float) -> dict[str, Any]:
-    """Display units: TOB in kN m (N m when |TOB| < 100 N m), WOB in kN (N when < 1 kN).
+    """Display units: TOB in kN m, WOB in kN; at lab scale N m and N.
 
+    Lab scale: |TOB| < 100 N m on a string under less than 10 kN (a field string spinning
+    up from rest has a small TOB too, under its full WOB); WOB in N below 1 kN.
     Returns ``{'tob': unit, 'tob_scale': factor from N m, 'wob': unit, 'wob_scale': factor from N}``.
     """
-    lab_tob = max_abs_tob_nm < 100.0
+    lab_tob = max_abs_tob_nm < 100.0 and max_abs_wob_n < 10e3
     lab_wob = max_abs_wob_n < 1000.0
     return {"tob": "N m" if lab_tob else "kN m", "tob_scale": 1.0 if lab_tob else 1e-3,
             "wob": "N" if lab_wob else "kN", "wob_scale": 1.0 if lab_wob else 1e-3}

@@ -176,7 +176,7 @@ def _likely_cause(law: str, name: str, side: str) -> str:
 
 def fit_law(bins: BinnedCurve, wob_n: float, r_bit_m: float, law: str = "eq5", *,
             base: BitRockParams | None = None, bounds: Sequence[tuple[float, float]] | None = None,
-            max_rms: float = MAX_RMS, seed: int = 0, maxiter: int = 300, min_bins: int = 8,
+            max_rms: float = MAX_RMS, seed: int = 0, maxiter: int = 40, min_bins: int = 8,
             n_starts: int = 32) -> LawFit:
     """Fit ``law``'s coefficients to the interval means: differential evolution over the
     search box (seeded, deterministic), then bounded least squares from its optimum and

@@ -46,13 +46,15 @@ def test_foxglove_stream_equals_what_an_rclpy_subscriber_receives(ros_env):
             assert info["capabilities"] == [] and info["supportedEncodings"] == ["cdr"]  # read-only: no publishing
             fg.subscribe("/dmm/bit_speed")
             with start_plant({"mode": "realtime", "wob_kn": 191.0}), start_controller({"wob_kn": 191.0}, lockstep=False):
-                fg.wait_for(lambda: len(fg.messages.get("/dmm/bit_speed", [])) >= 100, 60,
-                            "100 messageData of /dmm/bit_speed")
-                # the probe has every sample the view forwarded (same stream, same DDS writer)
-                got = [(t, _f64(p)) for t, p in fg.messages["/dmm/bit_speed"][:100]]
-                vals = [v for _, v in got]
-                probe.spin_until(lambda: _run_in(vals, bit.data) is not None, 30,
-                                 "the probe to hold the same 100 samples, in the same order")
+                # the overlap of both streams (either may have joined the DDS stream first): the probe's
+                # first 100 samples, and the same run in what the Foxglove client got
+                fgvals = lambda: [_f64(p) for _, p in fg.messages.get("/dmm/bit_speed", [])]  # noqa: E731
+                probe.spin_until(lambda: len(bit.data) >= 100 and _run_in(bit.data[:100], fgvals()) is not None, 60,
+                                 "100 DMM samples at the probe, the same 100 in order over Foxglove")
+                ref = bit.data[:100]
+                msgs = fg.messages["/dmm/bit_speed"]
+                i = _run_in(ref, fgvals())
+                got = [(t, _f64(p)) for t, p in msgs[i:i + 100]]
                 fg.wait_for(lambda: {"/diagnostics", "/top_drive/speed", "/top_drive/torque_cmd"} <= set(fg.channels),
                             30, "diagnostics and top-drive channels")
                 chans = dict(fg.channels)
@@ -60,8 +62,7 @@ def test_foxglove_stream_equals_what_an_rclpy_subscriber_receives(ros_env):
         names = {n for n, _ in probe.node.get_node_names_and_namespaces()}
         assert "view" in names
         assert probe.node.get_publisher_names_and_types_by_node("view", "/") == []
-    i = _run_in(vals, bit.data)
-    assert i is not None and vals == bit.data[i:i + 100]  # bit-identical values, none missing, same order
+    assert [v for _, v in got] == ref  # bit-identical values, none missing, same order
     dt = sorted(b[0] - a[0] for a, b in zip(got, got[1:]))
     assert 0.015 < dt[len(dt) // 2] * 1e-9 < 0.025, dt[len(dt) // 2]  # 50 Hz: median log-time step 20 ms
     ch = chans["/dmm/bit_speed"]

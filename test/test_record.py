@@ -155,10 +155,11 @@ def test_cli_record_sigterm_with_sim_time_stamps(tmp_path: Path, record_clock: b
             clock = probe.node.create_publisher(Clock, "/clock", qos)
             probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
             probe.wait_for_subscribers("/clock", timeout=30)
-            # our writers must have matched every reader the graph shows (the recorder's /clock
-            # readers: its time source's and, when recorded, its own), or the first ticks are lost
-            probe.spin_until(lambda: all(p.get_subscription_count() >= max(1, probe.node.count_subscribers(p.topic_name))
-                                         for p in (speed, clock)), 30, "our writers to match the recorder's readers")
+            # our writers must have matched all the recorder's readers, or the first ticks are lost:
+            # it reads /clock twice (rclpy's time source, best effort, and its own reliable reader
+            # that stamps the messages), so two on /clock
+            probe.spin_until(lambda: speed.get_subscription_count() >= 1 and clock.get_subscription_count() >= 2,
+                             30, "our writers to match the recorder's readers")
             t0_ns = 500 * 10**9
             n = 200
             for k in range(n):  # sim time advances 10 ms per sample, much faster than wall time

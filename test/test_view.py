@@ -125,10 +125,11 @@ def test_waiting_when_stale_and_a_new_epoch_on_restart_or_time_going_back():
     view.tick(12.0)  # 1.95 s without a sample
     w = view.snapshot(since_seq=s["seq"], epoch=s["epoch"], wall_s=12.0)
     assert w["status"] == "waiting" and "no DMM sample" in w["reason"]
-    _feed(view, np.arange(5) * 0.02 + 1.0, np.full(5, 12.0), wall0=12.5)  # the twin is back
+    _feed(view, np.arange(5) * 0.02 + 20.0, np.full(5, 12.0), wall0=12.5)  # the twin is back
     r = view.snapshot(since_seq=s["seq"], epoch=s["epoch"], wall_s=12.6)
     assert r["status"] == "live" and r["epoch"] != s["epoch"] and r["reset"]
-    # sim time going backwards (a lock-step twin restarted within stale_s) is a new run too
+    assert [row[1] for row in r["rows"][:4]] == pytest.approx([20.0, 20.02, 20.04, 20.06])  # /clock origin + k / 50 Hz
+    # sim time going far back (a lock-step twin restarted within stale_s) is a new run too
     _feed(view, np.arange(5) * 0.02, np.full(5, 12.0), wall0=12.7)
     view.tick(13.0)
     b = view.snapshot(since_seq=r["seq"], epoch=r["epoch"], wall_s=13.0)

@@ -49,8 +49,15 @@ def test_foxglove_stream_equals_what_an_rclpy_subscriber_receives(ros_env):
                 # the overlap of both streams (either may have joined the DDS stream first): the probe's
                 # first 100 samples, and the same run in what the Foxglove client got
                 fgvals = lambda: [_f64(p) for _, p in fg.messages.get("/dmm/bit_speed", [])]  # noqa: E731
-                probe.spin_until(lambda: len(bit.data) >= 100 and _run_in(bit.data[:100], fgvals()) is not None, 60,
-                                 "100 DMM samples at the probe, the same 100 in order over Foxglove")
+                try:
+                    probe.spin_until(lambda: len(bit.data) >= 100 and _run_in(bit.data[:100], fgvals()) is not None,
+                                     20, "100 DMM samples at the probe, the same 100 in order over Foxglove")
+                except AssertionError as err:
+                    got_all, ref_all = fgvals(), set(bit.data[:100])
+                    raise AssertionError(f"{err}; publishers of dmm/bit_speed on this domain: "
+                                         f"{probe.node.count_publishers('dmm/bit_speed')} (1 expected); of the probe's "
+                                         f"first 100, {sum(v in ref_all for v in got_all)} reached the client, "
+                                         f"which got {len(got_all)}") from None
                 ref = bit.data[:100]
                 msgs = fg.messages["/dmm/bit_speed"]
                 i = _run_in(ref, fgvals())
@@ -110,8 +117,8 @@ def test_dashboard_state_namespaced_twin_and_waiting(ros_env):
         assert s["time"]["base"] == "clock"  # lock-step: the time axis is sim time from /clock
         ts = [r[1] for r in s["rows"]]
         assert ts == sorted(ts) and ts[-1] > ts[0]
-        span = 0.02 * (len(ts) - 1)  # one row per DMM sample, 20 ms of sim time apart (each stamped from /clock)
-        assert abs(ts[-1] - ts[0] - span) <= 0.1 * span + 0.05, (ts[0], ts[-1], len(ts))
+        # sim time on the axis: the plant's own sim time (its diagnostics, every 1 s of sim time) within a few s
+        assert abs(ts[-1] - s["time"]["sim_time_s"]) < 3.0, (ts[-1], s["time"])
         assert s["units"]["tob"] == "kN m" and s["units"]["wob"] == "kN"
         assert s["rows"][-1][5] == 245000.0  # WOB [N]
         _until(lambda: _state(http)["status"] == "waiting", 30, "'waiting' after the twin stopped")

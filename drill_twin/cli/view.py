@@ -35,9 +35,6 @@ def add_view_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-rate-hz", type=float, default=200.0,
                    help="forward at most this many messages a second per topic to Foxglove (bursts of 50 pass; "
                         "a real-time twin is forwarded whole; default 200; 0 = every message)")
-    p.add_argument("--executor", choices=("events", "single"), default="events",
-                   help="rclpy executor: events (rclpy's EventsExecutor, least CPU per message; default) or "
-                        "single (SingleThreadedExecutor)")
     p.add_argument("--no-foxglove", action="store_true", help="no Foxglove WebSocket server")
     p.add_argument("--no-dashboard", action="store_true", help="no dashboard page")
     p.add_argument("--write-layout", metavar="FILE", default=None,

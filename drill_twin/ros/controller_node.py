@@ -63,6 +63,8 @@ CONTROLLER_NODE_PARAMS: tuple[NodeParam, ...] = (
               "'' = only the plant", read_only=True),
 )
 _HOLD_MAX_S = 5.0
+_GAP_S = 0.2  # a sample after this long without one starts a new exchange (a new plant, a restart)
+_MATCH_WAIT_S = 2.0  # at most this long a reply waits for our writer to match every reader on the graph
 
 
 class ControllerNode(Node):
@@ -86,6 +88,9 @@ class ControllerNode(Node):
         self._held: float | None = None
         self._released = False
         self._hold_t0: float | None = None
+        self._last_sample_wall: float | None = None
+        self._need_all = False  # the held sample starts an exchange: reply once every reader is matched
+        self._need_since = 0.0
         self.speed_stats = PeriodStats(self.period_s)
         # torque first: when both samples of a period are ready, the applied torque is read first
         self.sub_torque = self.create_subscription(Float64, topics.TOP_TORQUE, self._on_torque, CONTROL_QOS)
@@ -154,9 +159,17 @@ class ControllerNode(Node):
             self.deadline_misses += 1
         # held until our writer is matched: a sample re-sent meanwhile replaces it, so the
         # law runs once per sample the plant is waiting on
+        now = time.monotonic()
+        if self._last_sample_wall is None or now - self._last_sample_wall > _GAP_S:
+            # the first sample of an exchange (a plant starting or restarting): its sender's reader
+            # may not be matched by our writer yet, and a reply sent before that would be lost
+            self._need_all, self._need_since = True, now
+        self._last_sample_wall = now
         self._held = msg.data
         if self._ready():
             self._answer()
+        elif self._retry_timer.is_canceled():
+            self._retry_timer.reset()
 
     def _answer(self) -> None:
         w, self._held = self._held, None
@@ -216,13 +229,20 @@ class ControllerNode(Node):
         if self.pub_cmd is None:
             return False
         n = self.pub_cmd.get_subscription_count()
-        if self._released or n < 1:
-            return n >= 1
+        if n < 1:
+            return False
         topic = self.pub_cmd.topic_name
-        name = self.get_parameter("await_subscriber").value
-        if not name or n >= self.count_subscribers(topic) or time.monotonic() - self._hold_t0 > 2 * _HOLD_MAX_S:
-            self._released = True
-        return self._released
+        if not self._released:
+            name = self.get_parameter("await_subscriber").value
+            if not name or n >= self.count_subscribers(topic) or time.monotonic() - self._hold_t0 > 2 * _HOLD_MAX_S:
+                self._released = True
+            else:
+                return False
+        if self._need_all:  # only at the start of an exchange: a graph query costs tens of microseconds
+            if n < self.count_subscribers(topic) and time.monotonic() - self._need_since <= _MATCH_WAIT_S:
+                return False
+            self._need_all = False
+        return True
 
     def _retry(self) -> None:
         """Until the first reply: advertise once the awaited node shows up (at most 5 s), answer when matched."""
@@ -239,7 +259,7 @@ class ControllerNode(Node):
             self.pub_cmd = self._advertise()
         if self._held is not None and self._ready():
             self._answer()
-        if self._released:
+        if self._released and self._held is None:
             self._retry_timer.cancel()
 
     def _on_matched(self, info: Any) -> None:

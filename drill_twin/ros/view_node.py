@@ -49,7 +49,7 @@ from ..errors import ConfigError, DrillTwinError
 from ..view.cdr import CdrError, clock_ns, float64_data
 from ..view.state import StatusRecord, TwinView, split_topic
 from .. import topics
-from .common import DIAGNOSTICS_QOS, DMM_QOS, run_node
+from .common import DIAGNOSTICS_QOS, run_node
 
 __all__ = ["ViewNode", "wanted_topic", "is_loopback", "main"]
 
@@ -58,6 +58,9 @@ _TYPES = {topics.FLOAT64: Float64, "diagnostic_msgs/msg/DiagnosticArray": Diagno
 # the lazily read streams (a Foxglove client asked for them): best effort, shallow
 _LAZY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 _FAST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+# the DMM streams and /clock: reliable, and deep (20 s of a 50 Hz stream) so that a view
+# starved of CPU for a while (it runs niced) catches up instead of losing samples
+_DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def wanted_topic(name: str, types: Sequence[str], namespace: str | None = None) -> tuple[str, str, bool] | None:
@@ -143,7 +146,7 @@ class ViewNode(Node):
     def _subscribe(self, name: str, msgtype: str, role: str, qos: QoSProfile | None = None) -> None:
         if qos is None:
             fast = name.split("/")[-2:-1] == ["top_drive"]
-            qos = _FAST_QOS if fast else DIAGNOSTICS_QOS if role == "diag" else DMM_QOS
+            qos = _FAST_QOS if fast else DIAGNOSTICS_QOS if role == "diag" else _DEEP_QOS
         self.subs[name] = self.create_subscription(_TYPES[msgtype], name, self._callback(name, role), qos, raw=True)
 
     def _callback(self, name: str, role: str) -> Callable[[bytes], None]:
@@ -169,31 +172,6 @@ class ViewNode(Node):
                                           throttle_duration_sec=5.0)
 
         return cb
-
-
-def _spin_events(node: Node, executor: Any) -> None:
-    """Spin on rclpy's EventsExecutor (a fraction of the CPU per message of the default one).
-
-    Ctrl-C / SIGTERM: rclpy's signal handler shuts the context down; the loop then ends
-    in ExternalShutdownException, which run_node turns into a clean exit 0.
-    """
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.experimental import EventsExecutor
-
-    executor.remove_node(node)
-    ev = EventsExecutor(context=node.context)
-    ev.add_node(node)
-    try:
-        while rclpy.ok(context=node.context):
-            ev.spin_once(timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        raise
-    except Exception:
-        if rclpy.ok(context=node.context):
-            raise
-    finally:
-        ev.shutdown()
-    raise ExternalShutdownException()
 
 
 def _level(v: Any) -> int:
@@ -256,11 +234,18 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
             ports = ", ".join(str(p) for p in ((bridge.port if bridge else None), (dash.port if dash else None)) if p)
             out.write(f"warning: view: bound to {ns.host}, not loopback: anyone who can reach this machine on "
                       f"port(s) {ports} can watch the twin (--host 127.0.0.1 keeps it local)\n")
-        out.write(f"view: read-only (publishes nothing on the ROS graph); watching "
-                  f"{'namespace ' + (namespace or '/') if namespace is not None else 'every twin on the graph'}\n")
         out.flush()
-        return run_node(lambda: ViewNode(view, bridge, namespace), body=_spin_events if ns.executor == "events" else None,
-                        args=["view_node", *ros_args])
+
+        def build() -> ViewNode:
+            node = ViewNode(view, bridge, namespace)  # its subscriptions exist: a twin started now matches them
+            out.write(f"view: read-only (publishes nothing on the ROS graph); watching "
+                      f"{'namespace ' + (namespace or '/') if namespace is not None else 'every twin on the graph'}\n")
+            out.flush()
+            return node
+
+        return run_node(build, args=["view_node", *ros_args])
+    except KeyboardInterrupt:  # Ctrl-C before rclpy's own handler was in place
+        return 0
     finally:
         if dash is not None:
             dash.stop()

@@ -10,9 +10,10 @@ and ``dmm/wob`` of the same DMM sample (a row is final when the next bit-speed s
 arrives, or ``pending_s`` of wall time later). Speeds are kept in rpm, TOB in N m, WOB
 in N; :func:`display_units` picks kN m / kN, or N m / N at lab scale.
 
-Time axis: the twin's sim time from ``/clock`` while ``/clock`` is fresh (lock-step,
-``play --clock``), else wall time since the stream started (real time: sim time is wall
-time). Severity (Eq. 33) is the core's :func:`drill_twin.core.severity.severity_from_extrema`
+Time axis: the twin's sim time while ``/clock`` is fresh (lock-step, ``play --clock``):
+the ``/clock`` at the first DMM sample of the run plus ``k / dmm_rate_hz`` for sample k
+(the two streams arrive on separate readers, not in step); else wall time since the
+stream started (real time: sim time is wall time). Severity (Eq. 33) is the core's :func:`drill_twin.core.severity.severity_from_extrema`
 over the last ``window_s`` of that time axis, with the plant's set speed.
 
 "Waiting": no DMM sample for ``stale_s`` of wall time. Data after a wait, or time going
@@ -82,6 +83,7 @@ class _Twin:
     wob_n: float | None = None
     last_data_wall: float | None = None
     t0_wall: float = 0.0
+    t0_sim: float = 0.0
     base: str = ""  # 'clock' or 'wall'
     epoch: int = 0
     stale: bool = True
@@ -96,11 +98,14 @@ class TwinView:
     """Aggregates the twin(s) on the graph for the dashboard (see the module docstring)."""
 
     def __init__(self, window_s: float = 60.0, stale_s: float = 2.0, pending_s: float = 0.1,
-                 clock_fresh_s: float = 1.0, max_rows: int = 20000) -> None:
+                 clock_fresh_s: float = 1.0, max_rows: int = 20000, dmm_rate_hz: float = 50.0) -> None:
         if not (window_s > 0 and stale_s > 0):
             raise ValueError(f"window_s ({window_s} s) and stale_s ({stale_s} s) must be > 0")
         self.window_s, self.stale_s, self.pending_s = float(window_s), float(stale_s), float(pending_s)
         self.clock_fresh_s, self.max_rows = float(clock_fresh_s), int(max_rows)
+        if not dmm_rate_hz > 0:
+            raise ValueError(f"dmm_rate_hz must be > 0 Hz, got {dmm_rate_hz}")
+        self.dmm_period_s = 1.0 / float(dmm_rate_hz)
         self._lock = threading.Lock()
         self._twins: dict[str, _Twin] = {}
         self._seq = 0
@@ -154,10 +159,20 @@ class TwinView:
             restarted = tw.stale and tw.last_data_wall is not None
             if tw.last_data_wall is None or restarted or base != tw.base:
                 self._new_epoch(tw, wall_s, base)
-            t = self._clock_s if base == "clock" else wall_s - tw.t0_wall
-            if tw.rows and t < tw.rows[-1][1] - 1e-9:  # time went backwards: a new run
-                self._new_epoch(tw, wall_s, base)
-                t = self._clock_s if base == "clock" else 0.0
+            if base == "clock":
+                # sample k of the run is at t0 + k / dmm_rate: /clock and the DMM arrive on separate
+                # readers (the clock is not in step with each sample), so /clock gives the origin
+                # and a restart (sim time going back), the count gives the time
+                if tw.samples and self._clock_s < tw.t0_sim + tw.samples * self.dmm_period_s - 10.0:
+                    self._new_epoch(tw, wall_s, base)  # /clock far behind the count: a new run
+                if not tw.samples:
+                    tw.t0_sim = self._clock_s
+                t = tw.t0_sim + tw.samples * self.dmm_period_s
+            else:
+                t = wall_s - tw.t0_wall
+                if tw.rows and t < tw.rows[-1][1] - 1e-9:
+                    self._new_epoch(tw, wall_s, base)
+                    t = 0.0
             tw.pending = [t, value * RPM_PER_RAD_S, tw.top_rpm, tw.tob_nm, tw.wob_n, wall_s]
             tw.last_data_wall = wall_s
             tw.stale = False

@@ -93,7 +93,10 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
             except AssertionError as err:
                 raise AssertionError(f"{err}\n{log.read_text()[-3000:]}") from None
             up.send_signal(signal.SIGINT)
-            up.wait(300)
+            try:
+                up.wait(300)
+            except subprocess.TimeoutExpired:
+                raise AssertionError(f"up did not stop within 300 s of SIGINT:\n{log.read_text()[-4000:]}") from None
             out = log.read_text()
         finally:
             if up.poll() is None:

@@ -28,6 +28,20 @@ def _run_in(run: list[float], seq: list[float]) -> int | None:
     return next((i for i in range(len(seq) - n + 1) if seq[i] == run[0] and seq[i:i + n] == run), None)
 
 
+def _overlap(a: list[float], b: list[float], n: int) -> tuple[int, int] | None:
+    """(i, j) with a[i:i+n] == b[j:j+n], where one stream's first sample is in the other
+    (the two readers may have joined the DDS stream at different samples); None if not yet."""
+    if not a or not b:
+        return None
+    j = _run_in(a[:1], b)
+    if j is not None and len(a) >= n and b[j:j + n] == a[:n]:
+        return 0, j
+    i = _run_in(b[:1], a)
+    if i is not None and len(b) >= n and a[i:i + n] == b[:n]:
+        return i, 0
+    return None
+
+
 def _state(http: str, ns: str | None = None) -> dict:
     url = http + "state.json" + (f"?ns={ns}" if ns else "")
     with urllib.request.urlopen(url, timeout=10) as r:
@@ -50,18 +64,17 @@ def test_foxglove_stream_equals_what_an_rclpy_subscriber_receives(ros_env):
                 # first 100 samples, and the same run in what the Foxglove client got
                 fgvals = lambda: [_f64(p) for _, p in fg.messages.get("/dmm/bit_speed", [])]  # noqa: E731
                 try:
-                    probe.spin_until(lambda: len(bit.data) >= 100 and _run_in(bit.data[:100], fgvals()) is not None,
+                    probe.spin_until(lambda: _overlap(bit.data, fgvals(), 100) is not None,
                                      20, "100 DMM samples at the probe, the same 100 in order over Foxglove")
                 except AssertionError as err:
                     got_all, ref_all = fgvals(), set(bit.data[:100])
                     raise AssertionError(f"{err}; publishers of dmm/bit_speed on this domain: "
                                          f"{probe.node.count_publishers('dmm/bit_speed')} (1 expected); of the probe's "
                                          f"first 100, {sum(v in ref_all for v in got_all)} reached the client, "
-                                         f"which got {len(got_all)}") from None
-                ref = bit.data[:100]
-                msgs = fg.messages["/dmm/bit_speed"]
-                i = _run_in(ref, fgvals())
-                got = [(t, _f64(p)) for t, p in msgs[i:i + 100]]
+                                         f"which got {len(got_all)}; the probe got {len(bit.data)}") from None
+                i, j = _overlap(bit.data, fgvals(), 100)
+                ref = bit.data[i:i + 100]
+                got = [(t, _f64(p)) for t, p in fg.messages["/dmm/bit_speed"][j:j + 100]]
                 fg.wait_for(lambda: {"/diagnostics", "/top_drive/speed", "/top_drive/torque_cmd"} <= set(fg.channels),
                             30, "diagnostics and top-drive channels")
                 chans = dict(fg.channels)

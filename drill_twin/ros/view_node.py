@@ -153,10 +153,13 @@ class ViewNode(Node):
         view, bridge = self.view, self.bridge
         mono, wall_ns = time.monotonic, time.time_ns
 
-        def cb(data: bytes) -> None:
+        def cb(data: bytes, info: Any) -> None:  # two parameters: rclpy passes the MessageInfo
             now = mono()
             if bridge is not None:
-                bridge.log(name, data, wall_ns())
+                # log time = when the twin published it (DDS source timestamp), so the rate cap
+                # sees the twin's rate, not a burst of backlog after the view was starved of CPU
+                src = int(info.get("source_timestamp", 0)) if isinstance(info, dict) else 0
+                bridge.log(name, data, src or wall_ns())
             try:
                 if role == "float":
                     view.on_float(name, float64_data(data), now)

@@ -40,8 +40,10 @@ test-fast: venv
 bench: venv
 	$(PY) benchmarks/bench_core.py
 	$(PY) benchmarks/bench_montecarlo.py --seconds 20
+	$(PY) benchmarks/bench_kernel.py
 	$(PY) benchmarks/bench_ros.py --only lockstep
 	$(PY) benchmarks/bench_ros.py --only realtime
+	$(PY) benchmarks/bench_view.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info

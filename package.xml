@@ -17,6 +17,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
+  <!-- pip-only (requirements.txt): numba, rosbags, mcap, dask[distributed], foxglove-sdk -->
 
   <test_depend>python3-pytest</test_depend>
 

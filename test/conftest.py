@@ -83,3 +83,16 @@ _PRIVATE = [0]
 def _private_count() -> int:
     _PRIVATE[0] += 1
     return _PRIVATE[0]
+
+
+@pytest.fixture(autouse=True)
+def _sigint_not_left_ignored():
+    """A test (or code it runs in-process, such as a node's main) must not leave SIGINT ignored:
+    every process started later would inherit SIG_IGN and never see a Ctrl-C."""
+    import signal
+
+    yield
+    handler = signal.getsignal(signal.SIGINT)
+    if handler is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        pytest.fail("SIGINT was left ignored (SIG_IGN) by this test or the code it ran in-process")

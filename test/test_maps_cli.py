@@ -91,10 +91,10 @@ def test_compare_writes_overlay(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_ctrl_c_keeps_points_and_resume_matches_uninterrupted_run(tmp_path):
-    # 20 points of ~0.3 s each: after the second is logged, the other 18 take seconds (the
+    # 20 points of ~0.15 s each: after the second is logged, the other 18 take seconds (the
     # SIGINT below lands long before the run could end by itself)
     args = ["severity-map", "--rpm", "60:160:5", "--wob-kn", "150:300:4", "--stochastic", "table3",
-            "--realizations", "96", "--duration", "40", "--window", "10", "--seed", "5", "--workers", "1"]
+            "--realizations", "48", "--duration", "40", "--window", "10", "--seed", "5", "--workers", "1"]
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "drill_twin", *args, "--out", str(out)], env=env,

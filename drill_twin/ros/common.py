@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import signal
 import sys
+import threading
 from collections import deque
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -259,8 +260,10 @@ def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] 
             raise
         code = 0
     finally:
-        # a second Ctrl-C during the clean-up must not turn into a traceback
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # a second Ctrl-C during the clean-up must not turn into a traceback (restored below: an
+        # ignored SIGINT would be inherited by every process this one starts later)
+        old_int = (signal.signal(signal.SIGINT, signal.SIG_IGN)
+                   if threading.current_thread() is threading.main_thread() else None)
         if node is not None:
             if on_exit is not None:
                 try:
@@ -274,4 +277,6 @@ def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] 
                     sys.stderr.write(f"warning: close hook failed: {err}\n")
             node.destroy_node()
         rclpy.try_shutdown()
+        if old_int is not None:
+            signal.signal(signal.SIGINT, old_int)
     return code

@@ -29,6 +29,14 @@ os.environ["ROS_DOMAIN_ID"] = os.environ.get("DRILL_TWIN_TEST_DOMAIN_ID", str(1 
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="drill_twin_roslog_"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+# A suite started in the background by a non-interactive shell (`make test &`) inherits an
+# ignored SIGINT, and so would every process it starts: the tests that stop children with
+# Ctrl-C need it deliverable, so the suite takes Python's own handler back.
+import signal as _signal  # noqa: E402
+
+if _signal.getsignal(_signal.SIGINT) is _signal.SIG_IGN:
+    _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+
 
 def require_loopback_env() -> dict[str, str]:
     """Environment for a process that starts ROS nodes; refuses anything but loopback DDS."""
@@ -91,8 +99,8 @@ def _sigint_not_left_ignored():
     every process started later would inherit SIG_IGN and never see a Ctrl-C."""
     import signal
 
+    before = signal.getsignal(signal.SIGINT)
     yield
-    handler = signal.getsignal(signal.SIGINT)
-    if handler is signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN and before is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, before)
         pytest.fail("SIGINT was left ignored (SIG_IGN) by this test or the code it ran in-process")

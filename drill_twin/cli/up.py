@@ -137,10 +137,11 @@ def _die_with_parent() -> Any:
     """A ``preexec_fn``: the child gets SIGTERM when this process dies (Linux ``PR_SET_PDEATHSIG``).
 
     If this process is already gone when the child runs it (a race with ``kill -9``), the
-    child exits at once. None where prctl does not exist (not Linux).
+    child exits at once. The child's SIGINT is reset to its default. Where prctl does not exist
+    (not Linux), only the SIGINT reset.
     """
     if not sys.platform.startswith("linux"):
-        return None
+        return lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)
     import ctypes
 
     libc = ctypes.CDLL(None, use_errno=True)
@@ -148,6 +149,9 @@ def _die_with_parent() -> Any:
     parent = os.getpid()
 
     def preexec() -> None:  # runs in the child between fork and exec: no allocation-heavy work
+        # `up` stops its children with SIGINT: an ignored SIGINT (inherited by `up` from a shell
+        # that started it in the background) must not be inherited by them
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
         prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
         if os.getppid() != parent:
             os._exit(1)

@@ -697,3 +697,7 @@ def test_recorded_twin_bag_is_in_time_order_across_topics(tmp_path: Path, ros_en
     times = [t for _, t in rows]
     assert len({topic for topic, _ in rows}) >= 4 and len(rows) > 900
     assert [k for k in range(1, len(times)) if times[k] < times[k - 1]] == []
+    # and nothing is lost on the way (states 0..300 at 100 Hz, DMM every second state)
+    counts = {t: sum(1 for topic, _ in rows if topic == t) for t in ("/clock", "/dmm/bit_speed", "/dmm/tob",
+                                                                       "/top_drive/torque")}
+    assert counts == {"/clock": 301, "/dmm/bit_speed": 151, "/dmm/tob": 151, "/top_drive/torque": 301}, counts

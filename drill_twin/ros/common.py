@@ -51,15 +51,17 @@ __all__ = [
 ]
 
 # Lock-step is one request (top_drive/speed) and one reply (top_drive/torque_cmd) per
-# control period: reliable, so no sample is dropped on loopback; depth 100 (1 s at
-# 100 Hz) so a slow subscriber (a recorder) keeps up through a hiccup without ever
-# blocking the plant (keep-last overwrites, it never waits).
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# control period: reliable, so no sample is dropped on loopback. Keep-last never blocks the
+# plant, but a reliable writer forgets a sample that a slow reader (a recorder on a loaded
+# machine, ~10x real time in lock-step) has not acknowledged once ``depth`` newer ones are
+# out: depth 5000 is 5 s of slack at the 1000 messages/s of a fast lock-step twin (measured:
+# depth 100 and /clock's 10 lost 0.1-0.6 % of a 150 s demo's samples at load ~3).
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # The downhole stream: reliable too (a twin should record every sample), same depth.
 DMM_QOS = CONTROL_QOS
-# /clock: reliable keep-last; rclpy's time source subscribes best effort, which matches.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# /clock: reliable keep-last, as deep; rclpy's time source subscribes best effort, which matches.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 

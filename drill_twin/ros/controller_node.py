@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import rclpy
 from dataclasses import replace
 from typing import Any
 
@@ -284,7 +285,11 @@ class ControllerNode(Node):
 
 
     def on_exit(self) -> None:
-        """Before the process goes: let every reader acknowledge the last replies (at most 5 s)."""
+        """Before the process goes: let every reader acknowledge the last replies (at most 5 s).
+
+        After SIGINT/SIGTERM the context is already shut down and nothing can be acknowledged."""
+        if not rclpy.ok(context=self.context):
+            return
         if self.pub_cmd is not None and self.pub_cmd.get_subscription_count():
             from rclpy.duration import Duration
 

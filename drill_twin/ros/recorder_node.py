@@ -155,7 +155,7 @@ class RecorderNode(Node):
                       0.01, 10.0)
         self._declare("discovery_warn_s", 5.0, "warn when a user topic has no publisher after this", "s",
                       0.0, 3600.0)
-        self._declare("queue_depth", 1000, "keep-last depth of each subscription [messages]", "", 1, 100000)
+        self._declare("queue_depth", 5000, "keep-last depth of each subscription [messages]", "", 1, 100000)
         self.flush_period_s = float(self.get_parameter("flush_period_s").value)
         self.queue_depth = int(self.get_parameter("queue_depth").value)
         self.discovery_warn_s = float(self.get_parameter("discovery_warn_s").value)

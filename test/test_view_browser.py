@@ -54,9 +54,11 @@ def test_dashboard_in_chromium_live_waiting_recovery(tmp_path, ros_env):
                 updates = br.evaluate("window.dashboardUpdates")
                 assert updates > 10
                 assert br.evaluate("document.getElementById('v-bit').textContent") not in ("", "—")
-                assert br.evaluate("document.getElementById('v-ctrl').textContent") == "stiff"
+                # the strategy comes with the controller's /diagnostics (1 Hz of sim time): wait for it
+                br.wait_for("document.getElementById('v-ctrl').textContent === 'stiff'", 60,
+                            "the controller's strategy from its /diagnostics")
                 assert br.evaluate("document.getElementById('u-tob').textContent") == "kN m"
-                assert br.evaluate("document.getElementById('base').textContent") == "sim time"  # /clock
+                br.wait_for("document.getElementById('base').textContent === 'sim time'", 60, "sim time from /clock")
                 epoch = br.evaluate("document.getElementById('probe').dataset.epoch")
             # the twin stopped: the page says so
             br.wait_for(f"{_STATUS} === 'waiting' && !document.getElementById('waiting').hidden", 30,

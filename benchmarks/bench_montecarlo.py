@@ -31,7 +31,7 @@ import numpy as np
 
 from drill_twin.config import TABLE3, TABLE4, load_twin_config
 from drill_twin.core.batch import deterministic_run, realization_rng, run_batch
-from drill_twin.core.simulate import make_controller, simulate
+from drill_twin.core.simulate import simulate
 from drill_twin.core.plant import make_plant
 
 
@@ -51,7 +51,6 @@ def bench_lsoda(seconds: float) -> tuple[float, float]:
 
     cfg = _cfg()
     plant = make_plant(cfg)
-    law = make_controller(cfg).law
     x0 = plant.rest_state()
 
     def go():

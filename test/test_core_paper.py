@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 
 from drill_twin.config import load_twin_config
 from drill_twin.core.plant import make_plant
-from drill_twin.core.simulate import make_controller, simulate
+from drill_twin.core.simulate import simulate
 
 
 def _sss(strategy: str, wob_kn: float, start: str = "spinup", **ov) -> float:
@@ -64,7 +64,6 @@ def test_fixed_step_matches_solve_ivp(strategy, wob_kn):
     T = 30.0
     r = simulate(cfg, T)
     p = make_plant(cfg)
-    law = make_controller(cfg).law
     sol = solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n), (0, T), p.rest_state(), method="DOP853",
                     t_eval=r.t, rtol=1e-10, atol=1e-10)
     assert sol.success

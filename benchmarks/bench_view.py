@@ -62,32 +62,43 @@ def _cpu_s(pid: int) -> float:
     return total
 
 
+ATTACH = ("foxglove", "browser")  # what connects to the view (--attach); the view itself always runs
+
+
 @contextlib.contextmanager
 def attached(view: bool) -> Iterator[dict[str, Any]]:
-    """Nothing, or the view + a Foxglove client on every channel + Chromium on the dashboard."""
+    """Nothing, or the view + (by default) a Foxglove client on every channel + Chromium on the dashboard."""
     info: dict[str, Any] = {"view": view}
     if not view:
         yield info
         return
     from viewutil import Browser, FoxgloveClient, start_view, view_urls
 
-    with start_view() as v:
+    with start_view(*VIEW_ARGS) as v, contextlib.ExitStack() as stack:
         urls = view_urls(v)
-        with FoxgloveClient(urls["ws"]) as fg, Browser(urls["http"], 1400, 900) as br:
+        fg = br = None
+        if "foxglove" in ATTACH:
+            fg = stack.enter_context(FoxgloveClient(urls["ws"]))
             fg.subscribe_all()
+        if "browser" in ATTACH:
+            br = stack.enter_context(Browser(urls["http"], 1400, 900))
             br.wait_for("document.getElementById('probe').dataset.status === 'waiting'", 60, "the dashboard to load")
-            info.update(fg=fg, browser=br, view_pid=v.proc.pid, browser_pid=br.proc.pid)
-            c0 = (_cpu_s(v.proc.pid), _cpu_s(br.proc.pid))
-            try:
-                yield info
-            finally:
-                info["fg_messages"] = sum(len(m) for m in fg.messages.values())
-                info["fg_channels"] = len(fg.channels)
-                info["page_points"] = br.evaluate("Number(document.getElementById('probe').dataset.speedTotal)")
-                info["page_updates"] = br.evaluate("window.dashboardUpdates")
-                info["view_cpu_s"] = _cpu_s(v.proc.pid) - c0[0]
-                info["browser_cpu_s"] = _cpu_s(br.proc.pid) - c0[1]
-                v.stop(signal.SIGINT)
+        info.update(view_pid=v.proc.pid, browser_pid=br.proc.pid if br else None)
+        c0 = (_cpu_s(v.proc.pid), _cpu_s(br.proc.pid) if br else 0.0)
+        try:
+            yield info
+        finally:
+            info["fg_messages"] = sum(len(m) for m in fg.messages.values()) if fg else "-"
+            info["fg_channels"] = len(fg.channels) if fg else "-"
+            info["page_points"] = (br.evaluate("Number(document.getElementById('probe').dataset.speedTotal)")
+                                   if br else "-")
+            info["page_updates"] = br.evaluate("window.dashboardUpdates") if br else "-"
+            info["view_cpu_s"] = _cpu_s(v.proc.pid) - c0[0]
+            info["browser_cpu_s"] = (_cpu_s(br.proc.pid) - c0[1]) if br else 0.0
+            v.stop(signal.SIGINT)
+
+
+VIEW_ARGS: list[str] = []
 
 
 def realtime_run(seconds: float, view: bool) -> dict[str, Any]:
@@ -145,7 +156,13 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="real-time run length [s] (default 30)")
     ap.add_argument("--sim-seconds", type=float, default=60.0, help="lock-step sim time [s] (default 60)")
     ap.add_argument("--only", choices=("realtime", "lockstep"), default=None)
+    ap.add_argument("--attach", default="foxglove,browser",
+                    help="what connects to the view: a comma list of foxglove, browser, or 'none' (default both)")
+    ap.add_argument("--view-args", default="", help="extra arguments for the view, e.g. '--cpu-priority low'")
     a = ap.parse_args()
+    global ATTACH
+    ATTACH = tuple(x for x in a.attach.split(",") if x in ("foxglove", "browser"))
+    VIEW_ARGS.extend(a.view_args.split())
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
     if a.only in (None, "realtime"):

@@ -6,7 +6,7 @@ the calibrator's defaults and the docs.
 """
 
 __all__ = ["BIT_SPEED", "TOB", "WOB", "TOP_SPEED", "TOP_TORQUE", "TORQUE_CMD", "CLOCK", "DIAGNOSTICS",
-           "PLANT_TOPICS", "CONTROLLER_TOPICS", "FLOAT64"]
+           "MONITOR", "MONITOR_COLUMNS", "MONITOR_TYPE", "PLANT_TOPICS", "CONTROLLER_TOPICS", "FLOAT64"]
 
 BIT_SPEED = "dmm/bit_speed"  # [rad/s], dmm_rate_hz, plant -> out
 TOB = "dmm/tob"  # torque on bit [N m], dmm_rate_hz, plant -> out
@@ -16,6 +16,12 @@ TOP_TORQUE = "top_drive/torque"  # applied top torque [N m], control rate, plant
 TORQUE_CMD = "top_drive/torque_cmd"  # [N m], one per top_drive/speed in lock-step, controller -> plant
 CLOCK = "/clock"  # rosgraph_msgs/Clock, lock-step only
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
+# the plant's batched copy of its outputs for viewers (std_msgs/Float64MultiArray, rows x MONITOR_COLUMNS,
+# one row per control step, published every monitor_period_s of wall time while anyone subscribes): a
+# live view reads ~20 messages a second instead of thousands, off the lock-step round trip
+MONITOR = "twin/monitor"
+MONITOR_TYPE = "std_msgs/msg/Float64MultiArray"
+MONITOR_COLUMNS = ("t_s", "wall_s", "top_speed", "top_torque", "bit_speed", "tob", "wob")  # DMM cols NaN off-sample
 
 FLOAT64 = "std_msgs/msg/Float64"
 PLANT_TOPICS = (BIT_SPEED, TOB, WOB, TOP_SPEED, TOP_TORQUE)

@@ -80,8 +80,9 @@ def test_foxglove_stream_equals_what_an_rclpy_subscriber_receives(ros_env):
                 chans = dict(fg.channels)
         # the view node publishes nothing and has no publisher at all
         names = {n for n, _ in probe.node.get_node_names_and_namespaces()}
-        assert "view" in names
+        assert {"view", "view_reader"} <= names
         assert probe.node.get_publisher_names_and_types_by_node("view", "/") == []
+        assert probe.node.get_publisher_names_and_types_by_node("view_reader", "/") == []
     assert [v for _, v in got] == ref  # bit-identical values, none missing, same order
     dt = sorted(b[0] - a[0] for a, b in zip(got, got[1:]))
     assert 0.015 < dt[len(dt) // 2] * 1e-9 < 0.025, dt[len(dt) // 2]  # 50 Hz: median log-time step 20 ms
@@ -127,7 +128,7 @@ def test_dashboard_state_namespaced_twin_and_waiting(ros_env):
             assert plant.stop(signal.SIGINT) == 0, plant.output()
         assert s["ns"] == "/rig1" and s["namespaces"] == ["/rig1"]
         assert s["controller"]["strategy"] == "softspeed" and float(s["controller"]["set_speed_rpm"]) == 120.0
-        assert s["time"]["base"] == "clock"  # lock-step: the time axis is sim time from /clock
+        assert s["time"]["base"] == "monitor"  # the time axis is the plant's sim time, from its twin/monitor
         ts = [r[1] for r in s["rows"]]
         assert ts == sorted(ts) and ts[-1] > ts[0]
         # sim time on the axis: the plant's own sim time (its diagnostics, every 1 s of sim time) within a few s

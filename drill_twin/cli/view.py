@@ -30,8 +30,9 @@ def add_view_args(p: argparse.ArgumentParser) -> None:
                    help="watch only the twin in this namespace, e.g. /rig1 (default: every twin on the graph)")
     p.add_argument("--stale-s", type=float, default=2.0,
                    help="show 'waiting for the twin' after this long without a DMM sample [s] (default 2)")
-    p.add_argument("--nice", type=int, default=10,
-                   help="lower the view's CPU priority by this much so the plant is served first (default 10)")
+    p.add_argument("--cpu-priority", choices=("idle", "low", "normal"), default="idle",
+                   help="the view's CPU priority: idle (Linux SCHED_IDLE: it runs only on CPU time the plant and "
+                        "the controller leave, and never delays their wake-ups; the default), low (nice 10), normal")
     p.add_argument("--max-rate-hz", type=float, default=200.0,
                    help="forward at most this many messages a second per topic to Foxglove (bursts of 50 pass; "
                         "a real-time twin is forwarded whole; default 200; 0 = every message)")

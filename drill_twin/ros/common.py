@@ -35,6 +35,7 @@ __all__ = [
     "DMM_QOS",
     "CLOCK_QOS",
     "DIAGNOSTICS_QOS",
+    "MONITOR_QOS",
     "NodeParam",
     "declare_schema_params",
     "declare_node_params",
@@ -63,6 +64,8 @@ DMM_QOS = CONTROL_QOS
 # /clock: reliable keep-last, as deep; rclpy's time source subscribes best effort, which matches.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# twin/monitor (batches for viewers, ~20 a second): reliable, 10 s of batches
+MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
 
 # --------------------------------------------------------------------------- parameters

@@ -49,6 +49,7 @@ waits until every matched reliable reader has acknowledged every sample (up to
 from __future__ import annotations
 
 import math
+from array import array
 import sys
 import time
 from collections import deque
@@ -65,7 +66,7 @@ from rclpy.parameter import Parameter
 from rclpy.time import Time as RosTime
 from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from .. import topics
 from ..config import TwinConfig
@@ -73,7 +74,7 @@ from ..errors import ConfigError
 from ..params import PARAMS
 from ..runtime.supervisor import (CONFLICT_TEXT, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS, Supervisor, SupervisorSettings,
                                   write_summary)
-from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, OK, WARN, NodeParam, PeriodStats,
+from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_QOS, ERROR, OK, WARN, NodeParam, PeriodStats,
                      accept, build_config, declare_node_params, declare_schema_params, diag_array, diag_status,
                      live_values, reject, run_node, spin_once)
 
@@ -118,7 +119,20 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
               0.01, 1e6, read_only=True),
     NodeParam("diagnostics_period_s", 1.0, "publish /diagnostics every this much sim time", "s", 0.01, 3600.0,
               read_only=True),
+    NodeParam("monitor_period_s", 0.05, "while a viewer subscribes to twin/monitor, publish the steps since the "
+              "last batch every this much wall time; 0 = never", "s", 0.0, 10.0, read_only=True),
 )
+
+def monitor_message(flat: list[float]) -> Float64MultiArray:
+    """A twin/monitor batch: rows x :data:`~drill_twin.topics.MONITOR_COLUMNS`, row-major."""
+    ncol = len(topics.MONITOR_COLUMNS)
+    rows = len(flat) // ncol
+    m = Float64MultiArray()
+    m.layout.dim = [MultiArrayDimension(label="step", size=rows, stride=rows * ncol),
+                    MultiArrayDimension(label=",".join(topics.MONITOR_COLUMNS), size=ncol, stride=ncol)]
+    m.data = array("d", flat)
+    return m
+
 
 _MAX_CATCH_UP = 5  # real time: periods stepped in one late tick before sim time is let slip
 
@@ -165,12 +179,19 @@ class PlantNode(Node):
         self.pub_tob = self.create_publisher(Float64, topics.TOB, DMM_QOS)
         self.pub_wob = self.create_publisher(Float64, topics.WOB, DMM_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.monitor_period_s = float(g("monitor_period_s"))
+        self.pub_monitor = (self.create_publisher(Float64MultiArray, topics.MONITOR, MONITOR_QOS)
+                            if self.monitor_period_s > 0 else None)
+        self._mon: list[float] = []  # rows of MONITOR_COLUMNS since the last batch, flat
+        self._mon_on = self.pub_monitor is not None  # buffering (until the first batch finds no reader)
+        self._mon_next = 0.0
         self.sub_cmd = self.create_subscription(Float64, topics.TORQUE_CMD, self._on_cmd, CONTROL_QOS)
         self._outputs = (self.pub_speed, self.pub_torque, self.pub_bit, self.pub_tob, self.pub_wob,
                          *((self.pub_clock,) if self.pub_clock is not None else ()))
 
         self._t_pub_ns = 0
         self._t_pub_wall = 0.0
+        self._matched_since: float | None = None
         self._last_cmd_wall = 0.0
         self._conflict_reported = False
         self._rtt: deque[float] = deque(maxlen=5000)
@@ -268,6 +289,7 @@ class PlantNode(Node):
     def _publish_outputs(self, final: bool = False) -> None:
         tw = self.twin
         k = tw.steps
+        wall = time.time()  # the monitor's row time: just before this step's samples are published
         if self.pub_clock is not None:
             ns = int(round(tw.t * 1e9))
             c = ClockMsg()
@@ -286,6 +308,25 @@ class PlantNode(Node):
                 self.dmm_stats.mark(time.monotonic())
         if k and k % self.diag_every == 0:
             self._publish_diagnostics()
+        if self.pub_monitor is not None:
+            self._monitor(wall, k % self.dmm_every == 0, final)
+
+    def _monitor(self, wall: float, dmm: bool, final: bool) -> None:
+        """Buffer this step for twin/monitor; publish the batch every monitor_period_s [wall] or at the end."""
+        now = time.monotonic()
+        if self._mon_on:
+            tw = self.twin
+            nan = math.nan
+            self._mon.extend((tw.t, wall, tw.top_speed, tw.torque_nm,
+                              tw.bit_speed if dmm else nan, tw.tob if dmm else nan, tw.wob_n if dmm else nan))
+        if now < self._mon_next and not final:
+            return
+        self._mon_next = now + self.monitor_period_s
+        assert self.pub_monitor is not None
+        self._mon_on = self.pub_monitor.get_subscription_count() > 0
+        if self._mon and self._mon_on:
+            self.pub_monitor.publish(monitor_message(self._mon))
+        self._mon = []
 
     def _send_sample(self) -> None:
         """Publish top_drive/speed of the current state (a new sample: earlier replies no longer count)."""
@@ -360,9 +401,29 @@ class PlantNode(Node):
         return True
 
     def _controller_matched(self) -> bool:
-        """The controller is matched both ways (and ``min_dmm_subscribers`` DMM readers)."""
+        """The controller is matched both ways (and ``min_dmm_subscribers`` DMM readers).
+
+        Both ways means: a node that publishes torque_cmd (matched by our reader) also
+        subscribes to top_drive/speed, and our writer has matched every top_drive/speed reader
+        the graph knows of. Any reader of top_drive/speed (a view, a recorder) is not a
+        controller: counting it could send sample 0 before the controller's own reader is
+        matched, and the first reply would never come. (A controller split over two nodes, one
+        reading and one writing, is accepted once both ends have been matched for 2 s.)
+        """
         if self.pub_speed.get_subscription_count() < 1 or self._cmd_publishers() < 1:
+            self._matched_since = None
             return False
+        speed, cmd = self.pub_speed.topic_name, self.sub_cmd.topic_name
+        writers = {(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(cmd)}
+        infos = self.get_subscriptions_info_by_topic(speed)
+        readers = {(i.node_namespace, i.node_name) for i in infos}
+        if self.pub_speed.get_subscription_count() < len(infos):
+            return False
+        if not writers & readers:
+            now = time.monotonic()
+            self._matched_since = self._matched_since or now
+            if now - self._matched_since < 2.0:
+                return False
         if self.pub_bit.get_subscription_count() < self.get_parameter("min_dmm_subscribers").value:
             return False
         name = self.get_parameter("await_subscriber").value

@@ -1,29 +1,40 @@
 """``view_node``: the live view of the running twin (``drill-twin view``).
 
-A read-only rclpy node: it subscribes (raw CDR, no re-serialization) to the twin's topics
-as they appear on the graph, in any namespace (``dmm/*``, ``top_drive/*`` of type
-std_msgs/Float64, ``/diagnostics``, ``/clock``), and hands each message to
+A read-only rclpy node. A plant of this project publishes ``twin/monitor`` while anyone
+subscribes: every control step's top speed and torque and every DMM sample, with their
+sim and wall times, batched every 50 ms of wall time (``monitor_period_s``). The view reads
+a twin from that stream alone, about 20 messages a second whatever the twin's speed,
+instead of thousands of single samples on the lock-step round trip (measured: a reader
+of dmm/*, top_drive/speed and /clock that never even takes a message slows a 15x lock-step
+twin by a quarter; ``benchmarks/bench_view.py``). From the batches it feeds
 
 - the Foxglove WebSocket server (:mod:`drill_twin.view.foxglove_bridge`, default
-  ``127.0.0.1:8765``), bytes untouched, with the ROS 2 schema of the topic;
+  ``127.0.0.1:8765``): ``dmm/*``, ``top_drive/speed`` and ``top_drive/torque`` as the
+  ROS 2 CDR of std_msgs/Float64 (the bytes a subscriber of those topics gets), with the
+  ROS 2 schema;
 - the dashboard (:mod:`drill_twin.view.state` + :mod:`drill_twin.view.dashboard`,
-  default ``http://127.0.0.1:8080/``), decoded.
+  default ``http://127.0.0.1:8080/``), with the plant's sim time as the time axis.
 
-The dashboard's topics (``dmm/*``, ``top_drive/speed``, ``/diagnostics``, ``/clock``)
-are always read, and those of the watched namespace (``--namespace``, else the root) are
-subscribed at start-up, before the twin exists, so that a plant started after the view
-matches them in its handshake and the view sees the run from step 0. The other
-``top_drive/*`` topics (``torque``, ``torque_cmd``) are read only while a Foxglove client
-is subscribed to them. QoS: ``dmm/*``, ``/clock`` (the dashboard's time base) and
-``/diagnostics`` reliable (every sample, in order); the control-path streams
-(``top_drive/*``) best effort, so a busy view never costs the lock-step's round trip an
-acknowledgement or a resend.
+A twin without a monitor (a bag being played, another project's plant) is read from its
+single topics (``dmm/*``, ``top_drive/speed``, ``/clock`` as the time base), as they
+appear on the graph, in any namespace; the watched namespace's (``--namespace``, else the
+root) and the monitor are subscribed at start-up, before the twin exists, so that a plant
+started after the view matches them in its handshake and the view sees the run from step 0
+(the single topics of a twin are dropped as soon as its monitor shows up). Any other topic
+(``top_drive/torque_cmd``, ``/clock`` of a monitored twin) is read only while a Foxglove
+client is subscribed to it: that costs the plant what any reader of it costs.
+
+Cheap by design: the subscriptions live on a second node that is never spun, so no message
+wakes the view's Python; a steady timer (``drain_hz``, 50 Hz) takes whatever arrived on each
+of them in one go (raw CDR). QoS: the monitor and ``/diagnostics`` reliable; the single
+streams best effort (a viewer never costs the plant an acknowledgement, a heartbeat or a
+resend) with deep reader queues.
 
 It never publishes: no rosout, no parameter services, and rclpy's ``/parameter_events``
 publisher is destroyed as the node is built (the node has no publisher at all). It
 binds loopback unless ``--host`` says otherwise, and prints a ``warning:`` line when it
-does. It lowers its own CPU priority (``--nice``, default 10) so a busy machine serves
-the plant first.
+does. It lowers its own CPU priority (``--cpu-priority``, default ``idle``: Linux
+SCHED_IDLE, see :func:`lower_priority`) so that a busy machine serves the plant first.
 """
 
 from __future__ import annotations
@@ -31,48 +42,54 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import os
+import struct
 import sys
 import time
 from typing import Any, Callable, Sequence
 
+from numpy.typing import NDArray
+
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from ..cli.view import add_view_args
 from ..errors import ConfigError, DrillTwinError
 from ..view.cdr import CdrError, clock_ns, float64_data
 from ..view.state import StatusRecord, TwinView, split_topic
 from .. import topics
-from .common import DIAGNOSTICS_QOS, run_node
+from .common import DIAGNOSTICS_QOS, MONITOR_QOS, run_node
 
-__all__ = ["ViewNode", "wanted_topic", "is_loopback", "main"]
+__all__ = ["ViewNode", "wanted_topic", "is_loopback", "monitor_rows", "lower_priority", "main"]
 
 _TYPES = {topics.FLOAT64: Float64, "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
-          "rosgraph_msgs/msg/Clock": ClockMsg}
-# the lazily read streams (a Foxglove client asked for them): best effort, shallow
-_LAZY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-_FAST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-# the DMM streams and /clock: reliable, and deep (20 s of a 50 Hz stream) so that a view
-# starved of CPU for a while (it runs niced) catches up instead of losing samples
-_DEEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-
+          "rosgraph_msgs/msg/Clock": ClockMsg, topics.MONITOR_TYPE: Float64MultiArray}
+# best effort throughout (the plant never waits on, or resends to, a viewer); deep enough for
+# 20 s of a 50 Hz stream at real time, or a drain period at many times real time
+_LAZY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+_STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+DRAIN_HZ = 50.0  # how often the view takes what arrived
 
 def wanted_topic(name: str, types: Sequence[str], namespace: str | None = None) -> tuple[str, str, bool] | None:
     """(type, role, always) when the view reads ``name``, else None.
 
     role: 'float' (a dashboard Float64), 'other' (a Float64 only for Foxglove),
-    'diag', 'clock'. ``namespace`` restricts dmm/* and top_drive/* to one twin.
+    'diag', 'clock', 'monitor' (a plant's twin/monitor batches). ``namespace`` restricts dmm/* and top_drive/* to one twin.
     """
     if name == topics.DIAGNOSTICS and "diagnostic_msgs/msg/DiagnosticArray" in types:
         return "diagnostic_msgs/msg/DiagnosticArray", "diag", True
     if name == topics.CLOCK and "rosgraph_msgs/msg/Clock" in types:
         return "rosgraph_msgs/msg/Clock", "clock", True
+    if (name == "/" + topics.MONITOR or name.endswith("/" + topics.MONITOR)) and topics.MONITOR_TYPE in types:
+        ns = name[: -len(topics.MONITOR) - 1]
+        return (topics.MONITOR_TYPE, "monitor", True) if namespace is None or ns == namespace else None
     if topics.FLOAT64 not in types:
         return None
     parts = name.strip("/").split("/")
@@ -99,72 +116,129 @@ class ViewNode(Node):
     """Subscribes to the twin's topics as they appear; forwards to ``bridge`` and ``view``."""
 
     def __init__(self, view: TwinView, bridge: Any | None, namespace: str | None = None,
-                 discover_period_s: float = 0.5, node_name: str = "view") -> None:
+                 discover_period_s: float = 0.5, node_name: str = "view", drain_hz: float = DRAIN_HZ) -> None:
         super().__init__(node_name, enable_rosout=False, start_parameter_services=False)
-        # read-only: rclpy always creates a /parameter_events publisher; this node has none
-        if self._parameter_event_publisher is not None:
-            self.destroy_publisher(self._parameter_event_publisher)
-            self._parameter_event_publisher = None
+        _no_publisher(self)
+        # the subscriptions' node: never added to an executor, drained by the timer below
+        self.reader = Node(f"{node_name}_reader", context=self.context, enable_rosout=False,
+                           start_parameter_services=False)
+        _no_publisher(self.reader)
         self.view, self.bridge, self.ns_filter = view, bridge, namespace
         self.subs: dict[str, Any] = {}
-        self._lazy: dict[str, str] = {}  # topic -> type, advertised, read while a client wants it
+        self._handlers: dict[str, Callable[[bytes, Any], None]] = {}
+        self._mono_minus_wall = time.monotonic() - time.time()
+        self._known: dict[str, tuple[str, str]] = {}  # topic -> (type, role), every one the view may read
+        self.monitored: set[str] = set()  # namespaces whose plant publishes twin/monitor
+        self._fed: set[str] = set()  # namespaces whose monitor channels are advertised to Foxglove
         self.bad_messages = 0
+        self.taken = 0  # messages taken so far
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         base = namespace or ""
+        # before the twin exists: a plant started after the view matches these in its handshake
+        self._know(f"{base}/{topics.MONITOR}", topics.MONITOR_TYPE, "monitor")
         for rel in (topics.BIT_SPEED, topics.TOB, topics.WOB, topics.TOP_SPEED):
-            self._add(f"{base}/{rel}", topics.FLOAT64, "float")
-        self._add(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "diag")
-        self._add(topics.CLOCK, "rosgraph_msgs/msg/Clock", "clock")
+            self._know(f"{base}/{rel}", topics.FLOAT64, "float")
+        self._know(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "diag")
+        self._know(topics.CLOCK, "rosgraph_msgs/msg/Clock", "clock")
         self.create_timer(discover_period_s, self.discover, clock=self._steady)
+        self.create_timer(1.0 / drain_hz, self.drain, clock=self._steady)
         self.discover()
 
-    def _add(self, name: str, msgtype: str, role: str) -> None:
-        if self.bridge is not None:
+    def drain(self) -> int:
+        """Take and handle every message that arrived on each subscription; how many."""
+        n = 0
+        self._mono_minus_wall = time.monotonic() - time.time()
+        for name, sub in list(self.subs.items()):
+            handle = self._handlers[name]
+            try:
+                with sub.handle:
+                    while True:
+                        got = sub.handle.take_message(sub.msg_type, True)
+                        if got is None:
+                            break
+                        handle(got[0], got[1])
+                        n += 1
+            except InvalidHandle:  # destroyed meanwhile (a lazy topic nobody watches any more)
+                continue
+        self.taken += n
+        return n
+
+    def destroy_node(self) -> None:
+        self.reader.destroy_node()
+        super().destroy_node()
+
+    def _know(self, name: str, msgtype: str, role: str) -> None:
+        if name in self._known:
+            return
+        self._known[name] = (msgtype, role)
+        if self.bridge is not None and role != "monitor":
             self.bridge.add_topic(name, msgtype)
-        self._subscribe(name, msgtype, role)
 
     def discover(self) -> None:
-        """Subscribe to new twin topics; read lazy ones only while a Foxglove client wants them."""
+        """Learn new twin topics, then read exactly the ones needed now.
+
+        A twin whose plant publishes ``twin/monitor`` is read from it alone (its dmm/* and
+        top_drive/{speed,torque} reach Foxglove from the batches); the single topics are read
+        for twins without one (a bag being played, another writer), ``/clock`` while such a
+        twin may need it as its time base, and any other topic only while a Foxglove client
+        is subscribed to it.
+        """
         for name, types in self.get_topic_names_and_types():
             w = wanted_topic(name, types, self.ns_filter)
-            if w is None or name in self.subs or name in self._lazy:
-                continue
-            msgtype, role, always = w
-            if always:
-                self._add(name, msgtype, role)
-            elif self.bridge is not None:
-                self.bridge.add_topic(name, msgtype)
-                self._lazy[name] = msgtype
-        if self.bridge is not None:
-            for name, msgtype in self._lazy.items():
-                wants = self.bridge.wants(name)
-                if wants and name not in self.subs:
-                    self._subscribe(name, msgtype, "other", _LAZY_QOS)
-                elif not wants and name in self.subs:
-                    self.destroy_subscription(self.subs.pop(name))
+            if w is not None:
+                self._know(name, w[0], w[1])
+        self.monitored = {name[: -len(topics.MONITOR) - 1] for name, (_, role) in self._known.items()
+                          if role == "monitor" and self.reader.count_publishers(name) > 0}
+        direct_twin = any(role == "float" and _ns_of(name) not in self.monitored
+                          for name, (_, role) in self._known.items())
+        for name, (msgtype, role) in self._known.items():
+            if role in ("monitor", "diag"):
+                want = True
+            elif role == "float":
+                want = _ns_of(name) not in self.monitored
+            elif role == "clock":
+                want = direct_twin or self._client_wants(name)
+            else:  # 'other': Foxglove only (top_drive/torque of a monitored twin comes from its batches)
+                want = self._client_wants(name) and not (
+                    name.endswith("/" + topics.TOP_TORQUE) and _ns_of(name) in self.monitored)
+            if want and name not in self.subs:
+                self._subscribe(name, msgtype, role, _LAZY_QOS if role == "other" else None)
+            elif not want and name in self.subs:
+                self.reader.destroy_subscription(self.subs.pop(name))
+                self._handlers.pop(name, None)
+
+    def _client_wants(self, name: str) -> bool:
+        return self.bridge is not None and self.bridge.wants(name)
 
     def _subscribe(self, name: str, msgtype: str, role: str, qos: QoSProfile | None = None) -> None:
         if qos is None:
-            fast = name.split("/")[-2:-1] == ["top_drive"]
-            qos = _FAST_QOS if fast else DIAGNOSTICS_QOS if role == "diag" else _DEEP_QOS
-        self.subs[name] = self.create_subscription(_TYPES[msgtype], name, self._callback(name, role), qos, raw=True)
+            qos = DIAGNOSTICS_QOS if role == "diag" else MONITOR_QOS if role == "monitor" else _STREAM_QOS
+        self._handlers[name] = self._callback(name, role)
+        # the callback is never called by an executor (this node is not spun): drain() takes
+        self.subs[name] = self.reader.create_subscription(_TYPES[msgtype], name, _never, qos, raw=True)
 
     def _callback(self, name: str, role: str) -> Callable[[bytes], None]:
         view, bridge = self.view, self.bridge
         mono, wall_ns = time.monotonic, time.time_ns
 
-        def cb(data: bytes, info: Any) -> None:  # two parameters: rclpy passes the MessageInfo
-            now = mono()
-            if bridge is not None:
+        def cb(data: bytes, info: Any) -> None:  # (CDR bytes, rclpy's MessageInfo dict)
+            d = info if isinstance(info, dict) else {}
+            # arrival = when DDS received it (a drain takes many at once), on the monotonic clock
+            rx = int(d.get("received_timestamp", 0))
+            now = rx * 1e-9 + self._mono_minus_wall if rx else mono()
+            if bridge is not None and not (role in ("float", "other") and _ns_of(name) in self._fed):
+                # (a monitored twin's dmm/* and top_drive/{speed,torque} reach Foxglove from its batches)
                 # log time = when the twin published it (DDS source timestamp), so the rate cap
                 # sees the twin's rate, not a burst of backlog after the view was starved of CPU
-                src = int(info.get("source_timestamp", 0)) if isinstance(info, dict) else 0
+                src = int(d.get("source_timestamp", 0))
                 bridge.log(name, data, src or wall_ns())
             try:
                 if role == "float":
                     view.on_float(name, float64_data(data), now)
                 elif role == "clock":
                     view.on_clock(clock_ns(data), now)
+                elif role == "monitor":
+                    self._on_monitor(name[: -len(topics.MONITOR) - 1], data, now)
                 elif role == "diag":
                     arr = deserialize_message(data, DiagnosticArray)
                     view.on_diagnostics([StatusRecord(s.name, _level(s.level), s.message, s.hardware_id,
@@ -175,6 +249,95 @@ class ViewNode(Node):
                                           throttle_duration_sec=5.0)
 
         return cb
+
+    def _on_monitor(self, ns: str, data: bytes, now: float) -> None:
+        """One twin/monitor batch: the dashboard's DMM rows, and the Foxglove channels it carries."""
+        a = monitor_rows(data)
+        if not len(a):
+            return
+        t, wall, top, torque, bit, tob, wob = a.T
+        dmm = ~np.isnan(bit)
+        self.view.on_monitor(ns, zip(t[dmm].tolist(), bit[dmm].tolist(), top[dmm].tolist(), tob[dmm].tolist(),
+                                     wob[dmm].tolist()), now)
+        bridge = self.bridge
+        if bridge is None:
+            return
+        feeds = ((topics.BIT_SPEED, bit, dmm), (topics.TOB, tob, dmm), (topics.WOB, wob, dmm),
+                 (topics.TOP_SPEED, top, None), (topics.TOP_TORQUE, torque, None))
+        if ns not in self._fed:
+            for rel, _, _ in feeds:
+                bridge.add_topic(f"{ns}/{rel}", topics.FLOAT64)
+            self._fed.add(ns)
+        log_ns = (wall * 1e9).astype(np.int64)  # the step's wall time, just before the plant published it
+        for rel, col, sel in feeds:
+            name = f"{ns}/{rel}"
+            if not bridge.wants(name):
+                continue
+            vals, stamps = (col, log_ns) if sel is None else (col[sel], log_ns[sel])
+            # samples the topic itself already delivered before the monitor took over are not sent twice
+            after = bridge.last_log_ns.get(name, 0)
+            for v, st in zip(vals.tolist(), stamps.tolist()):
+                if st > after:
+                    bridge.log(name, _f64_cdr(v), st)
+
+
+def lower_priority(priority: str) -> str:
+    """Lower this process's CPU priority ('idle': SCHED_IDLE, 'low': nice 10); what it got.
+
+    SCHED_IDLE (Linux) is the policy for work that must never delay anything else: the view
+    runs on the CPU time the plant and the controller leave, and a plant or controller that
+    wakes up preempts it at once. Where it is not available the view falls back to nice 10.
+    """
+    if priority == "normal":
+        return "normal"
+    if priority == "idle" and hasattr(os, "sched_setscheduler") and hasattr(os, "SCHED_IDLE"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+            return "idle"
+        except OSError:
+            pass
+    try:
+        os.nice(10)
+        return "low"
+    except OSError:
+        return "normal"
+
+
+def _never(*_: Any) -> None:  # the reader node is never spun
+    raise AssertionError("the view's reader node must not be spun")
+
+
+def _no_publisher(node: Node) -> None:
+    """Read-only: rclpy always creates a /parameter_events publisher; the view has none."""
+    if node._parameter_event_publisher is not None:
+        node.destroy_publisher(node._parameter_event_publisher)
+        node._parameter_event_publisher = None
+
+
+def _ns_of(name: str) -> str:
+    """``'/rig1/dmm/bit_speed'`` -> ``'/rig1'``; ``'/dmm/bit_speed'`` -> ``''``."""
+    parts = name.strip("/").split("/")
+    return "/" + "/".join(parts[:-2]) if len(parts) > 2 else ""
+
+
+_F64 = struct.Struct("<d")
+
+
+def _f64_cdr(v: float) -> bytes:
+    """The CDR of a std_msgs/Float64 (little endian), as rclpy serializes it."""
+    return b"\x00\x01\x00\x00" + _F64.pack(v)
+
+
+def monitor_rows(data: bytes) -> NDArray[np.float64]:
+    """A serialized twin/monitor batch as a (rows, len(MONITOR_COLUMNS)) array; CdrError when it is not one."""
+    try:
+        m = deserialize_message(data, Float64MultiArray)
+    except Exception as err:  # noqa: BLE001 - whatever the deserializer raises for foreign bytes
+        raise CdrError(f"not a {topics.MONITOR_TYPE}: {err}") from err
+    cols = topics.MONITOR_COLUMNS
+    if len(m.layout.dim) != 2 or m.layout.dim[1].label != ",".join(cols) or len(m.data) % len(cols):
+        raise CdrError(f"a {topics.MONITOR} batch must have the columns {','.join(cols)}")
+    return np.frombuffer(m.data, dtype=np.float64).reshape(-1, len(cols)) if len(m.data) else np.zeros((0, len(cols)))
 
 
 def _level(v: Any) -> int:
@@ -210,11 +373,7 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
             raise DrillTwinError(f"cannot write the layout to {ns.write_layout}: {err.strerror or err}") from err
         sys.stdout.write(f"wrote the Foxglove layout for {namespace or '/'} to {ns.write_layout}\n")
         return 0
-    if ns.nice:
-        try:
-            os.nice(int(ns.nice))
-        except OSError:
-            pass
+    lower_priority(ns.cpu_priority)
     view = TwinView(stale_s=ns.stale_s)
     bridge = dash = None
     out = sys.stdout

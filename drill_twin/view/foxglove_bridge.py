@@ -49,6 +49,7 @@ class FoxgloveBridge:
         self.max_rate_hz, self.burst = float(max_rate_hz), float(burst)
         self._bucket: dict[str, list[float]] = {}  # topic -> [tokens, last log time ns]
         self.thinned = 0  # messages not forwarded by the rate cap
+        self.last_log_ns: dict[str, int] = {}  # topic -> log time of the newest message handed to log()
         try:
             self._server = foxglove.start_server(name=name, host=host, port=int(port), capabilities=[],
                                                  supported_encodings=["cdr"], context=self._ctx)
@@ -100,6 +101,7 @@ class FoxgloveBridge:
         ch = self._channels.get(topic)
         if ch is None or not ch.has_sinks():
             return
+        self.last_log_ns[topic] = log_time_ns
         if self.max_rate_hz > 0:
             b = self._bucket.get(topic)
             if b is None:

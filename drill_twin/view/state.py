@@ -10,7 +10,8 @@ and ``dmm/wob`` of the same DMM sample (a row is final when the next bit-speed s
 arrives, or ``pending_s`` of wall time later). Speeds are kept in rpm, TOB in N m, WOB
 in N; :func:`display_units` picks kN m / kN, or N m / N at lab scale.
 
-Time axis: the twin's sim time while ``/clock`` is fresh (lock-step, ``play --clock``):
+Time axis: the plant's sim time when its ``twin/monitor`` batches feed the view (base
+``'monitor'``: :meth:`TwinView.on_monitor`, the cheap path); else the twin's sim time while ``/clock`` is fresh (lock-step, ``play --clock``):
 the ``/clock`` at the first DMM sample of the run plus ``k / dmm_rate_hz`` for sample k
 (the two streams arrive on separate readers, not in step); else wall time since the
 stream started (real time: sim time is wall time). Severity (Eq. 33) is the core's :func:`drill_twin.core.severity.severity_from_extrema`
@@ -84,7 +85,7 @@ class _Twin:
     last_data_wall: float | None = None
     t0_wall: float = 0.0
     t0_sim: float = 0.0
-    base: str = ""  # 'clock' or 'wall'
+    base: str = ""  # 'monitor', 'clock' or 'wall'
     epoch: int = 0
     stale: bool = True
     samples: int = 0
@@ -137,6 +138,8 @@ class TwinView:
         role = _ROLES[rel]
         with self._lock:
             tw = self._twin(ns)
+            if tw.base == "monitor" and not tw.stale:
+                return  # the plant's monitor feeds this twin (the same samples, with their sim time)
             if role == "top":
                 tw.top_rpm = value * RPM_PER_RAD_S
                 if tw.pending is not None:
@@ -177,6 +180,32 @@ class TwinView:
             tw.last_data_wall = wall_s
             tw.stale = False
             tw.samples += 1
+
+    def on_monitor(self, ns: str, rows: Iterable[tuple[float, float, float, float, float]], wall_s: float) -> None:
+        """DMM samples of twin ``ns`` from its plant's ``twin/monitor`` batches, in order [SI].
+
+        ``rows``: (sim time [s], bit speed [rad/s], top speed [rad/s], TOB [N m], WOB [N]). The
+        time axis is the plant's own sim time (time base ``'monitor'``); while the monitor
+        feeds a twin, the same twin's single-topic samples (``on_float``) are ignored.
+        """
+        with self._lock:
+            tw = self._twin(ns)
+            for t, bit, top, tob, wob in rows:
+                if not (math.isfinite(t) and math.isfinite(bit) and math.isfinite(top) and math.isfinite(tob)
+                        and math.isfinite(wob)):
+                    self.rejected += 1
+                    continue
+                restarted = tw.stale and tw.last_data_wall is not None
+                last_t = tw.pending[0] if tw.pending is not None else (tw.rows[-1][1] if tw.rows else None)
+                if tw.base != "monitor" or restarted or (last_t is not None and t < last_t - 1e-9):
+                    self._new_epoch(tw, wall_s, "monitor")
+                self._finalize(tw)
+                tw.top_rpm, tw.tob_nm, tw.wob_n = top * RPM_PER_RAD_S, tob, wob
+                tw.pending = [t, bit * RPM_PER_RAD_S, tw.top_rpm, tob, wob, wall_s]
+                tw.last_data_wall = wall_s
+                tw.stale = False
+                tw.samples += 1
+            self._finalize(tw)  # a monitor row is complete
 
     def on_diagnostics(self, statuses: Iterable[StatusRecord], wall_s: float) -> None:
         """The plant's and the controller's statuses (by name suffix ``: plant`` / ``: controller``)."""
@@ -292,7 +321,8 @@ class TwinView:
             if tw.sev:
                 latest["severity"] = tw.sev[-1][2]
             plant_age = None if tw.plant_wall is None else float(round(wall_s - tw.plant_wall))  # [s], whole
-            t = {"base": tw.base, "sim_s": last[1] if (last is not None and tw.base == "clock") else None}
+            sim_axis = tw.base in ("clock", "monitor")
+            t = {"base": tw.base, "sim_s": last[1] if (last is not None and sim_axis) else None}
             if tw.plant:
                 for k in ("sim_time_s", "wall_s", "realtime_factor", "mode"):
                     t[k] = _num(tw.plant.get(k))

@@ -79,7 +79,10 @@ def attached(view: bool) -> Iterator[dict[str, Any]]:
         fg = br = None
         if "foxglove" in ATTACH:
             fg = stack.enter_context(FoxgloveClient(urls["ws"]))
-            fg.subscribe_all()
+            if FOXGLOVE_TOPICS == "all":
+                fg.subscribe_all()
+            else:
+                fg.subscribe(*layout_topics())
         if "browser" in ATTACH:
             br = stack.enter_context(Browser(urls["http"], 1400, 900))
             br.wait_for("document.getElementById('probe').dataset.status === 'waiting'", 60, "the dashboard to load")
@@ -99,6 +102,15 @@ def attached(view: bool) -> Iterator[dict[str, Any]]:
 
 
 VIEW_ARGS: list[str] = []
+FOXGLOVE_TOPICS = "layout"
+
+
+def layout_topics() -> list[str]:
+    """The topics the shipped Foxglove layout's panels show (what a user opening it subscribes to)."""
+    import re
+
+    text = (ROOT / "config" / "foxglove_layout.json").read_text()
+    return sorted(set(re.findall(r'"(/[a-z_]+(?:/[a-z_]+)*)[".\[]', text)))
 
 
 def realtime_run(seconds: float, view: bool) -> dict[str, Any]:
@@ -158,9 +170,13 @@ def main() -> int:
     ap.add_argument("--only", choices=("realtime", "lockstep"), default=None)
     ap.add_argument("--attach", default="foxglove,browser",
                     help="what connects to the view: a comma list of foxglove, browser, or 'none' (default both)")
+    ap.add_argument("--foxglove-topics", choices=("layout", "all"), default="layout",
+                    help="the Foxglove client subscribes to the shipped layout's topics (default) or to every "
+                         "channel the view advertises (the heaviest client: /clock and torque_cmd included)")
     ap.add_argument("--view-args", default="", help="extra arguments for the view, e.g. '--cpu-priority low'")
     a = ap.parse_args()
-    global ATTACH
+    global ATTACH, FOXGLOVE_TOPICS
+    FOXGLOVE_TOPICS = a.foxglove_topics
     ATTACH = tuple(x for x in a.attach.split(",") if x in ("foxglove", "browser"))
     VIEW_ARGS.extend(a.view_args.split())
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")

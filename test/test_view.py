@@ -276,3 +276,66 @@ def test_write_layout_and_loopback_check(tmp_path):
     assert wanted_topic("/rig1/dmm/bit_speed", f64, "/rig2") is None
     assert wanted_topic("/dmm/bit_speed", ["std_msgs/msg/String"]) is None
     assert wanted_topic("/clock", ["rosgraph_msgs/msg/Clock"])[1] == "clock"
+
+
+# --------------------------------------------------------------------------- the plant's twin/monitor batches
+def _monitor_bytes(rows: np.ndarray, label: str | None = None) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    from drill_twin.ros.plant_node import monitor_message
+
+    m = monitor_message(rows.ravel().tolist())
+    if label is not None:
+        m.layout.dim[1].label = label
+    return serialize_message(m)
+
+
+def test_monitor_batch_round_trips_through_rclpy_serialization():
+    from drill_twin.ros.view_node import monitor_rows
+    from drill_twin.topics import MONITOR_COLUMNS
+
+    rows = np.arange(21.0).reshape(3, len(MONITOR_COLUMNS))
+    rows[1, 4:] = np.nan  # a step without a DMM sample
+    got = monitor_rows(_monitor_bytes(rows))
+    assert got.shape == rows.shape and np.array_equal(got, rows, equal_nan=True)
+    assert monitor_rows(_monitor_bytes(np.zeros((0, len(MONITOR_COLUMNS))))).shape == (0, len(MONITOR_COLUMNS))
+
+
+@pytest.mark.parametrize("bad", ["columns", "garbage", "float64"])
+def test_a_foreign_monitor_batch_is_an_error_not_rows(bad):
+    from drill_twin.ros.view_node import monitor_rows
+
+    if bad == "columns":  # another writer's Float64MultiArray on the same name
+        buf = _monitor_bytes(np.zeros((2, 7)), label="a,b,c,d,e,f,g")
+    elif bad == "garbage":
+        buf = b"\x00\x01\x00\x00\xff\xff\xff\x7f"
+    else:
+        buf = b"\x00\x01\x00\x00" + struct.pack("<d", 1.0)
+    with pytest.raises(CdrError):
+        monitor_rows(buf)
+
+
+def test_monitor_rows_use_the_plants_sim_time_and_mask_the_single_topics():
+    view = TwinView(stale_s=1.0)
+    t = np.arange(10) * 0.02 + 3.0
+    view.on_float("/dmm/bit_speed", 1.0, 0.0)  # a single-topic sample before the monitor showed up
+    view.on_monitor("", zip(t, np.full(10, 12.0), np.full(10, 12.5), np.full(10, 9e3), np.full(10, 2.4e5)), 0.1)
+    view.on_float("/dmm/bit_speed", 99.0, 0.15)  # the same twin's topic while the monitor feeds it: ignored
+    view.tick(0.2)
+    s = view.snapshot(wall_s=0.2)
+    assert s["time"]["base"] == "monitor" and s["status"] == "live"
+    assert [r[1] for r in s["rows"]] == pytest.approx(list(t))  # the plant's sim time, not a count or wall time
+    assert [r[2] for r in s["rows"]] == pytest.approx([12.0 * RPM_PER_RAD_S] * 10)
+    assert s["rows"][-1][3] == pytest.approx(12.5 * RPM_PER_RAD_S) and s["rows"][-1][5] == 2.4e5
+    e1 = s["epoch"]
+    # a restart (sim time back to 0): a new epoch
+    view.on_monitor("", [(0.0, 5.0, 5.0, 1e3, 2.4e5)], 0.3)
+    assert view.snapshot(wall_s=0.3)["epoch"] != e1
+    # a non-finite row is rejected and counted, never shown
+    view.on_monitor("", [(0.02, math.nan, 5.0, 1e3, 2.4e5)], 0.31)
+    assert view.snapshot(wall_s=0.31)["rejected"] == 1
+    # once stale, the single topics count again (a bag played where the twin ran)
+    view.tick(5.0)
+    view.on_float("/dmm/bit_speed", 7.0, 5.1)
+    view.on_float("/dmm/bit_speed", 7.5, 5.12)
+    assert view.snapshot(wall_s=5.12)["time"]["base"] in ("wall", "clock")

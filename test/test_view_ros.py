@@ -197,3 +197,53 @@ def test_play_view_streams_the_bag_values(tmp_path, ros_env):
     assert play.returncode == 0, "".join(lines) + rest
     i = ref.index(got[0])
     assert got == (ref + ref)[i:i + 30]  # the bag's values, in order (looping)
+
+
+def test_plant_monitor_has_every_step_and_the_view_reads_only_it(ros_env):
+    """twin/monitor: one row per control step (sim time, top speed, every DMM sample) equal to the
+    single topics; a view watching a monitored plant holds no reader of dmm/*, top_drive/speed or /clock."""
+    import math
+
+    from std_msgs.msg import Float64MultiArray
+
+    from drill_twin import topics
+
+    with RosProbe("monitor_probe") as probe, start_view("--no-foxglove") as view:
+        http = view_urls(view)["http"]
+        mon = probe.collect(topics.MONITOR, Float64MultiArray)
+        bit = probe.collect(topics.BIT_SPEED)
+        top = probe.collect(topics.TOP_SPEED)
+        with start_controller(), start_plant({"duration_s": 3.0, "await_subscriber": "monitor_probe"}) as plant:
+            probe.spin_until(lambda: not plant.alive(), 120, "the bounded run to end", procs=[plant])
+            assert plant.proc.returncode == 0, plant.output()
+            probe.spin_until(lambda: len(bit.msgs) == 151 and sum(len(m.data) for m in mon.msgs) == 301 * 7,
+                             30, "151 DMM samples and 301 monitor rows at the probe")
+        _until(lambda: _state(http).get("samples") == 151, 30, "the view to have all 151 DMM samples from the monitor")
+        s = _state(http)
+        # this run's messages (the probe keeps collecting below)
+        mons, bits, tops = list(mon.msgs), [m.data for m in bit.msgs], [m.data for m in top.msgs]
+
+        def view_subs() -> set[str]:
+            return {n for n, _ in probe.node.get_subscriber_names_and_types_by_node("view_reader", "/")}
+
+        def direct(subs: set[str]) -> bool:
+            return topics.CLOCK in subs or any(x in n for n in subs for x in ("dmm/", "top_drive/"))
+        # a monitored twin running: the view drops its single-topic readers (found within its discovery period)
+        with start_controller(), start_plant() as plant:
+            probe.spin_until(lambda: "/" + topics.MONITOR in (subs := view_subs()) and not direct(subs), 60,
+                             "the view to read the running plant from its monitor alone", procs=[plant, view])
+            assert plant.stop(signal.SIGINT) == 0, plant.output()
+        # the monitor gone: the single topics are read again (a bag played next would be seen from its start)
+        probe.spin_until(lambda: direct(view_subs()), 60, "the view to subscribe the single topics again")
+        subs = view_subs()
+    rows = [tuple(m.data[i:i + 7]) for m in mons for i in range(0, len(m.data), 7)]
+    assert all(m.layout.dim[1].label == ",".join(topics.MONITOR_COLUMNS) for m in mons)
+    t = [r[0] for r in rows]
+    assert t == pytest.approx([k * 0.01 for k in range(301)], abs=1e-9)  # every step, in order, from step 0
+    assert [r[2] for r in rows[:-1]] == tops  # top speed of each step, bit for bit
+    dmm = [r for k, r in enumerate(rows) if k % 2 == 0]
+    assert all(not math.isnan(r[4]) for r in dmm) and all(math.isnan(r[4]) for r in rows[1::2])
+    assert [r[4] for r in dmm] == bits  # every DMM sample, bit for bit
+    assert s["time"]["base"] == "monitor" and s["samples"] == 151, s.get("samples")
+    assert {"/dmm/bit_speed", "/dmm/tob", "/dmm/wob", "/top_drive/speed", topics.CLOCK, topics.DIAGNOSTICS,
+            "/" + topics.MONITOR} <= subs, subs

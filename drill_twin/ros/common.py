@@ -64,8 +64,10 @@ DMM_QOS = CONTROL_QOS
 # /clock: reliable keep-last, as deep; rclpy's time source subscribes best effort, which matches.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# twin/monitor (batches for viewers, ~20 a second): reliable, 10 s of batches
-MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+# twin/monitor (batches for viewers, ~20 a second): reliable, and transient-local with 10 s of batches,
+# so that a view that joins late (discovery takes up to seconds) still gets the run from its start
+MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 # --------------------------------------------------------------------------- parameters

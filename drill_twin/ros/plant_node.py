@@ -314,6 +314,8 @@ class PlantNode(Node):
     def _monitor(self, wall: float, dmm: bool, final: bool) -> None:
         """Buffer this step for twin/monitor; publish the batch every monitor_period_s [wall] or at the end."""
         now = time.monotonic()
+        if not self._mon_next:  # the first step: a viewer matched in the handshake gets the run from step 0
+            self._mon_next = now + self.monitor_period_s
         if self._mon_on:
             tw = self.twin
             nan = math.nan
@@ -436,7 +438,8 @@ class PlantNode(Node):
 
     def _unmatched(self) -> list[str]:
         """Outputs with subscribers on the graph that our writer has not matched yet."""
-        return [p.topic_name for p in self._outputs if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
+        pubs = (*self._outputs, *((self.pub_monitor,) if self.pub_monitor is not None else ()))
+        return [p.topic_name for p in pubs if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
 
     def handshake(self, ex: Executor) -> bool:
         """Wait for a controller (matched both ways), then briefly for every subscriber on the graph.
@@ -571,7 +574,8 @@ class PlantNode(Node):
         take samples with it (a dropped one is repaired only while the writer lives).
         """
         end = time.monotonic() + budget_s
-        for p in (*self._outputs, self.pub_diag):
+        # (the monitor too: a viewer's last batch would otherwise go with this process's shared memory)
+        for p in (*self._outputs, self.pub_diag, *((self.pub_monitor,) if self.pub_monitor is not None else ())):
             rem = max(0.0, end - time.monotonic())
             if p.get_subscription_count() and not p.wait_for_all_acked(RosDuration(nanoseconds=int(rem * 1e9))):
                 self.unacked_topics.append(p.topic_name)

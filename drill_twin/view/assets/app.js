@@ -14,7 +14,7 @@
   // rows: t [s], bit [rpm], top [rpm], tob [N m], wob [N]; sev: t, sss
   let R = { t: [], bit: [], top: [], tob: [], wob: [] }, S = { t: [], v: [] };
   let epoch = -1, last = null, windowS = 60, severe = 0.8, updates = 0, totals = { speed: 0, tob: 0, wob: 0, sev: 0 };
-  let drawPending = false, lastDraw = 0;
+  let drawPending = false, lastDraw = 0, tilesPending = false, chartsPending = true;
 
   function clear() { R = { t: [], bit: [], top: [], tob: [], wob: [] }; S = { t: [], v: [] }; }
 
@@ -46,8 +46,10 @@
     if (R.t.length) trim(R.t[R.t.length - 1]);
     last = s;
     twins(s);
-    tiles(s);
-    if (fresh) scheduleDraw();
+    // tiles and charts change in one frame (one frame per update, never two): see draw()
+    tilesPending = true;
+    if (fresh) chartsPending = true;
+    scheduleDraw();
   }
 
   function twins(s) {
@@ -115,7 +117,7 @@
   function scheduleDraw() {
     if (drawPending) return;
     drawPending = true;
-    const wait = Math.max(0, 80 - (performance.now() - lastDraw));
+    const wait = Math.max(0, 75 - (performance.now() - lastDraw));
     setTimeout(() => requestAnimationFrame(draw), wait);
   }
 
@@ -176,6 +178,9 @@
 
   function draw() {
     drawPending = false; lastDraw = performance.now();
+    if (tilesPending && last) { tilesPending = false; tiles(last); }
+    if (!chartsPending) return;
+    chartsPending = false;
     const tEnd = R.t.length ? R.t[R.t.length - 1] : (S.t.length ? S.t[S.t.length - 1] : windowS);
     const u = (last && last.units) || { tob_scale: 1e-3, wob_scale: 1e-3 };
     const setRpm = last && (Number((last.controller || {}).set_speed_rpm) || Number((last.plant || {}).set_speed_rpm));
@@ -195,7 +200,7 @@
     es.onerror = () => { setStatus("waiting", "view offline"); setHidden("waiting", false); setText("waiting-why", "the view server does not answer; retrying"); };
     $("twin").onchange = (e) => { ns = e.target.value; es.close(); epoch = -1; clear(); connect(); };
   }
-  window.addEventListener("resize", scheduleDraw);
+  window.addEventListener("resize", () => { chartsPending = true; scheduleDraw(); });
   connect();
   scheduleDraw();
 })();

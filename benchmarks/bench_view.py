@@ -6,9 +6,11 @@ side by side in one process, alternating (A B A B ...).
     .venv/bin/python benchmarks/bench_view.py --only realtime|lockstep
 
 "With the view" = ``view_node`` (Foxglove WebSocket + dashboard) started before the twin,
-a Foxglove WebSocket client subscribed to every channel it advertises (the heaviest
-client: the lazily read top-drive streams included), and headless Chromium showing the
-dashboard (12.5 updates a second), all on this machine.
+a Foxglove WebSocket client subscribed to the topics of the shipped layout
+(``config/foxglove_layout.json``; ``--foxglove-topics all``: every channel the view
+advertises, /clock included, the heaviest client) and headless Chromium showing the
+dashboard (12.5 updates a second), all on this machine. ``--attach`` picks which of the
+two clients connect (``none``: the view alone), to see what each costs.
 
 - realtime: plant_node (real-time mode) + controller_node; a subscriber in this process
   timestamps every ``dmm/bit_speed`` sample; period jitter = |interval - 20 ms| p50/p99/max,

@@ -95,4 +95,5 @@ NODE_ONLY_PARAMS = ROS_PARAMS | frozenset({
     "flush_period_s", "discovery_period_s", "discovery_warn_s", "queue_depth",
     "max_torque_cmd_nm", "ack_timeout_s",  # plant_node (helper G, issue 9)
     "plugin",  # controller_node's plug-in law (issue 11)
+    "monitor_period_s",  # plant_node: the batched twin/monitor stream for viewers (issue 10)
 })

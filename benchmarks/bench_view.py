@@ -66,6 +66,40 @@ def _cpu_s(pid: int) -> float:
 
 ATTACH = ("foxglove", "browser")  # what connects to the view (--attach); the view itself always runs
 
+# The floor of any live page: one number, 10 updates a second, nothing else (--attach floor). What
+# headless Chromium showing it costs the plant is what ANY dashboard at >= 10 updates/s costs at least.
+FLOOR_PAGE = b"""<!doctype html><html><body style="background:#111;color:#eee;font:40px sans-serif">
+<div id="v">0</div><script>let n = 0; window.dashboardUpdates = 0;
+setInterval(() => { document.getElementById("v").textContent = String(++n); window.dashboardUpdates = n; }, 100);
+</script></body></html>"""
+
+
+@contextlib.contextmanager
+def floor_server() -> Iterator[str]:
+    """The floor page on 127.0.0.1 (any free port); its URL."""
+    import http.server
+    import threading
+
+    class H(http.server.BaseHTTPRequestHandler):
+        def do_GET(self) -> None:  # noqa: N802
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(FLOOR_PAGE)))
+            self.end_headers()
+            self.wfile.write(FLOOR_PAGE)
+
+        def log_message(self, *a: Any) -> None:
+            pass
+
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), H)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    try:
+        yield f"http://127.0.0.1:{srv.server_address[1]}/"
+    finally:
+        srv.shutdown()
+        srv.server_close()
+
 
 @contextlib.contextmanager
 def attached(view: bool) -> Iterator[dict[str, Any]]:
@@ -88,6 +122,9 @@ def attached(view: bool) -> Iterator[dict[str, Any]]:
         if "browser" in ATTACH:
             br = stack.enter_context(Browser(urls["http"], 1400, 900))
             br.wait_for("document.getElementById('probe').dataset.status === 'waiting'", 60, "the dashboard to load")
+        elif "floor" in ATTACH:
+            br = stack.enter_context(Browser(stack.enter_context(floor_server()), 1400, 900))
+            br.wait_for("window.dashboardUpdates > 0", 60, "the floor page to run")
         info.update(view_pid=v.proc.pid, browser_pid=br.proc.pid if br else None)
         c0 = (_cpu_s(v.proc.pid), _cpu_s(br.proc.pid) if br else 0.0)
         try:
@@ -96,7 +133,7 @@ def attached(view: bool) -> Iterator[dict[str, Any]]:
             info["fg_messages"] = sum(len(m) for m in fg.messages.values()) if fg else "-"
             info["fg_channels"] = len(fg.channels) if fg else "-"
             info["page_points"] = (br.evaluate("Number(document.getElementById('probe').dataset.speedTotal)")
-                                   if br else "-")
+                                   if br and "browser" in ATTACH else "-")
             info["page_updates"] = br.evaluate("window.dashboardUpdates") if br else "-"
             info["view_cpu_s"] = _cpu_s(v.proc.pid) - c0[0]
             info["browser_cpu_s"] = (_cpu_s(br.proc.pid) - c0[1]) if br else 0.0
@@ -171,7 +208,9 @@ def main() -> int:
     ap.add_argument("--sim-seconds", type=float, default=60.0, help="lock-step sim time [s] (default 60)")
     ap.add_argument("--only", choices=("realtime", "lockstep"), default=None)
     ap.add_argument("--attach", default="foxglove,browser",
-                    help="what connects to the view: a comma list of foxglove, browser, or 'none' (default both)")
+                    help="what connects to the view: a comma list of foxglove, browser, or 'none' (default both); "
+                         "'floor' instead of browser: headless Chromium on a page that only changes one number "
+                         "10 times a second (what any live page costs at least)")
     ap.add_argument("--foxglove-topics", choices=("layout", "all"), default="layout",
                     help="the Foxglove client subscribes to the shipped layout's topics (default) or to every "
                          "channel the view advertises (the heaviest client: /clock and torque_cmd included)")
@@ -179,7 +218,7 @@ def main() -> int:
     a = ap.parse_args()
     global ATTACH, FOXGLOVE_TOPICS
     FOXGLOVE_TOPICS = a.foxglove_topics
-    ATTACH = tuple(x for x in a.attach.split(",") if x in ("foxglove", "browser"))
+    ATTACH = tuple(x for x in a.attach.split(",") if x in ("foxglove", "browser", "floor"))
     VIEW_ARGS.extend(a.view_args.split())
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")

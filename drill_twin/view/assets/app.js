@@ -117,7 +117,7 @@
   function scheduleDraw() {
     if (drawPending) return;
     drawPending = true;
-    const wait = Math.max(0, 75 - (performance.now() - lastDraw));
+    const wait = Math.max(0, 95 - (performance.now() - lastDraw));
     setTimeout(() => requestAnimationFrame(draw), wait);
   }
 

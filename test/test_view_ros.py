@@ -233,8 +233,11 @@ def test_plant_monitor_has_every_step_and_the_view_reads_only_it(ros_env):
             probe.spin_until(lambda: "/" + topics.MONITOR in (subs := view_subs()) and not direct(subs), 60,
                              "the view to read the running plant from its monitor alone", procs=[plant, view])
             assert plant.stop(signal.SIGINT) == 0, plant.output()
-        # the monitor gone: the single topics are read again (a bag played next would be seen from its start)
-        probe.spin_until(lambda: direct(view_subs()), 60, "the view to subscribe the single topics again")
+        # the monitor gone: the single topics are read again (a bag played next would be seen from its start),
+        # the control-rate ones once the twin has been without a monitor for a second
+        every = {"/dmm/bit_speed", "/dmm/tob", "/dmm/wob", "/top_drive/speed", topics.CLOCK, topics.DIAGNOSTICS,
+                 "/" + topics.MONITOR}
+        probe.spin_until(lambda: every <= view_subs(), 60, "the view to subscribe the single topics again")
         subs = view_subs()
     rows = [tuple(m.data[i:i + 7]) for m in mons for i in range(0, len(m.data), 7)]
     assert all(m.layout.dim[1].label == ",".join(topics.MONITOR_COLUMNS) for m in mons)
@@ -245,5 +248,4 @@ def test_plant_monitor_has_every_step_and_the_view_reads_only_it(ros_env):
     assert all(not math.isnan(r[4]) for r in dmm) and all(math.isnan(r[4]) for r in rows[1::2])
     assert [r[4] for r in dmm] == bits  # every DMM sample, bit for bit
     assert s["time"]["base"] == "monitor" and s["samples"] == 151, s.get("samples")
-    assert {"/dmm/bit_speed", "/dmm/tob", "/dmm/wob", "/top_drive/speed", topics.CLOCK, topics.DIAGNOSTICS,
-            "/" + topics.MONITOR} <= subs, subs
+    assert every <= subs, subs

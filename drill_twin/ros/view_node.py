@@ -18,9 +18,12 @@ twin by a quarter; ``benchmarks/bench_view.py``). From the batches it feeds
 A twin without a monitor (a bag being played, another project's plant) is read from its
 single topics (``dmm/*``, ``top_drive/speed``, ``/clock`` as the time base), as they
 appear on the graph, in any namespace; the watched namespace's (``--namespace``, else the
-root) and the monitor are subscribed at start-up, before the twin exists, so that a plant
-started after the view matches them in its handshake and the view sees the run from step 0
-(the single topics of a twin are dropped as soon as its monitor shows up). Any other topic
+root) ``dmm/*`` and monitor are subscribed at start-up, before the twin exists, so that a
+plant started after the view matches them in its handshake and the view sees the run from
+step 0 (the single topics of a twin are dropped as soon as its monitor shows up). The
+control-rate topics (``top_drive/speed``, ``/clock``) are read only for a twin seen without
+a monitor for a second: a reader added and dropped on a starting plant's round trip could
+make the plant take it for its controller's. Any other topic
 (``top_drive/torque_cmd``, ``/clock`` of a monitored twin) is read only while a Foxglove
 client is subscribed to it: that costs the plant what any reader of it costs.
 
@@ -130,16 +133,17 @@ class ViewNode(Node):
         self._known: dict[str, tuple[str, str]] = {}  # topic -> (type, role), every one the view may read
         self.monitored: set[str] = set()  # namespaces whose plant publishes twin/monitor
         self._fed: set[str] = set()  # namespaces whose monitor channels are advertised to Foxglove
+        self._unmonitored_since: dict[str, float] = {}  # namespace -> when it was first seen without a monitor
         self.bad_messages = 0
         self.taken = 0  # messages taken so far
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         base = namespace or ""
         # before the twin exists: a plant started after the view matches these in its handshake
         self._know(f"{base}/{topics.MONITOR}", topics.MONITOR_TYPE, "monitor")
-        for rel in (topics.BIT_SPEED, topics.TOB, topics.WOB, topics.TOP_SPEED):
+        for rel in (topics.BIT_SPEED, topics.TOB, topics.WOB):
             self._know(f"{base}/{rel}", topics.FLOAT64, "float")
         self._know(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "diag")
-        self._know(topics.CLOCK, "rosgraph_msgs/msg/Clock", "clock")
+        self._know(topics.CLOCK, "rosgraph_msgs/msg/Clock", "clock")  # known; read once a twin needs it
         self.create_timer(discover_period_s, self.discover, clock=self._steady)
         self.create_timer(1.0 / drain_hz, self.drain, clock=self._steady)
         self.discover()
@@ -189,15 +193,24 @@ class ViewNode(Node):
                 self._know(name, w[0], w[1])
         self.monitored = {name[: -len(topics.MONITOR) - 1] for name, (_, role) in self._known.items()
                           if role == "monitor" and self.reader.count_publishers(name) > 0}
-        direct_twin = any(role == "float" and _ns_of(name) not in self.monitored
-                          for name, (_, role) in self._known.items())
+        now = time.monotonic()
+        for ns in {_ns_of(name) for name, (_, role) in self._known.items() if role == "float"}:
+            if ns in self.monitored:
+                self._unmonitored_since.pop(ns, None)
+            else:
+                self._unmonitored_since.setdefault(ns, now)
+        # a twin without a monitor for a whole second (its plant's monitor, discovered with its other
+        # topics, would be known by then): only such a twin's control-rate topics (top_drive/speed,
+        # /clock) are read, so that the view never adds and drops a reader on a starting plant's round trip
+        settled = {ns for ns, t0 in self._unmonitored_since.items() if now - t0 >= 1.0}
         for name, (msgtype, role) in self._known.items():
             if role in ("monitor", "diag"):
                 want = True
             elif role == "float":
-                want = _ns_of(name) not in self.monitored
+                ns = _ns_of(name)
+                want = ns not in self.monitored and (not name.endswith("/" + topics.TOP_SPEED) or ns in settled)
             elif role == "clock":
-                want = direct_twin or self._client_wants(name)
+                want = bool(settled) or self._client_wants(name)
             else:  # 'other': Foxglove only (top_drive/torque of a monitored twin comes from its batches)
                 want = self._client_wants(name) and not (
                     name.endswith("/" + topics.TOP_TORQUE) and _ns_of(name) in self.monitored)

@@ -185,3 +185,28 @@ def test_wob_up_into_stick_slip_and_back_down_while_running(ros_env):
     assert high > 0.8  # into severe stick-slip at 245 kN
     assert w[int(10 * 50):int(24 * 50)].min() < 0.5  # the bit (nearly) sticks
     assert sss(41.0, 46.0) < min(0.8, high / 2)  # and out of it again at 100 kN
+
+
+def test_a_reader_of_top_drive_speed_is_not_taken_for_the_controller(tmp_path, ros_env):
+    """A view or recorder reading top_drive/speed before the controller exists: the plant waits for
+    the controller's own reader (the node that publishes torque_cmd), so sample 0 reaches it and is
+    answered at once; the run is the same full lock-step run as without the extra reader."""
+    summary = tmp_path / "summary.json"
+    with RosProbe("decoy_reader") as probe:
+        top = probe.collect("top_drive/speed")
+        plant = start_plant({"duration_s": 1.0, "startup_timeout_s": 120.0, "summary_path": str(summary)})
+        with plant:
+            # the plant's writer has matched the decoy (it is the only reader of top_drive/speed)
+            probe.spin_until(lambda: probe.node.count_publishers("top_drive/speed") == 1, 60, "the plant's writer",
+                             procs=[plant])
+            probe.spin_for(1.0)
+            assert len(top) == 0, "the plant started without a controller"
+            with start_controller() as ctrl:
+                probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish its duration", procs=[plant])
+                assert plant.wait(5) == 0, plant.output()
+                assert ctrl.alive(), ctrl.output()
+            out = plant.output()
+    assert "no reply to the first" not in out, out
+    rep = json.loads(summary.read_text())
+    assert rep["complete"] and rep["fault"] is None and rep["watchdog_trips"] == 0, rep
+    assert rep["steps"] == 100 and not rep.get("fallback_steps"), rep

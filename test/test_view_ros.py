@@ -78,6 +78,11 @@ def test_foxglove_stream_equals_what_an_rclpy_subscriber_receives(ros_env):
                 fg.wait_for(lambda: {"/diagnostics", "/top_drive/speed", "/top_drive/torque_cmd"} <= set(fg.channels),
                             30, "diagnostics and top-drive channels")
                 chans = dict(fg.channels)
+                # the applied torque comes from the plant's monitor, the command from its own topic (read on demand)
+                fg.subscribe("/top_drive/torque", "/top_drive/torque_cmd")
+                fg.wait_for(lambda: len(fg.messages.get("/top_drive/torque", [])) > 10
+                            and len(fg.messages.get("/top_drive/torque_cmd", [])) > 10, 60,
+                            "messages on /top_drive/torque and /top_drive/torque_cmd")
         # the view node publishes nothing and has no publisher at all
         names = {n for n, _ in probe.node.get_node_names_and_namespaces()}
         assert {"view", "view_reader"} <= names

@@ -234,12 +234,14 @@ class ViewNode(Node):
         view, bridge = self.view, self.bridge
         mono, wall_ns = time.monotonic, time.time_ns
 
+        fed_by_monitor = any(name.endswith("/" + rel) for rel in _MONITOR_FEEDS)
+
         def cb(data: bytes, info: Any) -> None:  # (CDR bytes, rclpy's MessageInfo dict)
             d = info if isinstance(info, dict) else {}
             # arrival = when DDS received it (a drain takes many at once), on the monotonic clock
             rx = int(d.get("received_timestamp", 0))
             now = rx * 1e-9 + self._mono_minus_wall if rx else mono()
-            if bridge is not None and not (role in ("float", "other") and _ns_of(name) in self._fed):
+            if bridge is not None and not (fed_by_monitor and _ns_of(name) in self._fed):
                 # (a monitored twin's dmm/* and top_drive/{speed,torque} reach Foxglove from its batches)
                 # log time = when the twin published it (DDS source timestamp), so the rate cap
                 # sees the twin's rate, not a burst of backlog after the view was starved of CPU
@@ -275,8 +277,7 @@ class ViewNode(Node):
         bridge = self.bridge
         if bridge is None:
             return
-        feeds = ((topics.BIT_SPEED, bit, dmm), (topics.TOB, tob, dmm), (topics.WOB, wob, dmm),
-                 (topics.TOP_SPEED, top, None), (topics.TOP_TORQUE, torque, None))
+        feeds = tuple(zip(_MONITOR_FEEDS, (bit, tob, wob, top, torque), (dmm, dmm, dmm, None, None)))
         if ns not in self._fed:
             for rel, _, _ in feeds:
                 bridge.add_topic(f"{ns}/{rel}", topics.FLOAT64)
@@ -334,6 +335,8 @@ def _ns_of(name: str) -> str:
 
 
 _F64 = struct.Struct("<d")
+# the topics a twin's twin/monitor batches carry (Foxglove gets them from there)
+_MONITOR_FEEDS = (topics.BIT_SPEED, topics.TOB, topics.WOB, topics.TOP_SPEED, topics.TOP_TORQUE)
 
 
 def _f64_cdr(v: float) -> bytes:

@@ -133,6 +133,7 @@ class ViewNode(Node):
         self._known: dict[str, tuple[str, str]] = {}  # topic -> (type, role), every one the view may read
         self.monitored: set[str] = set()  # namespaces whose plant publishes twin/monitor
         self._fed: set[str] = set()  # namespaces whose monitor channels are advertised to Foxglove
+        self._fed_at: dict[str, float] = {}  # namespace -> arrival of its last monitor batch [monotonic s]
         self._unmonitored_since: dict[str, float] = {}  # namespace -> when it was first seen without a monitor
         self.bad_messages = 0
         self.taken = 0  # messages taken so far
@@ -241,8 +242,9 @@ class ViewNode(Node):
             # arrival = when DDS received it (a drain takes many at once), on the monotonic clock
             rx = int(d.get("received_timestamp", 0))
             now = rx * 1e-9 + self._mono_minus_wall if rx else mono()
-            if bridge is not None and not (fed_by_monitor and _ns_of(name) in self._fed):
-                # (a monitored twin's dmm/* and top_drive/{speed,torque} reach Foxglove from its batches)
+            if bridge is not None and not (fed_by_monitor and now - self._fed_at.get(_ns_of(name), -1e9) < 2.0):
+                # (while a twin's monitor delivers, its dmm/* and top_drive/{speed,torque} reach Foxglove from
+                # the batches; 2 s after its last batch, from the topics again: a bag played where it ran)
                 # log time = when the twin published it (DDS source timestamp), so the rate cap
                 # sees the twin's rate, not a burst of backlog after the view was starved of CPU
                 src = int(d.get("source_timestamp", 0))
@@ -277,6 +279,7 @@ class ViewNode(Node):
         bridge = self.bridge
         if bridge is None:
             return
+        self._fed_at[ns] = now
         feeds = tuple(zip(_MONITOR_FEEDS, (bit, tob, wob, top, torque), (dmm, dmm, dmm, None, None)))
         if ns not in self._fed:
             for rel, _, _ in feeds:

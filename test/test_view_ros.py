@@ -254,3 +254,41 @@ def test_plant_monitor_has_every_step_and_the_view_reads_only_it(ros_env):
     assert [r[4] for r in dmm] == bits  # every DMM sample, bit for bit
     assert s["time"]["base"] == "monitor" and s["samples"] == 151, s.get("samples")
     assert every <= subs, subs
+
+
+def test_foxglove_hands_back_to_the_topics_after_a_monitored_twin(tmp_path, ros_env):
+    """A monitored plant runs, then a bag is played in the same namespace: Foxglove gets the plant's DMM
+    samples (from its monitor), then the bag's own values (from the topic again)."""
+    import subprocess
+
+    import numpy as np
+
+    from drill_twin.io.bagwrite import write_float_bag
+
+    from rosutil import PY
+
+    t = np.arange(100, dtype=np.int64) * 20_000_000 + 1_000_000_000
+    ref = [float(v) for v in np.cos(np.arange(100) * 0.1) * 3.0 + 50.0]  # values no plant run makes
+    bag = write_float_bag(tmp_path / "bag", {"/dmm/bit_speed": (t, np.array(ref))})
+    with start_view("--no-dashboard") as view, FoxgloveClient(view_urls(view)["ws"]) as fg:
+        fg.subscribe("/dmm/bit_speed")
+        fg.wait_for(lambda: "/dmm/bit_speed" in fg.channels, 30, "the /dmm/bit_speed channel")
+        # (the plant waits until the view's readers are matched: a 0.1 s run could end before discovery)
+        with start_controller(), start_plant({"duration_s": 1.0, "await_subscriber": "view_reader"}) as plant:
+            _until(lambda: not plant.alive(), 120, "the bounded plant run to end")
+            assert plant.proc.returncode == 0, plant.output()
+        fg.wait_for(lambda: len(fg.messages.get("/dmm/bit_speed", [])) >= 51, 60, "the plant's 51 DMM samples")
+        n_plant = len(fg.messages["/dmm/bit_speed"])
+        assert n_plant == 51, n_plant  # from the monitor, none twice
+        code = "import sys; from drill_twin.cli import build_parser; a = build_parser().parse_args(sys.argv[1:]); sys.exit(a.func(a))"
+        play = subprocess.Popen([PY, "-c", code, "play", str(bag), "--loop"], env=ros_env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        try:
+            fg.wait_for(lambda: len(fg.messages["/dmm/bit_speed"]) >= n_plant + 30, 60, "the bag over Foxglove")
+            got = [_f64(p) for _, p in fg.messages["/dmm/bit_speed"][n_plant:n_plant + 30]]
+        finally:
+            play.send_signal(signal.SIGINT)
+            out, _ = play.communicate(timeout=60)
+    assert play.returncode == 0, out
+    i = ref.index(got[0])
+    assert got == (ref + ref)[i:i + 30]  # the bag's values, in order

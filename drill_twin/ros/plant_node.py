@@ -49,9 +49,9 @@ waits until every matched reliable reader has acknowledged every sample (up to
 from __future__ import annotations
 
 import math
-from array import array
 import sys
 import time
+from array import array
 from collections import deque
 from typing import Any
 
@@ -74,9 +74,9 @@ from ..errors import ConfigError
 from ..params import PARAMS
 from ..runtime.supervisor import (CONFLICT_TEXT, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS, Supervisor, SupervisorSettings,
                                   write_summary)
-from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_QOS, ERROR, OK, WARN, NodeParam, PeriodStats,
-                     accept, build_config, declare_node_params, declare_schema_params, diag_array, diag_status,
-                     live_values, reject, run_node, spin_once)
+from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, MONITOR_QOS, OK, WARN, NodeParam,
+                     PeriodStats, accept, build_config, declare_node_params, declare_schema_params, diag_array,
+                     diag_status, live_values, reject, run_node, spin_once)
 
 __all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES", "main"]
 
@@ -122,6 +122,7 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("monitor_period_s", 0.05, "while a viewer subscribes to twin/monitor, publish the steps since the "
               "last batch every this much wall time; 0 = never", "s", 0.0, 10.0, read_only=True),
 )
+
 
 def monitor_message(flat: list[float]) -> Float64MultiArray:
     """A twin/monitor batch: rows x :data:`~drill_twin.topics.MONITOR_COLUMNS`, row-major."""
@@ -410,7 +411,8 @@ class PlantNode(Node):
         the graph knows of. Any reader of top_drive/speed (a view, a recorder) is not a
         controller: counting it could send sample 0 before the controller's own reader is
         matched, and the first reply would never come. (A controller split over two nodes, one
-        reading and one writing, is accepted once both ends have been matched for 2 s.)
+        reading and one writing, or a graph with a reader that never matches, is accepted once
+        both ends have been matched for 2 s.)
         """
         if self.pub_speed.get_subscription_count() < 1 or self._cmd_publishers() < 1:
             self._matched_since = None
@@ -419,9 +421,9 @@ class PlantNode(Node):
         writers = {(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(cmd)}
         infos = self.get_subscriptions_info_by_topic(speed)
         readers = {(i.node_namespace, i.node_name) for i in infos}
-        if self.pub_speed.get_subscription_count() < len(infos):
-            return False
-        if not writers & readers:
+        if not writers & readers or self.pub_speed.get_subscription_count() < len(infos):
+            # not yet; after 2 s accepted anyway (a split controller, a reader of incompatible QoS
+            # that never matches: the handshake's unmatched-subscriber wait warns about that one)
             now = time.monotonic()
             self._matched_since = self._matched_since or now
             if now - self._matched_since < 2.0:

@@ -84,7 +84,8 @@ def wanted_topic(name: str, types: Sequence[str], namespace: str | None = None) 
     """(type, role, always) when the view reads ``name``, else None.
 
     role: 'float' (a dashboard Float64), 'other' (a Float64 only for Foxglove),
-    'diag', 'clock', 'monitor' (a plant's twin/monitor batches). ``namespace`` restricts dmm/* and top_drive/* to one twin.
+    'diag', 'clock', 'monitor' (a plant's twin/monitor batches). ``namespace`` restricts
+    dmm/* and top_drive/* to one twin.
     """
     if name == topics.DIAGNOSTICS and "diagnostic_msgs/msg/DiagnosticArray" in types:
         return "diagnostic_msgs/msg/DiagnosticArray", "diag", True

@@ -11,7 +11,8 @@ arrives, or ``pending_s`` of wall time later). Speeds are kept in rpm, TOB in N 
 in N; :func:`display_units` picks kN m / kN, or N m / N at lab scale.
 
 Time axis: the plant's sim time when its ``twin/monitor`` batches feed the view (base
-``'monitor'``: :meth:`TwinView.on_monitor`, the cheap path); else the twin's sim time while ``/clock`` is fresh (lock-step, ``play --clock``):
+``'monitor'``: :meth:`TwinView.on_monitor`, the cheap path); else the twin's sim time
+while ``/clock`` is fresh (lock-step, ``play --clock``):
 the ``/clock`` at the first DMM sample of the run plus ``k / dmm_rate_hz`` for sample k
 (the two streams arrive on separate readers, not in step); else wall time since the
 stream started (real time: sim time is wall time). Severity (Eq. 33) is the core's :func:`drill_twin.core.severity.severity_from_extrema`

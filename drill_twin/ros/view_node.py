@@ -137,7 +137,6 @@ class ViewNode(Node):
         self._fed_at: dict[str, float] = {}  # namespace -> arrival of its last monitor batch [monotonic s]
         self._unmonitored_since: dict[str, float] = {}  # namespace -> when it was first seen without a monitor
         self.bad_messages = 0
-        self.taken = 0  # messages taken so far
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         base = namespace or ""
         # before the twin exists: a plant started after the view matches these in its handshake
@@ -166,7 +165,6 @@ class ViewNode(Node):
                         n += 1
             except InvalidHandle:  # destroyed meanwhile (a lazy topic nobody watches any more)
                 continue
-        self.taken += n
         return n
 
     def destroy_node(self) -> None:

@@ -8,10 +8,14 @@ machine the CPU-time figure is the steadier one.
 
 (a) LSODA (``scipy.integrate.solve_ivp``, rtol 1e-6, atol 1e-9) on the same drift, one
     deterministic trajectory (LSODA cannot take the Wiener increments);
-(b) the baseline: ``benchmarks/baseline_kernel.py``, the pre-refactor kernel, frozen;
-(c) the step: :func:`drill_twin.core.batch.run_batch` (the one step every path runs);
-(d) where (c)'s time goes: the compiled step alone (normals pre-drawn) with and without
-    noise, and NumPy's normal draws alone;
+(b) the baseline: ``benchmarks/baseline_kernel.py``, the kernel before issue 11, frozen, as it
+    shipped: its normals drawn by NumPy (``default_rng([seed, g, r])``, PCG64) per realization;
+(c) the step: :func:`drill_twin.core.batch.run_batch` (the one step every path runs: explicit
+    AVX-512 vectors with fused multiply-adds, its counter-based normals drawn in the step);
+    accuracy: (b) rerun with the very same normals as (c) (drawn in Python from the same
+    streams), and the largest severity difference reported (the target: within 1e-6);
+(d) where (c)'s time goes: the compiled step alone with the normals drawn in it, handed to it,
+    or none, and each generator's normals alone;
 (e) a plug-in law at 100 Hz (``drill_twin.plugins.example_pi``, the stiff PI) against the
     built-in sampled stiff PI, one stochastic map point (det run + R realizations);
 (f) the paper-scale map (17 x 21 points x (400 + 1) runs x 150 s) extrapolated on 2 cores
@@ -75,25 +79,31 @@ def bench_lsoda(seconds: float) -> tuple[float, float]:
     return seconds / w, seconds / c
 
 
+def _numpy_rng(seed: int, g: int, r: int) -> np.random.Generator:
+    """The stream the baseline kernel shipped with (NumPy PCG64 per realization)."""
+    return np.random.default_rng([seed, g, r])
+
+
 def bench_batch(continuous: bool, R: int, seconds: float, repeat: int) -> dict[str, tuple[float, float]]:
     cfg = _cfg(continuous)
     x0 = deterministic_run(cfg, 10.0).x_final[:, 0]
     s = replace(cfg, stochastic=TABLE3)
     fns = {
-        "baseline kernel": lambda: old.run_batch(s, seconds, x0, [realization_rng(0, 0, r) for r in range(R)]),
+        "baseline kernel": lambda: old.run_batch(s, seconds, x0, [_numpy_rng(0, 0, r) for r in range(R)]),
         "the step (run_batch)": lambda: run_batch(s, seconds, x0, [realization_rng(0, 0, r) for r in range(R)]),
     }
-    a = fns["baseline kernel"]()
+    a = old.run_batch(s, seconds, x0, [realization_rng(0, 0, r) for r in range(R)])  # the same draws as the step's
     b = fns["the step (run_batch)"]()
-    same = bool(np.array_equal(a.severity, b.severity))
+    dsev = float(np.max(np.abs(a.severity - b.severity)))
     t = _best(fns, repeat)
     out = {k: (R * seconds / w, R * seconds / c) for k, (w, c) in t.items()}
-    out["_same"] = (float(same), float(same))
+    out["_dsev"] = (dsev, dsev)
     return out
 
 
 def bench_parts(R: int, seconds: float, repeat: int) -> dict[str, float]:
-    """ns per step per realization (CPU time): the compiled step with/without noise, NumPy's normals."""
+    """ns per step per realization (CPU time): the compiled step drawing its normals, handed them, without
+    noise; each generator's normals alone."""
     cfg = replace(_cfg(False), stochastic=TABLE3)
     x0 = deterministic_run(replace(cfg, stochastic=None), 10.0).x_final[:, 0]
     mode, period = drive_mode(cfg)
@@ -101,22 +111,29 @@ def bench_parts(R: int, seconds: float, repeat: int) -> dict[str, float]:
     m = int(round(seconds / period))
     z = np.random.default_rng(0).standard_normal((R, m * cm.n_sub))
     cc = step.controller_coeffs(cfg)
+    streams = np.array([realization_rng(0, 0, r).words() for r in range(R)], dtype=np.uint64)
 
-    def kern(zz):
+    def kern(zz, st=None):
         x = np.tile(x0[:, None], (1, R))
-        step.advance(cm, x, cfg.wob_n, m, mode=mode, cc=cc, normals=zz)
+        step.advance(cm, x, cfg.wob_n, m, mode=mode, cc=cc, normals=zz, streams=None if st is None else st.copy())
 
-    gens = [realization_rng(0, 0, r) for r in range(R)]
+    gens = [np.random.default_rng([0, 0, r]) for r in range(R)]
+    counter = [realization_rng(0, 0, r) for r in range(R)]
     buf = np.empty((R, m * cm.n_sub))
 
-    def draws():
-        for r, g in enumerate(gens):
+    def draws(gs):
+        for r, g in enumerate(gs):
             g.standard_normal(out=buf[r])
 
     kern(z)
+    kern(None, streams)
     kern(None)
-    t = _best({"step, noisy": lambda: kern(z), "step, deterministic": lambda: kern(None), "NumPy normals": draws},
-              repeat)
+    fns = {"step, normals drawn in the step": lambda: kern(None, streams),
+           "step, normals handed to it": lambda: kern(z),
+           "step, deterministic": lambda: kern(None),
+           "NumPy PCG64 normals alone": lambda: draws(gens),
+           "counter-based normals alone (Python)": lambda: draws(counter)}
+    t = _best(fns, repeat)
     n = R * m * cm.n_sub
     return {k: c / n * 1e9 for k, (w, c) in t.items()}
 
@@ -150,12 +167,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'LSODA (deterministic, 1 traj)':34s} {lw:14.0f} {lc:13.0f} {'':>18s} {1.0:15.1f}")
     for cont in (False, True):
         res = bench_batch(cont, R, T, a.repeat)
-        same = res.pop("_same")[0] == 1.0
+        dsev = res.pop("_dsev")[0]
         base = res["baseline kernel"][1]
         for k, (w, c) in res.items():
             label = f"{k}, {'continuous' if cont else 'sampled 100 Hz'}"
             print(f"{label:34s} {w:14.0f} {c:13.0f} {c / base:18.2f} {c / lc:15.0f}")
-        print(f"  (severities identical to the baseline's: {same})")
+        print(f"  (same draws: max |severity - baseline's| = {dsev:.1e}; "
+              f"within 1e-6 of the baseline's: {dsev <= 1e-6})")
         if not cont:
             sampled = res["the step (run_batch)"][1]
     print("\n# where the step's time goes (CPU ns per step per realization)")

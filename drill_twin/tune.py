@@ -4,7 +4,7 @@
 within bounds, with a derivative-free optimiser from scipy (bounded Nelder-Mead, Powell, or
 seeded differential evolution). Each evaluation is one map (:func:`drill_twin.maps.compute_point`
 on every grid point, the map's own seeds: realization r at point g draws from
-``default_rng([seed, g, r])`` whatever the gains), so two gain sets are compared on the same
+the counter-based stream (seed, g, r) whatever the gains), so two gain sets are compared on the same
 grid and the same draws. The objective, lexicographic:
 
 1. the share of grid points whose map value (p95 severity when stochastic, else the

@@ -15,6 +15,7 @@ import numpy as np
 
 from drill_twin.config import TwinConfig
 from drill_twin.core.bitrock import burn_in_h
+from drill_twin.core.normals import stream_for
 from drill_twin.core.string import build_model
 
 
@@ -102,7 +103,7 @@ def oracle_simulate(cfg: TwinConfig, duration_s: float, x0: np.ndarray | None = 
     pl = OraclePlant(cfg)
     x = np.zeros(pl.size) if x0 is None else np.array(x0, dtype=float)
     c = cfg.controller
-    rng = np.random.default_rng(cfg.seed if seed is None else seed)
+    rng = stream_for(cfg.seed if seed is None else seed)  # the twin's counter-based stream: the same draws
     sp = cfg.stochastic
     if sp is not None and x[2 * pl.n] == 0.0:
         x[2 * pl.n] = burn_in_h(rng, cfg.omega_set, sp)

@@ -112,7 +112,10 @@ def test_recovery_through_the_real_recorder(tmp_path: Path, ros_env: dict[str, s
     from drill_twin.cli.up import closed_loop
 
     bags = {}
-    for key, wob, seed in (("ss", 245.0, 11), ("st", 191.0, 12)):
+    # Seeds 11 and 12 until the counter-based stream. Under it seed 11 stays out of stick-slip for the first
+    # minute at 245 kN (1 seed in 12 does) and seed 12 falls into stick-slip at 191 kN (2 in 24), logs the
+    # calibrator rightly refuses (measured with simulate over seeds 8-19 and 0-23). The stochastic twin does both.
+    for key, wob, seed in (("ss", 245.0, 13), ("st", 191.0, 14)):
         d = tmp_path / key
         res = closed_loop("stiff", "lockstep", 90.0, None, {"wob_kn": wob, "stochastic": True, "seed": seed}, str(d),
                           record_topics=["dmm/bit_speed", "dmm/tob", "dmm/wob"], env=ros_env)

@@ -1,5 +1,6 @@
-"""The kernel benchmark compares like with like: the one step equals the frozen baseline kernel bit for bit,
-and benchmarks/bench_kernel.py runs (tiny sizes; it reports speed, tests never check wall-clock)."""
+"""The kernel benchmark compares like with like: with the same normals the one step's severities are within
+1e-6 of the frozen baseline kernel's (issue 11's accuracy bar; the step fuses multiply-adds, so the bits
+differ), and benchmarks/bench_kernel.py runs (tiny sizes; it reports speed, tests never check wall-clock)."""
 
 from __future__ import annotations
 
@@ -28,15 +29,19 @@ def baseline():
 
 
 @pytest.mark.parametrize("continuous", [True, False])
-def test_step_equals_the_frozen_baseline_kernel(baseline, continuous):
+def test_step_is_within_1e6_of_the_frozen_baseline_kernel(baseline, continuous):
+    """20 s of stochastic stick-slip (the baseline knows Eq. 5 only; the other laws are checked
+    against the oracle in test_step.py)."""
     old, _ = baseline
     cfg = load_twin_config(overrides={"wob_kn": 245.0}, continuous=continuous)
     x0 = deterministic_run(cfg, 5.0).x_final[:, 0]
     s = replace(cfg, stochastic=TABLE3)
-    a = old.run_batch(s, 3.0, x0, [realization_rng(2, 1, r) for r in range(40)], window_s=2.0)
-    b = run_batch(s, 3.0, x0, [realization_rng(2, 1, r) for r in range(40)], window_s=2.0)
-    np.testing.assert_array_equal(a.severity, b.severity)
-    np.testing.assert_array_equal(a.x_final, b.x_final)
+    a = old.run_batch(s, 20.0, x0, [realization_rng(2, 1, r) for r in range(20)], window_s=10.0)
+    b = run_batch(s, 20.0, x0, [realization_rng(2, 1, r) for r in range(20)], window_s=10.0)
+    assert np.all(np.isfinite(a.severity)) and np.ptp(a.severity) > 0.01  # stochastic stick-slip, not a flat line
+    np.testing.assert_allclose(b.severity, a.severity, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.x_final, a.x_final, rtol=1e-6, atol=1e-6)
+    assert not np.array_equal(a.x_final, b.x_final)  # the fused step really is another rounding
 
 
 def test_bench_kernel_runs(baseline, capsys):
@@ -44,4 +49,4 @@ def test_bench_kernel_runs(baseline, capsys):
     assert bench.main(["--realizations", "4", "--seconds", "0.2", "--repeat", "1", "--plugin-realizations", "4",
                        "--plugin-seconds", "0.5"]) == 0
     out = capsys.readouterr().out
-    assert "severities identical to the baseline's: True" in out and "plug-in / built-in" in out
+    assert "within 1e-6 of the baseline's: True" in out and "plug-in / built-in" in out

@@ -2,10 +2,12 @@
 
 :func:`run` is the driver every offline path uses: :func:`~drill_twin.core.simulate.simulate`
 (R = 1, with recording) and the Monte Carlo (:func:`run_batch`, R realizations, running
-extrema only). It draws the random numbers with NumPy, per realization, in exactly the order
+extrema only). Each realization's normals come from its stream in exactly the order
 :class:`~drill_twin.core.plant.TwinPlant` draws them (one ``standard_normal()`` for the H
-burn-in, then the step's normals in draw order), ``time_chunk_s`` at a time, so memory stays
-bounded and realization r gives the same answer alone or in any batch.
+burn-in, then the step's normals in draw order): counter-based streams
+(:class:`~drill_twin.core.normals.NormalStream`) are drawn by the step itself, other generators
+(numpy's) ``time_chunk_s`` at a time here, so memory stays bounded and realization r gives the
+same answer alone or in any batch.
 
 A realization whose state stops being finite, or whose node speed exceeds 100x the set speed,
 is flagged with the record index at which it was found (``blowup_index``); its extrema are
@@ -22,6 +24,7 @@ from numpy.typing import NDArray
 
 from ..config import TwinConfig
 from .bitrock import burn_in_h
+from .normals import NormalStream
 from .plant import make_plant
 from .severity import severity_from_extrema
 from .step import (CONTINUOUS, HELD, REC_COLUMNS, SAMPLED, CompiledModel, advance, compile_twin, controller_coeffs,
@@ -42,13 +45,14 @@ __all__ = [
 ]
 
 
-def realization_rng(seed: int, grid_index: int, realization: int) -> np.random.Generator:
-    """The random stream of realization ``r`` at grid point ``g``: ``default_rng([seed, g, r])``.
+def realization_rng(seed: int, grid_index: int, realization: int) -> NormalStream:
+    """The random stream of realization ``r`` at grid point ``g``: :class:`~drill_twin.core.normals.NormalStream`.
 
-    Independent of scheduling (worker count, cluster, resume), so every path gives the
-    same answer for the same seed.
+    Counter-based (normal j is a function of (seed, g, r, j) alone), so it is independent of
+    scheduling (worker count, cluster, resume, block, lane): every path gives the same answer
+    for the same seed, and the compiled step draws the normals itself.
     """
-    return np.random.default_rng([int(seed), int(grid_index), int(realization)])
+    return NormalStream(int(seed), int(grid_index), int(realization))
 
 
 def window_start_index(n_records: int, period_s: float, window_s: float) -> int:
@@ -128,28 +132,43 @@ def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Seque
     cc = controller_coeffs(cfg)
     rec = np.zeros((n_rec + 1, len(REC_COLUMNS), R)) if record else None
     chunk_records = max(1, int(round(time_chunk_s / cm.period_s)))
-    buf = np.zeros((R, chunk_records * cm.n_sub)) if stochastic else None  # per realization, contiguous
+    counters = stochastic and all(isinstance(g, NormalStream) for g in rngs)
+    streams = np.array([g.words() for g in rngs], dtype=np.uint64).reshape(-1, 4) if counters else None
+    # other generators (numpy's): their normals are drawn here, per realization, and handed to the step
+    buf = np.zeros((R, chunk_records * cm.n_sub)) if stochastic and not counters else None
     w_bound = speed_bound(cfg.omega_set)
     done = 0
     if law is not None:
-        _run_law(cm, cfg, law, x, rngs, buf, n_rec, chunk_records, ctrl, w_bound, i_win, wmax, wmin, blow, rec)
+        _run_law(cm, cfg, law, x, rngs, buf, streams, n_rec, chunk_records, ctrl, w_bound, i_win, wmax, wmin, blow,
+                 rec)
+        _store_positions(rngs, streams)
         return RunResult(x=x, w_max=wmax, w_min=wmin, blowup_index=blow, records=rec, period_s=cm.period_s,
                          compiled=cm)
     while done < n_rec:
         m = min(chunk_records, n_rec - done)
         steps = m * cm.n_sub
         normals = None
-        if stochastic:
+        if buf is not None:
             for r, g in enumerate(rngs):
                 g.standard_normal(out=buf[r, :steps])
             normals = buf
-        advance(cm, x, cfg.wob_n, m, mode=mode, cc=cc, ctrl=ctrl, normals=normals, w_bound=w_bound, rec0=done,
-                i_win=i_win, wmax=wmax, wmin=wmin, blow=blow, rec=None if rec is None else rec[done: done + m + 1])
+        advance(cm, x, cfg.wob_n, m, mode=mode, cc=cc, ctrl=ctrl, normals=normals, streams=streams, w_bound=w_bound,
+                rec0=done, i_win=i_win, wmax=wmax, wmin=wmin, blow=blow,
+                rec=None if rec is None else rec[done: done + m + 1])
         done += m
+    _store_positions(rngs, streams)
     return RunResult(x=x, w_max=wmax, w_min=wmin, blowup_index=blow, records=rec, period_s=cm.period_s, compiled=cm)
 
 
-def _run_law(cm, cfg, law, x, rngs, buf, n_rec, chunk_records, ctrl, w_bound, i_win, wmax, wmin, blow, rec):  # noqa: ANN001
+def _store_positions(rngs, streams) -> None:  # noqa: ANN001
+    """Hand the step's stream positions back to the NormalStreams (a caller may draw on)."""
+    if streams is not None:
+        for g, row in zip(rngs, streams):
+            g.position = int(row[3])
+
+
+def _run_law(cm, cfg, law, x, rngs, buf, streams, n_rec, chunk_records, ctrl, w_bound, i_win, wmax, wmin, blow,  # noqa: ANN001
+             rec):
     """:func:`run`'s loop under a plug-in law: one call of the law, then one held control period."""
     R = x.shape[1]
     n_sub = cm.n_sub
@@ -169,8 +188,8 @@ def _run_law(cm, cfg, law, x, rngs, buf, n_rec, chunk_records, ctrl, w_bound, i_
             ctrl[3] = u
             if zp is not None:
                 zp[:] = buf[:, c * n_sub:(c + 1) * n_sub]
-            advance(cm, x, cfg.wob_n, 1, mode=HELD, ctrl=ctrl, normals=zp, w_bound=w_bound, rec0=i, i_win=i_win,
-                    wmax=wmax, wmin=wmin, blow=blow, rec=None if rec is None else rec[i: i + 2])
+            advance(cm, x, cfg.wob_n, 1, mode=HELD, ctrl=ctrl, normals=zp, streams=streams, w_bound=w_bound, rec0=i,
+                    i_win=i_win, wmax=wmax, wmin=wmin, blow=blow, rec=None if rec is None else rec[i: i + 2])
         done += m
 
 

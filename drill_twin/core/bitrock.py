@@ -1,6 +1,6 @@
 """Bit-rock laws (Eq. 5 and two static-friction families) and the coupled process (Eq. 14-18).
 
-Every law is written once here, as compiled scalar code (:func:`law_shape`, :func:`law_magnitude`)
+Every law is written once here, as compiled vector code (:func:`vlaw`, on :mod:`.simd` lanes)
 that the one integrator step (:mod:`.step`) inlines for R = 1 (the ROS plant, ``simulate``) and
 for R realizations (the Monte Carlo). :func:`bit_torque` evaluates the very same code on numpy
 arrays (calibration fits, plots, reports).
@@ -28,6 +28,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from ..config import LAWS, BitRockParams, StochasticParams
+from .simd import LANES, exp2i, fma, select_ge0, splat, vabs, vfloor, vload, vmax, vmin, vstore
 
 __all__ = [
     "LAWS",
@@ -35,10 +36,8 @@ __all__ = [
     "LAW_COEFFS",
     "LAW_BOUNDS",
     "law_vector",
-    "law_shape",
-    "law_magnitude",
-    "tanh_scale",
-    "tanh_into",
+    "vlaw",
+    "vtanh",
     "tanh_array",
     "bit_torque",
     "friction_shape",
@@ -78,86 +77,113 @@ def law_vector(p: BitRockParams) -> tuple[int, NDArray[np.float64]]:
 
 
 # --------------------------------------------------------------------------- the laws, compiled
-@njit(cache=True, inline="always", error_model="numpy")
-def tanh_scale(law, c):
-    """k in the law's tanh(k w): a1 for Eq. 5, 1/eps for the sign regularisation."""
-    return c[1] if law == EQ5 else c[4] if law == STRIBECK else c[3]
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def law_shape(law, c, w, t):
-    """Tb / (Wob R m) at bit speed ``w`` [rad/s], given ``t = tanh(tanh_scale * w)``."""
-    if law == EQ5:
-        return t + c[2] * w / (1.0 + c[3] * w * w)
-    aw = abs(w)
-    if law == STRIBECK:
-        return (c[1] + (c[0] - c[1]) * math.exp(-aw * c[2])) * t + c[3] * w
-    return max(c[0] - c[1] * aw, c[2]) * t
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def law_magnitude(law, c, stochastic, a0m, hH):
-    """The law's multiplier m: a0 (Eq. 5), 1 (others); stochastic: a0m (h+H)^2, resp. (h+H)^2."""
-    if stochastic:
-        return a0m * (hH * hH) if law == EQ5 else hH * hH
-    return c[0] if law == EQ5 else 1.0
-
-
-# --------------------------------------------------------------------------- tanh
+# Written on LANES-wide vectors (:mod:`.simd`): the step evaluates them for LANES realizations at
+# once, R = 1 runs in lane 0 of the same code, and :func:`bit_torque` pads arrays into the same
+# vectors, so every path gets the same bits.
 _LN2_HI = 6.93147180369123816490e-01
 _LN2_LO = 1.90821492927058770002e-10
 _INV_LN2 = 1.44269504088896338700e+00
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def tanh_into(y, out, bits):
-    """out = tanh(y) elementwise, written so that LLVM vectorises it (no libm call).
+def expm1_parts(x):
+    """(s, p) with expm1(x) = s p + (s - 1) and s = 2^n, for x in [-40, 0].
 
-    tanh|y| = -m / (2 + m) with m = expm1(-2|y|): Cody-Waite reduction by ln 2, the
-    Taylor series of expm1 to degree 14 on |r| <= ln2/2, and 2^n built from its bits.
+    Cody-Waite reduction by ln 2 (n = round(x / ln 2)), then the Taylor series of expm1 to
+    degree 14 on |r| <= ln2/2 in Horner form with fused multiply-adds; no libm call.
+    """
+    nn = vfloor(fma(x, _INV_LN2, 0.5))
+    q = fma(nn, -_LN2_LO, fma(nn, -_LN2_HI, x))
+    p = fma(q, 1 / 87178291200, 1 / 6227020800)
+    p = fma(q, p, 1 / 479001600)
+    p = fma(q, p, 1 / 39916800)
+    p = fma(q, p, 1 / 3628800)
+    p = fma(q, p, 1 / 362880)
+    p = fma(q, p, 1 / 40320)
+    p = fma(q, p, 1 / 5040)
+    p = fma(q, p, 1 / 720)
+    p = fma(q, p, 1 / 120)
+    p = fma(q, p, 1 / 24)
+    p = fma(q, p, 1 / 6)
+    p = fma(q, p, 0.5)
+    p = fma(q, p, 1.0)
+    return exp2i(nn), p * q
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def vtanh(y):
+    """tanh(y) lane by lane: tanh|y| = -m / (2 + m) with m = expm1(-2|y|).
+
     Within 3 ulp of ``math.tanh`` over the whole line (``test_step.py`` checks it);
     saturates to +-1 for |y| >= 20 exactly as the libm tanh does in double precision.
     """
-    R = y.size
-    scale = bits.view(np.float64)
-    for r in range(R):
-        x = -2.0 * min(abs(y[r]), 20.0)
-        n = math.floor(x * _INV_LN2 + 0.5)
-        q = (x - n * _LN2_HI) - n * _LN2_LO
-        out[r] = q * (1.0 + q * (1 / 2 + q * (1 / 6 + q * (1 / 24 + q * (1 / 120 + q * (1 / 720 + q * (
-            1 / 5040 + q * (1 / 40320 + q * (1 / 362880 + q * (1 / 3628800 + q * (1 / 39916800 + q * (
-                1 / 479001600 + q * (1 / 6227020800 + q * (1 / 87178291200))))))))))))))
-        bits[r] = (np.int64(n) + 1023) << 52
-    for r in range(R):
-        sc = scale[r]
-        m = sc * out[r] + (sc - 1.0)
-        t = -m / (2.0 + m)
-        out[r] = t if y[r] >= 0 else -t
+    s, p = expm1_parts(-2.0 * vmin(vabs(y), 20.0))
+    m = fma(s, p, s - 1.0)
+    t = -m / (2.0 + m)
+    return select_ge0(y, t, -t)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def vexp_neg(x):
+    """exp(x) for x <= 0 lane by lane (x below -40 is taken as -40: exp(-40) = 4e-18)."""
+    s, p = expm1_parts(vmax(x, -40.0))
+    return fma(s, p, s)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def vlaw(law, c, w, hH, stochastic, a0m):
+    """THE bit-rock law: Tb / (Wob R) [m] at bit speed ``w`` [rad/s] (vectors), magnitude included.
+
+    ``c`` is the tuple of the packed coefficients (:func:`law_vector`), ``hH`` = h + H (used when
+    ``stochastic``: the magnitude is a0m (h+H)^2 for Eq. 5, (h+H)^2 for the others).
+    """
+    c0, c1, c2, c3, c4 = c
+    if law == EQ5:
+        t = vtanh(c1 * w)
+        shape = t + c2 * w / fma(c3 * w, w, 1.0)
+        return a0m * (hH * hH) * shape if stochastic else c0 * shape
+    aw = vabs(w)
+    if law == STRIBECK:
+        t = vtanh(c4 * w)
+        shape = fma(fma(splat(c0 - c1), vexp_neg(-aw * c2), c1), t, c3 * w)
+    else:
+        t = vtanh(c3 * w)
+        shape = vmax(fma(-c1, aw, c0), c2) * t
+    return hH * hH * shape if stochastic else shape
 
 
 @njit(cache=True, error_model="numpy")
 def tanh_array(y):
-    """:func:`tanh_into` on a 1-D array."""
-    out = np.empty_like(y)
-    bits = np.empty(y.size, dtype=np.int64)
-    tanh_into(y, out, bits)
+    """:func:`vtanh` on a 1-D float64 array."""
+    R = y.size
+    out = np.empty(R)
+    buf = np.zeros(LANES)
+    for b0 in range(0, R, LANES):
+        nb = min(LANES, R - b0)
+        for r in range(nb):
+            buf[r] = y[b0 + r]
+        vstore(buf, 0, vtanh(vload(buf, 0)))
+        for r in range(nb):
+            out[b0 + r] = buf[r]
     return out
 
 
 @njit(cache=True, error_model="numpy")
 def _torque_array(law, c, wr, w, stochastic, a0m, hH):
-    """Tb [N m] for arrays w and hH (= h + H), with the kernel's operations and order."""
+    """Tb [N m] for arrays w and hH (= h + H): wr * :func:`vlaw`, as the step computes it."""
     R = w.size
-    k = tanh_scale(law, c)
-    y = np.empty(R)
-    t = np.empty(R)
-    bits = np.empty(R, dtype=np.int64)
-    for r in range(R):
-        y[r] = k * w[r]
-    tanh_into(y, t, bits)
+    ct = (c[0], c[1], c[2], c[3], c[4])
     out = np.empty(R)
-    for r in range(R):
-        out[r] = wr * law_magnitude(law, c, stochastic, a0m, hH[r]) * law_shape(law, c, w[r], t[r])
+    wb = np.zeros(LANES)
+    hb = np.ones(LANES)
+    for b0 in range(0, R, LANES):
+        nb = min(LANES, R - b0)
+        for r in range(nb):
+            wb[r] = w[b0 + r]
+            hb[r] = hH[b0 + r]
+        vstore(wb, 0, wr * vlaw(law, ct, vload(wb, 0), vload(hb, 0), stochastic, a0m))
+        for r in range(nb):
+            out[b0 + r] = wb[r]
     return out
 
 

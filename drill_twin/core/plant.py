@@ -15,6 +15,7 @@ from ..config import TwinConfig
 from ..errors import BlowUpError
 from .bitrock import burn_in_h
 from .integrator import Plant
+from .normals import NormalStream
 from .step import speed_bound, substeps
 from .string import build_model
 
@@ -38,12 +39,12 @@ class TwinPlant:
     """
 
     def __init__(self, cfg: TwinConfig, period_s: float, x0: NDArray[np.float64] | None = None,
-                 rng: np.random.Generator | None = None, burn_in: bool = True) -> None:
+                 rng: NormalStream | np.random.Generator | None = None, burn_in: bool = True) -> None:
         self.cfg = cfg
         self.plant = make_plant(cfg)
         self.n_sub = substeps_per_period(period_s, cfg.dt_s)
         self.period_s = self.n_sub * cfg.dt_s
-        self.rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+        self.rng = rng if rng is not None else NormalStream(cfg.seed)
         self.x = self.plant.rest_state() if x0 is None else np.array(x0, dtype=float)
         self.wob_n = cfg.wob_n
         self.t = 0.0

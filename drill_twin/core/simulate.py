@@ -18,6 +18,7 @@ from ..config import TwinConfig
 from .batch import run
 from .controllers import PIController
 from .integrator import blowup_error
+from .normals import NormalStream, stream_for
 from .plant import make_plant
 from .severity import severity
 from .step import speed_bound
@@ -69,7 +70,7 @@ def make_controller(cfg: TwinConfig) -> PIController:
 
 def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None = None,
              x0: NDArray[np.float64] | None = None, seed: int | Sequence[int] | None = None, window_s: float = 60.0,
-             record_period_s: float = 0.01, rng: np.random.Generator | None = None,
+             record_period_s: float = 0.01, rng: NormalStream | np.random.Generator | None = None,
              controller: str | None = None) -> SimResult:
     """Simulate ``duration_s`` seconds.
 
@@ -110,7 +111,7 @@ def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None 
             raise ValueError(f"unknown start {start!r}")
     x0 = np.array(x0, dtype=float)
     if rng is None:
-        rng = np.random.default_rng(cfg.seed if seed is None else seed)
+        rng = stream_for(cfg.seed if seed is None else seed)
     rngs = [rng] if cfg.stochastic is not None else None
     res = run(cfg, duration_s, x0, rngs, window_s=window_s, record_period_s=record_period_s, record=True, law=law)
     if res.blowup_index[0] >= 0:

@@ -36,8 +36,10 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ..config import TwinConfig
-from .bitrock import law_magnitude, law_shape, law_vector, tanh_into, tanh_scale
-from .controllers import CtrlCoeffs, ctrl_coeffs, pi_law, pi_sample
+from .bitrock import law_vector, vlaw
+from .controllers import CtrlCoeffs, ctrl_coeffs, pi_sample
+from .normals import fill_lanes
+from .simd import LANES, fma, lane, select_gt, splat, uload, vabs, vload, vmax, vstore
 from .state import StateLayout
 from .string import StringModel, build_model
 
@@ -146,238 +148,344 @@ def compile_twin(cfg: TwinConfig, period_s: float) -> CompiledModel:
 
 
 # --------------------------------------------------------------------------- compiled parts
-@njit(cache=True, inline="always", error_model="numpy")
-def _top_row(cphi, cw, x, n, r):
-    """(A x)[top speed row] of realization r: minus the string torque on the top drive over Ir."""
-    return cphi[0, 1] * x[0, r] + cphi[0, 2] * x[1, r] + cw[0, 1] * x[n, r] + cw[0, 2] * x[n + 1, r]
+# A block is LANES realizations (one vector per state row). Its arrays are flat, row i at
+# [i * L, (i + 1) * L): x (the state), k1 (the predictor's slopes), xp (the predicted state).
+L = LANES
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _drift(sc, law, lc, cc, mode, cphi, cw, wr, x, held, out, n, R, yb, tb, bits):
-    """Drift dx/dt of x (S, R) into out (S, R), velocity and extra rows only.
+def _row(a0, a1, a2, b0, b1, b2, pm, p0, p1, wm, w0, w1):
+    """(A x) of one velocity row: its three twist and three speed neighbours (fused, left to right)."""
+    v = fma(a1, p0, a0 * pm)
+    v = fma(a2, p1, v)
+    v = fma(b0, wm, v)
+    v = fma(b1, w0, v)
+    return fma(b2, w1, v)
 
-    The twist rows are (A x)[i] = x[n + i] exactly: callers read x[n + i] instead of out[i].
-    """
-    it = n
-    ib = 2 * n - 1
-    ih = 2 * n
-    iz = 2 * n + 1
-    ilp = 2 * n + 2
-    for r in range(R):
-        out[n, r] = _top_row(cphi, cw, x, n, r)
-    for i in range(1, n - 1):
-        a0, a1, a2 = cphi[i, 0], cphi[i, 1], cphi[i, 2]
-        b0, b1, b2 = cw[i, 0], cw[i, 1], cw[i, 2]
-        for r in range(R):
-            out[n + i, r] = (a0 * x[i - 1, r] + a1 * x[i, r] + a2 * x[i + 1, r]
-                             + b0 * x[n + i - 1, r] + b1 * x[n + i, r] + b2 * x[n + i + 1, r])
-    m = n - 1
-    for r in range(R):
-        out[n + m, r] = (cphi[m, 0] * x[m - 1, r] + cphi[m, 1] * x[m, r]
-                         + cw[m, 0] * x[n + m - 1, r] + cw[m, 1] * x[n + m, r])
-    inv_top = sc.inv_top
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _vpi_law(cc, w_top, t_hat, z, lp):
+    """:func:`~drill_twin.core.controllers.pi_law` lane by lane, the same operations in the same order."""
+    e = cc.omega - w_top
+    dlp = splat(0.0)
+    if cc.ztorque != 0.0:
+        e = e - cc.mobility * (t_hat - lp) / cc.impedance
+        dlp = (t_hat - lp) / cc.tau
+    u = cc.kp * e + cc.ki * z
+    lim = cc.limit
+    zero = splat(0.0)
+    dz = select_gt(u, lim, select_gt(e, 0.0, zero, e), select_gt(-lim, u, select_gt(0.0, e, zero, e), e))
+    return select_gt(u, lim, splat(lim), select_gt(-lim, u, splat(-lim), u)), dz, dlp
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _top(sc, cc, mode, row, w, held, z, lp):
+    """(top-drive acceleration, dz/dt, dlp/dt) given the top row of A x: the drive torque over Ir."""
     if mode == CONTINUOUS:
-        mir = -sc.ir
-        for r in range(R):
-            u, dz, dlp = pi_law(cc, x[it, r], mir * out[it, r], x[iz, r], x[ilp, r])
-            out[iz, r] = dz
-            out[ilp, r] = dlp
-            out[it, r] += u * inv_top
-    else:
-        for r in range(R):
-            out[it, r] += held[r] * inv_top
-            out[iz, r] = 0.0
-            out[ilp, r] = 0.0
-    k = tanh_scale(law, lc)
-    for r in range(R):
-        yb[r] = k * x[ib, r]
-    tanh_into(yb, tb, bits)
-    inv_bit = sc.inv_bit
+        u, dz, dlp = _vpi_law(cc, w, -sc.ir * row, z, lp)
+        return fma(u, sc.inv_top, row), dz, dlp
+    zero = splat(0.0)
+    return fma(held, sc.inv_top, row), zero, zero
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _bit(sc, law, lct, wr, row, w, H):
+    """(bit acceleration, dH/dt) given the bit row of A x: minus the torque on bit over the bit inertia."""
     if sc.stochastic != 0.0:
-        a0m, h, mnu1 = sc.a0m, sc.h, -sc.nu1
-        for r in range(R):
-            w = x[ib, r]
-            H = x[ih, r]
-            out[ih, r] = mnu1 * w * w * H
-            out[ib, r] -= wr * law_magnitude(law, lc, True, a0m, h + H) * law_shape(law, lc, w, tb[r]) * inv_bit
+        tb = vlaw(law, lct, w, H + sc.h, True, sc.a0m)
+        return fma(-wr * sc.inv_bit, tb, row), (-sc.nu1 * w) * w * H
+    tb = vlaw(law, lct, w, splat(1.0), False, 0.0)
+    return fma(-wr * sc.inv_bit, tb, row), splat(0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n):
+    """Slopes k1 = f(x) (velocity and extra rows) and xp = x + dt k1 (all rows), one pass over the rows."""
+    it = n * L
+    ih = 2 * n * L
+    iz = ih + L
+    ilp = iz + L
+    zero = splat(0.0)
+    p0 = vload(x, 0)
+    p1 = vload(x, L)
+    w0 = vload(x, it)
+    w1 = vload(x, it + L)
+    z = vload(x, iz)
+    lp = vload(x, ilp)
+    acc, dz, dlp = _top(sc, cc, mode, _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2],
+                                           zero, p0, p1, zero, w0, w1), w0, vload(held, 0), z, lp)
+    vstore(k1, it, acc)
+    vstore(xp, it, fma(acc, dt, w0))
+    vstore(xp, 0, fma(w0, dt, p0))
+    vstore(k1, iz, dz)
+    vstore(k1, ilp, dlp)
+    vstore(xp, iz, fma(dz, dt, z))
+    vstore(xp, ilp, fma(dlp, dt, lp))
+    pm, p0, wm, w0 = p0, p1, w0, w1
+    for i in range(1, n - 1):
+        p1 = vload(x, (i + 1) * L)
+        w1 = vload(x, it + (i + 1) * L)
+        acc = _row(cphi[i, 0], cphi[i, 1], cphi[i, 2], cw[i, 0], cw[i, 1], cw[i, 2], pm, p0, p1, wm, w0, w1)
+        vstore(k1, it + i * L, acc)
+        vstore(xp, it + i * L, fma(acc, dt, w0))
+        vstore(xp, i * L, fma(w0, dt, p0))
+        pm, p0, wm, w0 = p0, p1, w0, w1
+    m = n - 1
+    H = vload(x, ih)
+    acc, dh = _bit(sc, law, lct, wr, _row(cphi[m, 0], cphi[m, 1], 0.0, cw[m, 0], cw[m, 1], 0.0,
+                                          pm, p0, zero, wm, w0, zero), w0, H)
+    vstore(k1, it + m * L, acc)
+    vstore(xp, it + m * L, fma(acc, dt, w0))
+    vstore(xp, m * L, fma(w0, dt, p0))
+    vstore(k1, ih, dh)
+    vstore(xp, ih, fma(dh, dt, H))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _correct(sc, law, lct, cc, mode, cphi, cw, wr, xp, held, k1, x, hdt, n):
+    """x += hdt (k1 + f(xp)) (twist rows: hdt (w + wp)), one pass over the rows."""
+    it = n * L
+    ih = 2 * n * L
+    iz = ih + L
+    ilp = iz + L
+    zero = splat(0.0)
+    p0 = vload(xp, 0)
+    p1 = vload(xp, L)
+    w0 = vload(xp, it)
+    w1 = vload(xp, it + L)
+    acc, dz, dlp = _top(sc, cc, mode, _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2],
+                                           zero, p0, p1, zero, w0, w1), w0, vload(held, 0), vload(xp, iz),
+                        vload(xp, ilp))
+    wx = vload(x, it)
+    vstore(x, it, fma(vload(k1, it) + acc, hdt, wx))
+    vstore(x, 0, fma(wx + w0, hdt, vload(x, 0)))
+    if mode == CONTINUOUS:  # (held/sampled: dz = dlp = 0, so z and lp stay exactly)
+        vstore(x, iz, fma(vload(k1, iz) + dz, hdt, vload(x, iz)))
+        vstore(x, ilp, fma(vload(k1, ilp) + dlp, hdt, vload(x, ilp)))
+    pm, p0, wm, w0 = p0, p1, w0, w1
+    for i in range(1, n - 1):
+        p1 = vload(xp, (i + 1) * L)
+        w1 = vload(xp, it + (i + 1) * L)
+        acc = _row(cphi[i, 0], cphi[i, 1], cphi[i, 2], cw[i, 0], cw[i, 1], cw[i, 2], pm, p0, p1, wm, w0, w1)
+        wx = vload(x, it + i * L)
+        vstore(x, it + i * L, fma(vload(k1, it + i * L) + acc, hdt, wx))
+        vstore(x, i * L, fma(wx + w0, hdt, vload(x, i * L)))
+        pm, p0, wm, w0 = p0, p1, w0, w1
+    m = n - 1
+    acc, dh = _bit(sc, law, lct, wr, _row(cphi[m, 0], cphi[m, 1], 0.0, cw[m, 0], cw[m, 1], 0.0,
+                                          pm, p0, zero, wm, w0, zero), w0, vload(xp, ih))
+    wx = vload(x, it + m * L)
+    vstore(x, it + m * L, fma(vload(k1, it + m * L) + acc, hdt, wx))
+    vstore(x, m * L, fma(wx + w0, hdt, vload(x, m * L)))
+    vstore(x, ih, fma(vload(k1, ih) + dh, hdt, vload(x, ih)))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, row, n, nb, buf):
+    """rec[row] = (w_bit, w_top, drive torque, TOB, H) of the block's first nb lanes (see REC_COLUMNS)."""
+    it = n * L
+    ib = (2 * n - 1) * L
+    ih = 2 * n * L
+    wt = vload(x, it)
+    wb = vload(x, ib)
+    H = vload(x, ih)
+    if mode == CONTINUOUS:
+        top = _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2], splat(0.0), vload(x, 0), vload(x, L),
+                   splat(0.0), wt, vload(x, it + L))
+        u = _vpi_law(cc, wt, -sc.ir * top, vload(x, ih + L), vload(x, ih + 2 * L))[0]
     else:
-        for r in range(R):
-            w = x[ib, r]
-            out[ih, r] = 0.0
-            out[ib, r] -= wr * law_magnitude(law, lc, False, 0.0, 1.0) * law_shape(law, lc, w, tb[r]) * inv_bit
-
-
-@njit(cache=True, error_model="numpy")
-def _record(sc, law, lc, cc, mode, cphi, cw, wr, x, held, rec, row, n, R, yb, tb, bits):
-    """rec[row] = (w_bit, w_top, drive torque, TOB, H) per realization (see REC_COLUMNS)."""
-    ib = 2 * n - 1
-    ih = 2 * n
-    k = tanh_scale(law, lc)
-    for r in range(R):
-        yb[r] = k * x[ib, r]
-    tanh_into(yb, tb, bits)
-    st = sc.stochastic != 0.0
-    for r in range(R):
-        w = x[ib, r]
-        H = x[ih, r]
-        rec[row, 0, r] = w
-        rec[row, 1, r] = x[n, r]
-        if mode == CONTINUOUS:
-            t_hat = -sc.ir * _top_row(cphi, cw, x, n, r)
-            rec[row, 2, r] = pi_law(cc, x[n, r], t_hat, x[2 * n + 1, r], x[2 * n + 2, r])[0]
-        else:
-            rec[row, 2, r] = held[r]
-        rec[row, 3, r] = wr * law_magnitude(law, lc, st, sc.a0m, sc.h + H) * law_shape(law, lc, w, tb[r])
-        rec[row, 4, r] = H
-
-
-BLOCK = 32  # realizations per cache block: 4 working arrays of (2n+3) x 32 doubles fit in L1
+        u = vload(held, 0)
+    if sc.stochastic != 0.0:
+        tb = wr * vlaw(law, lct, wb, H + sc.h, True, sc.a0m)
+    else:
+        tb = wr * vlaw(law, lct, wb, splat(1.0), False, 0.0)
+    vstore(buf, 0, wb)
+    vstore(buf, L, wt)
+    vstore(buf, 2 * L, u)
+    vstore(buf, 3 * L, tb)
+    vstore(buf, 4 * L, H)
+    for j in range(5):
+        for r in range(nb):
+            rec[row, j, r] = buf[j * L + r]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x, z, sqdt, n_chunks, n_sub, rec0, i_win, ctrl,
+def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x, z, streams, sqdt, n_chunks, n_sub, rec0, i_win, ctrl,
              wmax, wmin, blow, rec):
-    """Run :func:`_advance_block` on cache-sized blocks of realizations (see :func:`advance`)."""
-    R = x.shape[1]
-    steps = n_chunks * n_sub
-    noisy = z.shape[1] > 0
+    """Run :func:`_advance_block` on blocks of LANES realizations (see :func:`advance`).
+
+    A last, partial block is padded with copies of its last realization (their results are dropped).
+    """
+    S, R = x.shape
     recording = rec.shape[0] > 0
-    for b0 in range(0, R, BLOCK):
-        b1 = min(R, b0 + BLOCK)
-        nb = b1 - b0
-        dW = np.zeros((steps if noisy else 0, nb))
-        if noisy:
-            for r in range(nb):
-                for k in range(steps):
-                    dW[k, r] = sqdt * z[b0 + r, k]
-        xb = np.ascontiguousarray(x[:, b0:b1])
-        cb = np.ascontiguousarray(ctrl[:, b0:b1])
-        hi = np.ascontiguousarray(wmax[b0:b1])
-        lo = np.ascontiguousarray(wmin[b0:b1])
-        bl = np.ascontiguousarray(blow[b0:b1])
-        rb = np.ascontiguousarray(rec[:, :, b0:b1]) if recording else rec[:, :, 0:0]
-        _advance_block(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, xb, dW, n_chunks, n_sub, rec0, i_win, cb,
-                       hi, lo, bl, rb)
-        x[:, b0:b1] = xb
-        ctrl[:, b0:b1] = cb
-        wmax[b0:b1] = hi
-        wmin[b0:b1] = lo
-        blow[b0:b1] = bl
-        if recording:
-            rec[:, :, b0:b1] = rb
+    xb = np.empty(S * L)
+    cb = np.empty(4 * L)
+    kw = np.zeros(5 * L, dtype=np.uint64)
+    bl = np.empty(L, dtype=np.int64)
+    hi = np.empty(L)
+    lo = np.empty(L)
+    gen = streams.shape[0] > 0
+    for b0 in range(0, R, L):
+        nb = min(L, R - b0)
+        for r in range(L):
+            rr = b0 + min(r, nb - 1)
+            for i in range(S):
+                xb[i * L + r] = x[i, rr]
+            for i in range(4):
+                cb[i * L + r] = ctrl[i, rr]
+            bl[r] = blow[rr]
+            hi[r] = wmax[rr]
+            lo[r] = wmin[rr]
+            if gen:
+                kw[r] = streams[rr, 0] & np.uint64(0xFFFFFFFF)
+                kw[L + r] = streams[rr, 0] >> np.uint64(32)
+                kw[2 * L + r] = streams[rr, 1]
+                kw[3 * L + r] = streams[rr, 2]
+                kw[4 * L + r] = streams[rr, 3]
+        _advance_block(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, xb, z, kw if gen else kw[:0], sqdt, b0, nb,
+                       n_chunks, n_sub, rec0, i_win, cb, hi, lo, bl, rec[:, :, b0:b0 + nb] if recording else rec)
+        for r in range(nb):
+            rr = b0 + r
+            for i in range(S):
+                x[i, rr] = xb[i * L + r]
+            for i in range(4):
+                ctrl[i, rr] = cb[i * L + r]
+            blow[rr] = bl[r]
+            wmax[rr] = hi[r]
+            wmin[rr] = lo[r]
+            if gen:
+                streams[rr, 3] += np.uint64(n_chunks * n_sub)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _advance_block(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x, dW, n_chunks, n_sub, rec0, i_win, ctrl,
-                   wmax, wmin, blow, rec):
-    S, R = x.shape
+def _advance_block(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x, z, kw, sqdt, b0, nb, n_chunks, n_sub, rec0,
+                   i_win, ctrl, wmax, wmin, blow, rec):
+    """Advance one block (flat arrays: x (S L), ctrl (4 L); extrema, blow (L,)).
+
+    The Wiener increments are sqdt times the normals: drawn here from the lanes' streams when
+    ``kw`` (5 L words: key low, key high, g, r, position) is given, else read from ``z``
+    (realization b0 + lane, in draw order; empty when deterministic).
+    """
+    S = x.size // L
     n = (S - 3) // 2
-    ib = 2 * n - 1
-    ih = 2 * n
-    iz = 2 * n + 1
-    ilp = 2 * n + 2
+    it = n * L
+    ib = (2 * n - 1) * L
+    ih = 2 * n * L
+    iz = ih + L
+    ilp = iz + L
     dt = sc.dt
     hdt = 0.5 * dt
     nu2 = sc.nu2
-    noisy = dW.shape[0] > 0
+    gen = kw.size > 0
+    noisy = gen or z.shape[1] > 0
     recording = rec.shape[0] > 0
-    k1 = np.zeros((S, R))
-    k2 = np.zeros((S, R))
-    xp = np.empty((S, R))
-    g1 = np.zeros(R)
-    yb = np.empty(R)
-    tb = np.empty(R)
-    bits = np.empty(R, dtype=np.int64)
-    held = ctrl[3]
+    lct = (lc[0], lc[1], lc[2], lc[3], lc[4])
+    k1 = np.zeros(S * L)
+    xp = np.empty(S * L)
+    held = np.empty(L)
+    buf = np.empty(5 * L)
+    dwc = np.zeros(n_sub * L)
+    seq = np.empty((2 * (n_sub // 2) + 2) * L)
+    for r in range(L):
+        held[r] = ctrl[3 * L + r]
     for c in range(n_chunks):
-        if mode == SAMPLED:  # the sampled PI at the start of each control period
-            for r in range(R):
-                torque, zn, lpn = pi_sample(cc, sc.period, sc.ir, x[n, r], ctrl[0, r], ctrl[1, r],
-                                            ctrl[2, r] != 0.0, x[iz, r], x[ilp, r])
-                x[iz, r] = zn
-                x[ilp, r] = lpn
-                ctrl[0, r] = x[n, r]
-                ctrl[1, r] = torque
-                ctrl[2, r] = 1.0
+        if mode == SAMPLED:  # the sampled PI at the start of each control period (scalar: controller_node's bits)
+            for r in range(L):
+                torque, zn, lpn = pi_sample(cc, sc.period, sc.ir, x[it + r], ctrl[r], ctrl[L + r],
+                                            ctrl[2 * L + r] != 0.0, x[iz + r], x[ilp + r])
+                x[iz + r] = zn
+                x[ilp + r] = lpn
+                ctrl[r] = x[it + r]
+                ctrl[L + r] = torque
+                ctrl[2 * L + r] = 1.0
+                ctrl[3 * L + r] = torque
                 held[r] = torque
         if recording and c == 0 and rec0 == 0:
-            _record(sc, law, lc, cc, mode, cphi, cw, wr, x, held, rec, 0, n, R, yb, tb, bits)
+            _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, 0, n, nb, buf)
+        if gen:
+            fill_lanes(uload(kw, 0), uload(kw, L), uload(kw, 2 * L), uload(kw, 3 * L),
+                       uload(kw, 4 * L) + np.uint64(c * n_sub), n_sub, sqdt, seq, dwc)
+        elif noisy:
+            for r in range(L):
+                rr = b0 + min(r, nb - 1)
+                for s in range(n_sub):
+                    dwc[s * L + r] = sqdt * z[rr, c * n_sub + s]
         for s in range(n_sub):
-            k = c * n_sub + s
-            _drift(sc, law, lc, cc, mode, cphi, cw, wr, x, held, k1, n, R, yb, tb, bits)
-            for i in range(n):  # twist rows: k1[i] = x[n + i]
-                for r in range(R):
-                    xp[i, r] = x[n + i, r] * dt + x[i, r]
-            for i in range(n, S):
-                for r in range(R):
-                    xp[i, r] = k1[i, r] * dt + x[i, r]
+            _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n)
             if noisy:
-                for r in range(R):
-                    g1[r] = nu2 * x[ib, r]
-                    xp[ih, r] += g1[r] * dW[k, r]
-            _drift(sc, law, lc, cc, mode, cphi, cw, wr, xp, held, k2, n, R, yb, tb, bits)
-            for i in range(n):  # twist rows first (k1 = x[n + i], k2 = xp[n + i]), then the rest
-                for r in range(R):
-                    x[i, r] += (x[n + i, r] + xp[n + i, r]) * hdt
-            for i in range(n, S):  # (held/sampled: dz = dlp = 0, so z and lp stay exactly)
-                for r in range(R):
-                    x[i, r] += (k1[i, r] + k2[i, r]) * hdt
+                dw = vload(dwc, s * L)
+                g1 = nu2 * vload(x, ib)
+                vstore(xp, ih, fma(g1, dw, vload(xp, ih)))
+            _correct(sc, law, lct, cc, mode, cphi, cw, wr, xp, held, k1, x, hdt, n)
             if noisy:
-                for r in range(R):
-                    x[ih, r] += 0.5 * (g1[r] + nu2 * xp[ib, r]) * dW[k, r]
+                vstore(x, ih, fma(0.5 * (g1 + nu2 * vload(xp, ib)), dw, vload(x, ih)))
         rec_i = rec0 + c + 1
-        for r in range(R):
+        bad = splat(0.0)  # NaN in a lane where any row is not finite (inf * 0 = NaN)
+        for i in range(S):
+            bad = fma(vload(x, i * L), 0.0, bad)
+        top = splat(0.0)
+        for i in range(n, 2 * n):
+            top = vmax(top, vabs(vload(x, i * L)))
+        for r in range(L):
             if blow[r] < 0:
-                ok = True
-                for i in range(S):
-                    if not math.isfinite(x[i, r]):
-                        ok = False
-                for i in range(n, 2 * n):
-                    if abs(x[i, r]) > w_bound:
-                        ok = False
-                if not ok:
+                b = lane(bad, r)
+                if b != b or lane(top, r) > w_bound:
                     blow[r] = rec_i
         if rec_i >= i_win:
-            for r in range(R):
-                w = x[ib, r]
+            for r in range(L):
+                w = x[ib + r]
                 if w > wmax[r]:
                     wmax[r] = w
                 if w < wmin[r]:
                     wmin[r] = w
         if recording:
-            _record(sc, law, lc, cc, mode, cphi, cw, wr, x, held, rec, c + 1, n, R, yb, tb, bits)
+            _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, c + 1, n, nb, buf)
 
 
 @njit(cache=True, error_model="numpy")
 def _drift_full(sc, law, lc, cc, mode, cphi, cw, wr, x, held):
-    S, R = x.shape
+    """dx/dt of one state x (S,): :func:`_predict` on a block with x in every lane, dt = 0."""
+    S = x.size
     n = (S - 3) // 2
-    out = np.zeros((S, R))
-    _drift(sc, law, lc, cc, mode, cphi, cw, wr, x, held, out, n, R, np.empty(R), np.empty(R),
-           np.empty(R, dtype=np.int64))
+    xb = np.empty(S * L)
+    hb = np.empty(L)
+    for i in range(S):
+        for r in range(L):
+            xb[i * L + r] = x[i]
+    for r in range(L):
+        hb[r] = held[0]
+    k1 = np.zeros(S * L)
+    xp = np.empty(S * L)
+    _predict(sc, law, (lc[0], lc[1], lc[2], lc[3], lc[4]), cc, mode, cphi, cw, wr, xb, hb, k1, xp, 0.0, n)
+    out = np.empty(S)
     for i in range(n):
-        for r in range(R):
-            out[i, r] = x[n + i, r]
+        out[i] = x[n + i]
+    for i in range(n, S):
+        out[i] = k1[i * L]
     return out
 
 
 # --------------------------------------------------------------------------- Python entry points
 _NO_CTRL = CtrlCoeffs(0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, 1.0)
 _NO_REC = np.zeros((0, len(REC_COLUMNS), 1))
+_NO_STREAMS = np.zeros((0, 4), dtype=np.uint64)
 
 
 def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: int, *,
             mode: int = HELD, cc: CtrlCoeffs | None = None, ctrl: NDArray[np.float64] | None = None,
-            normals: NDArray[np.float64] | None = None, sqdt: float | None = None, w_bound: float = math.inf,
+            normals: NDArray[np.float64] | None = None, streams: NDArray[np.uint64] | None = None,
+            sqdt: float | None = None, w_bound: float = math.inf,
             rec0: int = 0, i_win: int = 0, wmax: NDArray[np.float64] | None = None,
             wmin: NDArray[np.float64] | None = None, blow: NDArray[np.int64] | None = None,
             rec: NDArray[np.float64] | None = None) -> None:
     """Advance ``x`` (S, R) in place by ``n_chunks`` chunks of ``cm.n_sub`` steps.
 
     ``ctrl`` (4, R) is the drive's memory (previous top speed, previous torque, has-previous
-    flag, held torque): for :data:`HELD` set ``ctrl[3]`` to the torques to hold. ``normals``
-    (R, >= n_chunks * n_sub) are standard normals in draw order (the Wiener increments are
-    ``sqdt * normals``; ``sqdt`` defaults to sqrt(dt)); None for a deterministic run.
+    flag, held torque): for :data:`HELD` set ``ctrl[3]`` to the torques to hold. The Wiener
+    increments are ``sqdt`` (default sqrt(dt)) times standard normals, either drawn in the step
+    from ``streams`` (R, 4) uint64 rows (seed, g, r, position) of :mod:`.normals` (the
+    positions are advanced by the steps taken), or given as ``normals`` (R, >= n_chunks * n_sub)
+    in draw order; neither for a deterministic run.
     ``rec0`` is the record index before the first chunk; chunk ends with index >= ``i_win``
     update the running bit-speed extrema ``wmax``/``wmin``; ``blow`` (R,) is set to the
     record index where a realization blew up (left alone while it is >= 0 or while fine).
@@ -393,9 +501,12 @@ def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: i
         wmin = np.full(R, np.inf)
     if blow is None:
         blow = np.full(R, -1, dtype=np.int64)
+    if normals is not None and streams is not None:
+        raise ValueError("give normals or streams, not both")
     z = np.zeros((R, 0)) if normals is None else normals
+    st = _NO_STREAMS if streams is None else streams
     _advance(cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL if cc is None else cc, mode, cm.cphi, cm.cw,
-             wob_n * cm.model.bit_radius_m, float(w_bound), x, z, math.sqrt(cm.coeffs.dt) if sqdt is None else sqdt,
+             wob_n * cm.model.bit_radius_m, float(w_bound), x, z, st, math.sqrt(cm.coeffs.dt) if sqdt is None else sqdt,
              int(n_chunks), cm.n_sub, int(rec0), int(i_win), ctrl, wmax, wmin, blow,
              _NO_REC if rec is None else rec)
 
@@ -403,11 +514,11 @@ def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: i
 def drift(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, *, torque: float | None = None,
           cc: CtrlCoeffs | None = None) -> NDArray[np.float64]:
     """Deterministic right-hand side dx/dt of one state (S,): held ``torque`` or the continuous PI ``cc``."""
-    xs = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 1))
+    xs = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1))
     mode = HELD if torque is not None else CONTINUOUS
     held = np.array([0.0 if torque is None else float(torque)])
     return _drift_full(cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL if cc is None else cc, mode, cm.cphi, cm.cw,
-                       wob_n * cm.model.bit_radius_m, xs, held)[:, 0]
+                       wob_n * cm.model.bit_radius_m, xs, held)
 
 
 def controller_coeffs(cfg: TwinConfig, omega_set: float | None = None) -> CtrlCoeffs:

@@ -22,6 +22,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.normals import STREAM_DESCRIPTION
 from ..core.severity import SEVERE
 from ..errors import ConfigError
 
@@ -115,7 +116,8 @@ def write_netcdf(res: MapLike, path: str | os.PathLike) -> None:
         "settings": json.dumps(res.spec_settings, sort_keys=True),
         "percentile": res.percentile,
         "severity_definition": "(max - min of bit speed) / (2 Omega) over the last window_s seconds",
-        "conventions": "severity_stochastic[rpm, wob_kn, r] uses numpy.random.default_rng([seed, g, r]), "
+        "conventions": "severity_stochastic[rpm, wob_kn, r] uses the normals of stream (seed, g, r): "
+                       + STREAM_DESCRIPTION + "; "
                        "g = i_rpm * n_wob + i_wob",
     })
     tmp = Path(str(path) + ".tmp")

@@ -9,7 +9,7 @@ The package's seams:
 * :mod:`.executors` -- generic serial / process-pool / Dask execution of tasks.
 
 Reproducibility: realization ``r`` at grid point ``g`` (``g = i_rpm * n_wob + i_wob``)
-draws from ``numpy.random.default_rng([seed, g, r])`` -- independent of how the grid is
+draws from the counter-based stream (seed, g, r) (:mod:`drill_twin.core.normals`) -- independent of how the grid is
 scheduled (one process, ``--workers N``, a Dask cluster, an interrupted and resumed run),
 so the same seed gives the same map on every path. Finished points are appended to
 ``DIR/points.jsonl`` as they arrive, so an interrupted run keeps them and ``resume=True``

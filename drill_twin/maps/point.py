@@ -3,7 +3,8 @@
 One grid point = one deterministic run (its severity is the deterministic map, its end
 state is where the stochastic realizations start, as in the paper) plus, when stochastic,
 ``realizations`` runs of the batch kernel (:mod:`drill_twin.core.batch`). Realization
-``r`` at point ``g`` draws from ``numpy.random.default_rng([seed, g, r])``.
+``r`` at point ``g`` draws from the counter-based stream (seed, g, r)
+(:func:`drill_twin.core.batch.realization_rng`, :mod:`drill_twin.core.normals`).
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..config import StochasticParams, TwinConfig, check_params, config_dir, load_params, load_stochastic, load_twin_config
+from ..core.normals import STREAM_DESCRIPTION
 from ..errors import ConfigError
 from ..params import PARAMS_BY_NAME
 
@@ -166,7 +167,7 @@ class MapSpec:
         base = self.base_config()
         d["twin_config"] = json.loads(json.dumps(asdict(base), default=str))
         d["grid_index"] = "g = i_rpm * n_wob + i_wob"
-        d["random_stream"] = "numpy.random.default_rng([seed, g, r]) per realization r"
+        d["random_stream"] = STREAM_DESCRIPTION
         return d
 
     def fingerprint(self) -> str:

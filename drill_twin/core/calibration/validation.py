@@ -37,9 +37,15 @@ TOLERANCES: dict[str, tuple[str, str, float]] = {
 
 
 def compare_stats(log: Mapping[str, float], twin: Mapping[str, float], rpm: float,
-                  stick_slip: bool = True) -> list[tuple[str, str, float, float, str, bool | None]]:
+                  stick_slip: bool = True, twin_std: Mapping[str, float] | None = None,
+                  ) -> list[tuple[str, str, float, float, str, bool | None]]:
     """Rows (key, label, log, twin, tolerance text, within?) for :data:`TOLERANCES`;
-    ``within`` is None where a row does not apply (no period without stick-slip)."""
+    ``within`` is None where a row does not apply (no period without stick-slip).
+
+    ``twin_std``: the spread of each statistic over the twin's realizations. A log is ONE
+    realization of its rig, so a stochastic twin's statistic is allowed that scatter on top of
+    the tolerance (the limit grows by 2 standard deviations; the text says so).
+    """
     rows = []
     for key, (label, kind, tol) in TOLERANCES.items():
         a, b = float(log.get(key, math.nan)), float(twin.get(key, math.nan))
@@ -52,6 +58,10 @@ def compare_stats(log: Mapping[str, float], twin: Mapping[str, float], rpm: floa
             lim, text = tol * rpm, f"+-{100 * tol:.0f} % of Omega"
         else:
             lim, text = tol, f"+-{tol:g}"
+        sd = float((twin_std or {}).get(key, 0.0))
+        if math.isfinite(sd) and sd > 0.0:
+            lim += 2.0 * sd
+            text += " + 2 sd"
         ok = bool(math.isfinite(a) and math.isfinite(b) and abs(a - b) <= lim)
         rows.append((key, label, a, b, text, ok))
     return rows
@@ -129,11 +139,11 @@ def validation_runs(result: Any, base_params: Mapping[str, object] | None = None
         log_stats = bit_speed_stats(log.bit_speed_rad_s, result.omega_rad_s, log.dt_s)
         twin_mean = {k: float(np.mean([st[k] for st in stats])) for k in stats[0]}
         ss = key == "stick_slip"
-        rows = tuple(compare_stats(log_stats, twin_mean, result.rpm, stick_slip=ss))
+        twin_std = {k: float(np.std([st[k] for st in stats])) for k in stats[0]}
+        rows = tuple(compare_stats(log_stats, twin_mean, result.rpm, stick_slip=ss, twin_std=twin_std))
         out.append(ValidationRun(
             name=log.name, rpm=result.rpm, wob_kn=log.wob_n / 1e3, duration_s=dur, realizations=n_real,
-            log_stats=log_stats, twin_stats=twin_mean,
-            twin_stats_std={k: float(np.std([st[k] for st in stats])) for k in stats[0]},
+            log_stats=log_stats, twin_stats=twin_mean, twin_stats_std=twin_std,
             t_s=sims[0].t, w_bit_rad_s=np.stack([sm.w_bit for sm in sims]), rows=rows,
             verdict=all(r[5] is not False for r in rows), string_file=str(params.get("string_config_file", "") or ""),
             stick_slip=ss))

@@ -28,7 +28,7 @@ from .normals import NormalStream
 from .plant import make_plant
 from .severity import severity_from_extrema
 from .step import (CONTINUOUS, HELD, REC_COLUMNS, SAMPLED, CompiledModel, advance, compile_twin, controller_coeffs,
-                   speed_bound)
+                   held_runner, speed_bound)
 
 if TYPE_CHECKING:
     from .plugin import PluginLaw
@@ -175,22 +175,22 @@ def _run_law(cm, cfg, law, x, rngs, buf, streams, n_rec, chunk_records, ctrl, w_
     top = cm.layout.top_w
     zp = np.zeros((R, n_sub)) if buf is not None else None
     period = cm.period_s
+    go = held_runner(cm, x, cfg.wob_n, ctrl=ctrl, normals=zp, streams=streams, w_bound=w_bound, i_win=i_win,
+                     wmax=wmax, wmin=wmin, blow=blow)
     done = 0
-    while done < n_rec:
-        m = min(chunk_records, n_rec - done)
-        if buf is not None:
-            for r, g in enumerate(rngs):
-                g.standard_normal(out=buf[r, :m * n_sub])
-        for c in range(m):
-            i = done + c
-            with np.errstate(all="ignore"):
-                u = law.call_valid(x[top].copy(), ctrl[3].copy(), i * period, blow < 0)
-            ctrl[3] = u
-            if zp is not None:
-                zp[:] = buf[:, c * n_sub:(c + 1) * n_sub]
-            advance(cm, x, cfg.wob_n, 1, mode=HELD, ctrl=ctrl, normals=zp, streams=streams, w_bound=w_bound, rec0=i,
-                    i_win=i_win, wmax=wmax, wmin=wmin, blow=blow, rec=None if rec is None else rec[i: i + 2])
-        done += m
+    with np.errstate(all="ignore"):
+        while done < n_rec:
+            m = min(chunk_records, n_rec - done)
+            if buf is not None:
+                for r, g in enumerate(rngs):
+                    g.standard_normal(out=buf[r, :m * n_sub])
+            for c in range(m):
+                i = done + c
+                ctrl[3] = law.call_valid(x[top].copy(), ctrl[3].copy(), i * period, blow < 0)
+                if zp is not None:
+                    zp[:] = buf[:, c * n_sub:(c + 1) * n_sub]
+                go(i, None if rec is None else rec[i: i + 2])
+            done += m
 
 
 @dataclass(frozen=True)

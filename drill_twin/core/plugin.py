@@ -138,6 +138,9 @@ class PluginLaw:
         except Exception as err:  # the user's code
             raise ConfigError(f"plug-in '{self.spec}': the law raised {type(err).__name__}: {err} "
                               f"(at t = {t_s:.3f} s)") from err
+        if type(out) is np.ndarray and out.dtype == np.float64 and out.shape == (R,):
+            if math.isfinite(float(out.sum())) and (valid is None or valid.all()):
+                return out  # the common case, checked cheaply: one float64 torque per realization, all finite
         try:
             u = np.asarray(out, dtype=float)
         except (TypeError, ValueError) as err:

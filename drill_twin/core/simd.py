@@ -24,7 +24,7 @@ from numba.extending import intrinsic, models, overload, register_model
 
 __all__ = ["LANES", "VEC", "vload", "vstore", "splat", "fma", "vabs", "vmin", "vmax", "vfloor", "select_ge0",
            "exp2i", "lane", "select_gt",
-           "UVEC", "usplat", "uload", "to_f64", "bits", "from_bits", "vsqrt"]
+           "UVEC", "usplat", "uload", "to_f64", "bits", "from_bits", "vsqrt", "vload2", "vstore2"]
 
 LANES = 8  # doubles per vector: one AVX-512 register
 
@@ -412,3 +412,38 @@ def vsqrt(typingctx, a):  # noqa: ANN001
         return _intrinsic_call(builder, "sqrt", [args[0]])
 
     return VEC(a), codegen
+
+
+def _c_array_2d(arr) -> bool:  # noqa: ANN001
+    return isinstance(arr, types.Array) and arr.ndim == 2 and arr.layout == "C" and arr.dtype == types.float64
+
+
+@intrinsic
+def vload2(typingctx, arr, i, j):  # noqa: ANN001
+    """LANES doubles arr[i, j : j + LANES] of a 2-D C-contiguous float64 array (no bounds check)."""
+    if not (_c_array_2d(arr) and isinstance(i, types.Integer) and isinstance(j, types.Integer)):
+        return None
+
+    def codegen(context, builder, sig, args):  # noqa: ANN001
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        idx = [context.cast(builder, a, t, types.intp) for a, t in zip(args[1:], sig.args[1:])]
+        ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, idx)
+        return builder.load(builder.bitcast(ptr, _LL.as_pointer()), align=8)
+
+    return VEC(arr, i, j), codegen
+
+
+@intrinsic
+def vstore2(typingctx, arr, i, j, v):  # noqa: ANN001
+    """arr[i, j : j + LANES] = v (arr 2-D, C-contiguous float64; no bounds check)."""
+    if not (_c_array_2d(arr) and isinstance(i, types.Integer) and isinstance(j, types.Integer) and _is_vec(v)):
+        return None
+
+    def codegen(context, builder, sig, args):  # noqa: ANN001
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        idx = [context.cast(builder, a, t, types.intp) for a, t in zip(args[1:3], sig.args[1:3])]
+        ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, idx)
+        builder.store(args[3], builder.bitcast(ptr, _LL.as_pointer()), align=8)
+        return context.get_dummy_value()
+
+    return types.none(arr, i, j, v), codegen

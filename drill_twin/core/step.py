@@ -39,7 +39,7 @@ from ..config import TwinConfig
 from .bitrock import law_vector, vlaw
 from .controllers import CtrlCoeffs, ctrl_coeffs, pi_sample
 from .normals import fill_lanes
-from .simd import LANES, fma, lane, select_gt, splat, uload, vabs, vload, vmax, vstore
+from .simd import LANES, fma, lane, select_gt, splat, uload, vabs, vload, vload2, vmax, vstore, vstore2
 from .state import StateLayout
 from .string import StringModel, build_model
 
@@ -310,63 +310,17 @@ def _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, row, n, nb, buf)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x, z, streams, sqdt, n_chunks, n_sub, rec0, i_win, ctrl,
-             wmax, wmin, blow, rec):
-    """Run :func:`_advance_block` on blocks of LANES realizations (see :func:`advance`).
+def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sqdt, n_chunks, n_sub, rec0, i_win,
+             ctrl_all, wmax_all, wmin_all, blow_all, rec_all):
+    """Advance blocks of LANES realizations of x_all (S, R) one after the other (see :func:`advance`).
 
-    A last, partial block is padded with copies of its last realization (their results are dropped).
+    A block's state is copied into flat arrays (x (S L), ctrl (4 L); row i at [i L, (i + 1) L)),
+    advanced, and copied back; a last, partial block is padded with copies of its last
+    realization (their results are dropped). The Wiener increments are sqdt times the normals:
+    drawn here from the lanes' streams when ``streams`` (R, 4: seed, g, r, position) is given,
+    else read from ``z`` (R, steps, in draw order; empty when deterministic).
     """
-    S, R = x.shape
-    recording = rec.shape[0] > 0
-    xb = np.empty(S * L)
-    cb = np.empty(4 * L)
-    kw = np.zeros(5 * L, dtype=np.uint64)
-    bl = np.empty(L, dtype=np.int64)
-    hi = np.empty(L)
-    lo = np.empty(L)
-    gen = streams.shape[0] > 0
-    for b0 in range(0, R, L):
-        nb = min(L, R - b0)
-        for r in range(L):
-            rr = b0 + min(r, nb - 1)
-            for i in range(S):
-                xb[i * L + r] = x[i, rr]
-            for i in range(4):
-                cb[i * L + r] = ctrl[i, rr]
-            bl[r] = blow[rr]
-            hi[r] = wmax[rr]
-            lo[r] = wmin[rr]
-            if gen:
-                kw[r] = streams[rr, 0] & np.uint64(0xFFFFFFFF)
-                kw[L + r] = streams[rr, 0] >> np.uint64(32)
-                kw[2 * L + r] = streams[rr, 1]
-                kw[3 * L + r] = streams[rr, 2]
-                kw[4 * L + r] = streams[rr, 3]
-        _advance_block(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, xb, z, kw if gen else kw[:0], sqdt, b0, nb,
-                       n_chunks, n_sub, rec0, i_win, cb, hi, lo, bl, rec[:, :, b0:b0 + nb] if recording else rec)
-        for r in range(nb):
-            rr = b0 + r
-            for i in range(S):
-                x[i, rr] = xb[i * L + r]
-            for i in range(4):
-                ctrl[i, rr] = cb[i * L + r]
-            blow[rr] = bl[r]
-            wmax[rr] = hi[r]
-            wmin[rr] = lo[r]
-            if gen:
-                streams[rr, 3] += np.uint64(n_chunks * n_sub)
-
-
-@njit(cache=True, error_model="numpy", nogil=True)
-def _advance_block(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x, z, kw, sqdt, b0, nb, n_chunks, n_sub, rec0,
-                   i_win, ctrl, wmax, wmin, blow, rec):
-    """Advance one block (flat arrays: x (S L), ctrl (4 L); extrema, blow (L,)).
-
-    The Wiener increments are sqdt times the normals: drawn here from the lanes' streams when
-    ``kw`` (5 L words: key low, key high, g, r, position) is given, else read from ``z``
-    (realization b0 + lane, in draw order; empty when deterministic).
-    """
-    S = x.size // L
+    S, R = x_all.shape
     n = (S - 3) // 2
     it = n * L
     ib = (2 * n - 1) * L
@@ -376,70 +330,122 @@ def _advance_block(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x, z, kw, sqdt,
     dt = sc.dt
     hdt = 0.5 * dt
     nu2 = sc.nu2
-    gen = kw.size > 0
+    gen = streams.shape[0] > 0
     noisy = gen or z.shape[1] > 0
-    recording = rec.shape[0] > 0
+    recording = rec_all.shape[0] > 0
     lct = (lc[0], lc[1], lc[2], lc[3], lc[4])
+    # the block's working arrays, allocated once here (separate allocations: LLVM knows they do not overlap)
+    x = np.empty(S * L)
+    ctrl = np.empty(4 * L)
+    kw = np.zeros(5 * L, dtype=np.uint64)
+    blow = np.empty(L, dtype=np.int64)
+    wmax = np.empty(L)
+    wmin = np.empty(L)
     k1 = np.zeros(S * L)
     xp = np.empty(S * L)
     held = np.empty(L)
     buf = np.empty(5 * L)
     dwc = np.zeros(n_sub * L)
     seq = np.empty((2 * (n_sub // 2) + 2) * L)
-    for r in range(L):
-        held[r] = ctrl[3 * L + r]
-    for c in range(n_chunks):
-        if mode == SAMPLED:  # the sampled PI at the start of each control period (scalar: controller_node's bits)
-            for r in range(L):
-                torque, zn, lpn = pi_sample(cc, sc.period, sc.ir, x[it + r], ctrl[r], ctrl[L + r],
-                                            ctrl[2 * L + r] != 0.0, x[iz + r], x[ilp + r])
-                x[iz + r] = zn
-                x[ilp + r] = lpn
-                ctrl[r] = x[it + r]
-                ctrl[L + r] = torque
-                ctrl[2 * L + r] = 1.0
-                ctrl[3 * L + r] = torque
-                held[r] = torque
-        if recording and c == 0 and rec0 == 0:
-            _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, 0, n, nb, buf)
-        if gen:
-            fill_lanes(uload(kw, 0), uload(kw, L), uload(kw, 2 * L), uload(kw, 3 * L),
-                       uload(kw, 4 * L) + np.uint64(c * n_sub), n_sub, sqdt, seq, dwc)
-        elif noisy:
-            for r in range(L):
-                rr = b0 + min(r, nb - 1)
-                for s in range(n_sub):
-                    dwc[s * L + r] = sqdt * z[rr, c * n_sub + s]
-        for s in range(n_sub):
-            _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n)
-            if noisy:
-                dw = vload(dwc, s * L)
-                g1 = nu2 * vload(x, ib)
-                vstore(xp, ih, fma(g1, dw, vload(xp, ih)))
-            _correct(sc, law, lct, cc, mode, cphi, cw, wr, xp, held, k1, x, hdt, n)
-            if noisy:
-                vstore(x, ih, fma(0.5 * (g1 + nu2 * vload(xp, ib)), dw, vload(x, ih)))
-        rec_i = rec0 + c + 1
-        bad = splat(0.0)  # NaN in a lane where any row is not finite (inf * 0 = NaN)
-        for i in range(S):
-            bad = fma(vload(x, i * L), 0.0, bad)
-        top = splat(0.0)
-        for i in range(n, 2 * n):
-            top = vmax(top, vabs(vload(x, i * L)))
+    for b0 in range(0, R, L):
+        nb = min(L, R - b0)
+        if nb == L:  # row by row: x_all[i, b0:b0 + L] is contiguous
+            for i in range(S):
+                vstore(x, i * L, vload2(x_all, i, b0))
+            for i in range(4):
+                vstore(ctrl, i * L, vload2(ctrl_all, i, b0))
+        else:
+            for i in range(S):
+                for r in range(L):
+                    x[i * L + r] = x_all[i, b0 + min(r, nb - 1)]
+            for i in range(4):
+                for r in range(L):
+                    ctrl[i * L + r] = ctrl_all[i, b0 + min(r, nb - 1)]
         for r in range(L):
-            if blow[r] < 0:
-                b = lane(bad, r)
-                if b != b or lane(top, r) > w_bound:
-                    blow[r] = rec_i
-        if rec_i >= i_win:
+            rr = b0 + min(r, nb - 1)
+            blow[r] = blow_all[rr]
+            wmax[r] = wmax_all[rr]
+            wmin[r] = wmin_all[rr]
+            held[r] = ctrl_all[3, rr]
+            if gen:
+                kw[r] = streams[rr, 0] & np.uint64(0xFFFFFFFF)
+                kw[L + r] = streams[rr, 0] >> np.uint64(32)
+                kw[2 * L + r] = streams[rr, 1]
+                kw[3 * L + r] = streams[rr, 2]
+                kw[4 * L + r] = streams[rr, 3]
+        rec = rec_all[:, :, b0:b0 + nb] if recording else rec_all
+        # ---- n_chunks chunks of n_sub steps of this block
+        for c in range(n_chunks):
+            if mode == SAMPLED:  # the sampled PI at the start of each control period (scalar: controller_node's bits)
+                for r in range(L):
+                    torque, zn, lpn = pi_sample(cc, sc.period, sc.ir, x[it + r], ctrl[r], ctrl[L + r],
+                                                ctrl[2 * L + r] != 0.0, x[iz + r], x[ilp + r])
+                    x[iz + r] = zn
+                    x[ilp + r] = lpn
+                    ctrl[r] = x[it + r]
+                    ctrl[L + r] = torque
+                    ctrl[2 * L + r] = 1.0
+                    ctrl[3 * L + r] = torque
+                    held[r] = torque
+            if recording and c == 0 and rec0 == 0:
+                _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, 0, n, nb, buf)
+            if gen:
+                fill_lanes(uload(kw, 0), uload(kw, L), uload(kw, 2 * L), uload(kw, 3 * L),
+                           uload(kw, 4 * L) + np.uint64(c * n_sub), n_sub, sqdt, seq, dwc)
+            elif noisy:
+                for r in range(L):
+                    rr = b0 + min(r, nb - 1)
+                    for s in range(n_sub):
+                        dwc[s * L + r] = sqdt * z[rr, c * n_sub + s]
+            for s in range(n_sub):
+                _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n)
+                if noisy:
+                    dw = vload(dwc, s * L)
+                    g1 = nu2 * vload(x, ib)
+                    vstore(xp, ih, fma(g1, dw, vload(xp, ih)))
+                _correct(sc, law, lct, cc, mode, cphi, cw, wr, xp, held, k1, x, hdt, n)
+                if noisy:
+                    vstore(x, ih, fma(0.5 * (g1 + nu2 * vload(xp, ib)), dw, vload(x, ih)))
+            rec_i = rec0 + c + 1
+            bad = splat(0.0)  # NaN in a lane where any row is not finite (inf * 0 = NaN)
+            for i in range(S):
+                bad = fma(vload(x, i * L), 0.0, bad)
+            top = splat(0.0)
+            for i in range(n, 2 * n):
+                top = vmax(top, vabs(vload(x, i * L)))
             for r in range(L):
-                w = x[ib + r]
-                if w > wmax[r]:
-                    wmax[r] = w
-                if w < wmin[r]:
-                    wmin[r] = w
-        if recording:
-            _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, c + 1, n, nb, buf)
+                if blow[r] < 0:
+                    b = lane(bad, r)
+                    if b != b or lane(top, r) > w_bound:
+                        blow[r] = rec_i
+            if rec_i >= i_win:
+                for r in range(L):
+                    w = x[ib + r]
+                    if w > wmax[r]:
+                        wmax[r] = w
+                    if w < wmin[r]:
+                        wmin[r] = w
+            if recording:
+                _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, c + 1, n, nb, buf)
+        if nb == L:
+            for i in range(S):
+                vstore2(x_all, i, b0, vload(x, i * L))
+            for i in range(4):
+                vstore2(ctrl_all, i, b0, vload(ctrl, i * L))
+        else:
+            for i in range(S):
+                for r in range(nb):
+                    x_all[i, b0 + r] = x[i * L + r]
+            for i in range(4):
+                for r in range(nb):
+                    ctrl_all[i, b0 + r] = ctrl[i * L + r]
+        for r in range(nb):
+            rr = b0 + r
+            blow_all[rr] = blow[r]
+            wmax_all[rr] = wmax[r]
+            wmin_all[rr] = wmin[r]
+            if gen:
+                streams[rr, 3] += np.uint64(n_chunks * n_sub)
 
 
 @njit(cache=True, error_model="numpy")
@@ -503,12 +509,33 @@ def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: i
         blow = np.full(R, -1, dtype=np.int64)
     if normals is not None and streams is not None:
         raise ValueError("give normals or streams, not both")
+    if not (x.flags.c_contiguous and ctrl.flags.c_contiguous):
+        raise ValueError("advance needs C-contiguous x (S, R) and ctrl (4, R) arrays (it updates them in place)")
     z = np.zeros((R, 0)) if normals is None else normals
     st = _NO_STREAMS if streams is None else streams
     _advance(cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL if cc is None else cc, mode, cm.cphi, cm.cw,
              wob_n * cm.model.bit_radius_m, float(w_bound), x, z, st, math.sqrt(cm.coeffs.dt) if sqdt is None else sqdt,
              int(n_chunks), cm.n_sub, int(rec0), int(i_win), ctrl, wmax, wmin, blow,
              _NO_REC if rec is None else rec)
+
+
+def held_runner(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, *, ctrl: NDArray[np.float64],
+                normals: NDArray[np.float64] | None, streams: NDArray[np.uint64] | None, w_bound: float, i_win: int,
+                wmax: NDArray[np.float64], wmin: NDArray[np.float64], blow: NDArray[np.int64]):  # noqa: ANN201
+    """``go(rec0, rec=None)``: :func:`advance` of ``x`` by one chunk holding ``ctrl[3]``, its arguments bound once.
+
+    The plug-in loop calls it every control period, where :func:`advance`'s own argument handling
+    would be a good part of the cost.
+    """
+    args = (cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL, HELD, cm.cphi, cm.cw, wob_n * cm.model.bit_radius_m,
+            float(w_bound), x, np.zeros((x.shape[1], 0)) if normals is None else normals,
+            _NO_STREAMS if streams is None else streams, math.sqrt(cm.coeffs.dt), 1, cm.n_sub)
+    tail = (int(i_win), ctrl, wmax, wmin, blow)
+
+    def go(rec0: int, rec: NDArray[np.float64] | None = None) -> None:
+        _advance(*args, rec0, *tail, _NO_REC if rec is None else rec)
+
+    return go
 
 
 def drift(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, *, torque: float | None = None,

@@ -27,8 +27,9 @@ from .bitrock import burn_in_h
 from .normals import NormalStream
 from .plant import make_plant
 from .severity import severity_from_extrema
+from .simd import LANES
 from .step import (CONTINUOUS, HELD, REC_COLUMNS, SAMPLED, CompiledModel, advance, compile_twin, controller_coeffs,
-                   held_runner, speed_bound)
+                   from_blocks, held_runner, speed_bound, to_blocks)
 
 if TYPE_CHECKING:
     from .plugin import PluginLaw
@@ -175,7 +176,13 @@ def _run_law(cm, cfg, law, x, rngs, buf, streams, n_rec, chunk_records, ctrl, w_
     top = cm.layout.top_w
     zp = np.zeros((R, n_sub)) if buf is not None else None
     period = cm.period_s
-    go = held_runner(cm, x, cfg.wob_n, ctrl=ctrl, normals=zp, streams=streams, w_bound=w_bound, i_win=i_win,
+    S = x.shape[0]
+    xb, cb = to_blocks(x), to_blocks(ctrl)  # the step's block order, kept between the law's calls
+    nblk = xb.shape[0]
+    w_top = xb[:, top * LANES:(top + 1) * LANES]  # views: (blocks, lanes)
+    held = cb[:, 3 * LANES:4 * LANES]
+    u_pad = np.empty(nblk * LANES)
+    go = held_runner(cm, xb, cfg.wob_n, ctrlb=cb, normals=zp, streams=streams, w_bound=w_bound, i_win=i_win,
                      wmax=wmax, wmin=wmin, blow=blow)
     done = 0
     with np.errstate(all="ignore"):
@@ -186,11 +193,17 @@ def _run_law(cm, cfg, law, x, rngs, buf, streams, n_rec, chunk_records, ctrl, w_
                     g.standard_normal(out=buf[r, :m * n_sub])
             for c in range(m):
                 i = done + c
-                ctrl[3] = law.call_valid(x[top].copy(), ctrl[3].copy(), i * period, blow < 0)
+                valid = blow < 0 if blow.max() >= 0 else None  # (None: nothing blew up, the common case)
+                u_pad[:R] = law.call_valid(w_top.reshape(-1)[:R], held.reshape(-1)[:R], i * period, valid)
+                if R < u_pad.size:
+                    u_pad[R:] = u_pad[R - 1]  # padding lanes repeat the last realization, as their state does
+                held[...] = u_pad.reshape(nblk, LANES)
                 if zp is not None:
                     zp[:] = buf[:, c * n_sub:(c + 1) * n_sub]
                 go(i, None if rec is None else rec[i: i + 2])
             done += m
+    x[...] = from_blocks(xb, S, R)
+    ctrl[...] = from_blocks(cb, 4, R)
 
 
 @dataclass(frozen=True)

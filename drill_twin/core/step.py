@@ -54,6 +54,9 @@ __all__ = [
     "advance",
     "drift",
     "REC_COLUMNS",
+    "held_runner",
+    "to_blocks",
+    "from_blocks",
 ]
 
 HELD, SAMPLED, CONTINUOUS = 0, 1, 2
@@ -311,16 +314,19 @@ def _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, row, n, nb, buf)
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sqdt, n_chunks, n_sub, rec0, i_win,
-             ctrl_all, wmax_all, wmin_all, blow_all, rec_all):
-    """Advance blocks of LANES realizations of x_all (S, R) one after the other (see :func:`advance`).
+             ctrl_all, wmax_all, wmin_all, blow_all, rec_all, blocked):
+    """Advance blocks of LANES realizations of x_all one after the other (see :func:`advance`).
 
     A block's state is copied into flat arrays (x (S L), ctrl (4 L); row i at [i L, (i + 1) L)),
     advanced, and copied back; a last, partial block is padded with copies of its last
-    realization (their results are dropped). The Wiener increments are sqdt times the normals:
+    realization (their results are dropped). x_all and ctrl_all are (S, R) and (4, R), or, when
+    ``blocked``, already in block order (R / L blocks, S L) and (R / L, 4 L) (:func:`to_blocks`: the
+    plug-in loop keeps them so between its calls). The Wiener increments are sqdt times the normals:
     drawn here from the lanes' streams when ``streams`` (R, 4: seed, g, r, position) is given,
     else read from ``z`` (R, steps, in draw order; empty when deterministic).
     """
-    S, R = x_all.shape
+    R = wmax_all.size
+    S = x_all.shape[1] // L if blocked else x_all.shape[0]
     n = (S - 3) // 2
     it = n * L
     ib = (2 * n - 1) * L
@@ -349,7 +355,12 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
     seq = np.empty((2 * (n_sub // 2) + 2) * L)
     for b0 in range(0, R, L):
         nb = min(L, R - b0)
-        if nb == L:  # row by row: x_all[i, b0:b0 + L] is contiguous
+        if blocked:
+            for i in range(S):
+                vstore(x, i * L, vload2(x_all, b0 // L, i * L))
+            for i in range(4):
+                vstore(ctrl, i * L, vload2(ctrl_all, b0 // L, i * L))
+        elif nb == L:  # row by row: x_all[i, b0:b0 + L] is contiguous
             for i in range(S):
                 vstore(x, i * L, vload2(x_all, i, b0))
             for i in range(4):
@@ -366,7 +377,7 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
             blow[r] = blow_all[rr]
             wmax[r] = wmax_all[rr]
             wmin[r] = wmin_all[rr]
-            held[r] = ctrl_all[3, rr]
+            held[r] = ctrl[3 * L + r]
             if gen:
                 kw[r] = streams[rr, 0] & np.uint64(0xFFFFFFFF)
                 kw[L + r] = streams[rr, 0] >> np.uint64(32)
@@ -427,7 +438,12 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
                         wmin[r] = w
             if recording:
                 _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, c + 1, n, nb, buf)
-        if nb == L:
+        if blocked:
+            for i in range(S):
+                vstore2(x_all, b0 // L, i * L, vload(x, i * L))
+            for i in range(4):
+                vstore2(ctrl_all, b0 // L, i * L, vload(ctrl, i * L))
+        elif nb == L:
             for i in range(S):
                 vstore2(x_all, i, b0, vload(x, i * L))
             for i in range(4):
@@ -516,24 +532,48 @@ def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: i
     _advance(cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL if cc is None else cc, mode, cm.cphi, cm.cw,
              wob_n * cm.model.bit_radius_m, float(w_bound), x, z, st, math.sqrt(cm.coeffs.dt) if sqdt is None else sqdt,
              int(n_chunks), cm.n_sub, int(rec0), int(i_win), ctrl, wmax, wmin, blow,
-             _NO_REC if rec is None else rec)
+             _NO_REC if rec is None else rec, False)
 
 
-def held_runner(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, *, ctrl: NDArray[np.float64],
+def to_blocks(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(rows, R) -> (ceil(R / L), rows L) in the step's block order, a partial block padded with the last column."""
+    rows, R = a.shape
+    nblk = -(-R // L)
+    pad = np.concatenate([a, np.repeat(a[:, -1:], nblk * L - R, axis=1)], axis=1)
+    return np.ascontiguousarray(pad.reshape(rows, nblk, L).transpose(1, 0, 2).reshape(nblk, rows * L))
+
+
+def from_blocks(b: NDArray[np.float64], rows: int, R: int) -> NDArray[np.float64]:
+    """The inverse of :func:`to_blocks`: (rows, R)."""
+    nblk = b.shape[0]
+    return b.reshape(nblk, rows, L).transpose(1, 0, 2).reshape(rows, nblk * L)[:, :R].copy()
+
+
+def held_runner(cm: CompiledModel, xb: NDArray[np.float64], wob_n: float, *, ctrlb: NDArray[np.float64],
                 normals: NDArray[np.float64] | None, streams: NDArray[np.uint64] | None, w_bound: float, i_win: int,
                 wmax: NDArray[np.float64], wmin: NDArray[np.float64], blow: NDArray[np.int64]):  # noqa: ANN201
-    """``go(rec0, rec=None)``: :func:`advance` of ``x`` by one chunk holding ``ctrl[3]``, its arguments bound once.
+    """``go(rec0, rec=None)``: advance the blocked state ``xb`` (:func:`to_blocks`) by one chunk holding
+    the torques in ``ctrlb``'s row 3, its arguments bound once.
 
-    The plug-in loop calls it every control period, where :func:`advance`'s own argument handling
-    would be a good part of the cost.
+    The plug-in loop calls it every control period, where :func:`advance`'s argument handling and
+    the copies between (S, R) and the step's blocks would be a good part of the cost.
     """
+    R = wmax.size
     args = (cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL, HELD, cm.cphi, cm.cw, wob_n * cm.model.bit_radius_m,
-            float(w_bound), x, np.zeros((x.shape[1], 0)) if normals is None else normals,
+            float(w_bound), xb, np.zeros((R, 0)) if normals is None else normals,
             _NO_STREAMS if streams is None else streams, math.sqrt(cm.coeffs.dt), 1, cm.n_sub)
-    tail = (int(i_win), ctrl, wmax, wmin, blow)
+    tail = (int(i_win), ctrlb, wmax, wmin, blow)
+    compiled = []  # the overload the first call resolved: later calls skip numba's type dispatch
 
     def go(rec0: int, rec: NDArray[np.float64] | None = None) -> None:
-        _advance(*args, rec0, *tail, _NO_REC if rec is None else rec)
+        r = _NO_REC if rec is None else rec
+        if compiled and r.flags.c_contiguous and r.ndim == 3 and r.dtype == np.float64:
+            compiled[0](*args, int(rec0), *tail, r, True)
+            return
+        _advance(*args, int(rec0), *tail, r, True)
+        if not compiled:
+            full = (*args, int(rec0), *tail, r, True)
+            compiled.append(_advance.get_overload(tuple(_advance.typeof_pyval(a) for a in full)))
 
     return go
 

@@ -218,7 +218,10 @@ def test_plant_monitor_has_every_step_and_the_view_reads_only_it(ros_env):
         mon = probe.collect(topics.MONITOR, Float64MultiArray)
         bit = probe.collect(topics.BIT_SPEED)
         top = probe.collect(topics.TOP_SPEED)
-        with start_controller(), start_plant({"duration_s": 3.0, "await_subscriber": "monitor_probe"}) as plant:
+        # both readers of the monitor awaited: a 3 s lock-step run can end before the plant has even discovered
+        # a reader it was not told to wait for (seen once, the view left without the run's samples)
+        with start_controller(), start_plant({"duration_s": 3.0, "await_subscriber": "monitor_probe,view_reader"}) \
+                as plant:
             probe.spin_until(lambda: not plant.alive(), 120, "the bounded run to end", procs=[plant])
             assert plant.proc.returncode == 0, plant.output()
             probe.spin_until(lambda: len(bit.msgs) == 151 and sum(len(m.data) for m in mon.msgs) == 301 * 7,

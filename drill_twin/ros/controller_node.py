@@ -59,9 +59,9 @@ CONTROLLER_NODE_PARAMS: tuple[NodeParam, ...] = (
               read_only=True),
     NodeParam("plugin", "", "plug-in law PATH.py:make_law or module:attr, run when strategy is 'plugin' "
               "(its gains: stiff.kp/stiff.ki)", read_only=True),
-    NodeParam("await_subscriber", "", "advertise top_drive/torque_cmd only once the node of this name (e.g. recorder) "
-              "subscribes to it (at most 5 s), and reply once every subscriber on the graph is matched; "
-              "'' = only the plant", read_only=True),
+    NodeParam("await_subscriber", "", "advertise top_drive/torque_cmd only once the node of this name (e.g. recorder; "
+              "several: comma-separated) subscribes to it (at most 5 s), and reply once every subscriber on the "
+              "graph is matched; '' = only the plant", read_only=True),
 )
 _HOLD_MAX_S = 5.0
 _GAP_S = 0.2  # a sample after this long without one starts a new exchange (a new plant, a restart)
@@ -252,7 +252,8 @@ class ControllerNode(Node):
             topic = self.resolve_topic_name(topics.TORQUE_CMD)
             if self._hold_t0 is None:
                 self._hold_t0 = time.monotonic()
-            seen = any(i.node_name == name for i in self.get_subscriptions_info_by_topic(topic))
+            names = {v.strip() for v in name.split(",") if v.strip()}  # one node or several, comma-separated
+            seen = names <= {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
             if not seen and time.monotonic() - self._hold_t0 <= _HOLD_MAX_S:
                 return
             if not seen:

@@ -111,8 +111,8 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
               "subscriptions (a recorder, a test probe) besides matching every subscriber already on the graph",
               "-", 0, 1000, read_only=True),
     NodeParam("await_subscriber", "", "before the first step, also wait until the node of this name (e.g. "
-              "recorder) subscribes to dmm/bit_speed and every subscriber on the graph is matched; '' = don't",
-              read_only=True),
+              "recorder; several: comma-separated) subscribes to dmm/bit_speed and every subscriber on the graph "
+              "is matched; '' = don't", read_only=True),
     NodeParam("summary_path", "", "write the run's report (JSON) here on exit, on a fault and on a conflict; "
               "'' = don't", read_only=True),
     NodeParam("severity_window_s", 60.0, "stick-slip severity (Eq. 33) over the last window of the run", "s",
@@ -430,10 +430,10 @@ class PlantNode(Node):
                 return False
         if self.pub_bit.get_subscription_count() < self.get_parameter("min_dmm_subscribers").value:
             return False
-        name = self.get_parameter("await_subscriber").value
-        if name:
+        names = {n.strip() for n in self.get_parameter("await_subscriber").value.split(",") if n.strip()}
+        if names:
             topic = self.pub_bit.topic_name
-            if not any(i.node_name == name for i in self.get_subscriptions_info_by_topic(topic)):
+            if not names <= {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}:
                 return False
             return not self._unmatched()
         return True

@@ -17,7 +17,8 @@ machine the CPU-time figure is the steadier one.
 (d) where (c)'s time goes: the compiled step alone with the normals drawn in it, handed to it,
     or none, and each generator's normals alone;
 (e) a plug-in law at 100 Hz (``drill_twin.plugins.example_pi``, the stiff PI) against the
-    built-in sampled stiff PI, one stochastic map point (det run + R realizations);
+    built-in sampled stiff PI, one stochastic map point (det run + R realizations); and a plug-in
+    whose law costs nothing (it holds the torque), which is the plug-in machinery's own overhead;
 (f) the paper-scale map (17 x 21 points x (400 + 1) runs x 150 s) extrapolated on 2 cores
     from (c)'s single-core CPU-time throughput (ideal scaling: 2 x one core).
 
@@ -138,7 +139,16 @@ def bench_parts(R: int, seconds: float, repeat: int) -> dict[str, float]:
     return {k: c / n * 1e9 for k, (w, c) in t.items()}
 
 
+_HOLD_LAW = """def make_law(cfg):
+    def law(w_top, torque_top, t_s, state):
+        return torque_top  # holds the torque it was given: a law that costs nothing
+    return law
+"""
+
+
 def bench_plugin(R: int, seconds: float, repeat: int) -> dict[str, float]:
+    import tempfile
+
     from drill_twin.maps import MapSpec, compute_point
 
     kw = dict(rpm=(120.0,), wob_kn=(245.0,), stochastic=TABLE3, realizations=R, duration_s=seconds,
@@ -147,8 +157,14 @@ def bench_plugin(R: int, seconds: float, repeat: int) -> dict[str, float]:
     b = MapSpec(controller="plugin:drill_twin.plugins.example_pi:make_law", **kw)
     pa, pb = compute_point(a, 0), compute_point(b, 0)
     assert pa.severities == pb.severities and pa.det_severity == pb.det_severity, "plug-in copy differs"
-    t = _best({"built-in stiff PI": lambda: compute_point(a, 0), "plug-in (example_pi)": lambda: compute_point(b, 0)},
-              repeat)
+    with tempfile.TemporaryDirectory() as tmp:
+        hold = Path(tmp) / "hold_law.py"
+        hold.write_text(_HOLD_LAW)
+        c = MapSpec(controller=f"plugin:{hold}:make_law", **kw)
+        compute_point(c, 0)
+        t = _best({"built-in stiff PI": lambda: compute_point(a, 0),
+                   "plug-in (example_pi)": lambda: compute_point(b, 0),
+                   "plug-in law that costs nothing": lambda: compute_point(c, 0)}, repeat)
     return {k: c for k, (w, c) in t.items()}
 
 
@@ -180,10 +196,12 @@ def main(argv: list[str] | None = None) -> int:
     for k, v in bench_parts(R, T, a.repeat).items():
         print(f"{k:34s} {v:8.1f}")
     print(f"\n# plug-in law at 100 Hz, one stochastic map point (R = {a.plugin_realizations}, {a.plugin_seconds:g} s)")
-    pl = bench_plugin(a.plugin_realizations, a.plugin_seconds, max(2, a.repeat // 2))
+    pl = bench_plugin(a.plugin_realizations, a.plugin_seconds, max(3, a.repeat))
     for k, v in pl.items():
         print(f"{k:34s} {v:8.3f} cpu-s")
-    print(f"plug-in / built-in: {pl['plug-in (example_pi)'] / pl['built-in stiff PI']:.2f}x (target < 1.5x)")
+    base = pl["built-in stiff PI"]
+    print(f"plug-in / built-in: {pl['plug-in (example_pi)'] / base:.2f}x with example_pi, "
+          f"{pl['plug-in law that costs nothing'] / base:.2f}x the plug-in machinery alone (target < 1.5x)")
     est = PAPER_TRAJ_S / (2 * sampled)
     print(f"\n# paper-scale map (17 x 21 x 401 runs x 150 s = {PAPER_TRAJ_S:.3g} traj-s) on 2 cores, from the step's "
           f"single-core CPU-time throughput ({sampled:.0f} traj-s/s), ideal 2x: {est / 60:.1f} min")

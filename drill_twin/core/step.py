@@ -3,8 +3,12 @@
 Every path runs this code: the ROS plant and :class:`~drill_twin.core.plant.TwinPlant`
 (held torque, R = 1), :func:`~drill_twin.core.simulate.simulate` (R = 1) and the Monte Carlo
 (:mod:`~drill_twin.core.batch`, R realizations). The state is a ``(S, R)`` array
-(:class:`~drill_twin.core.state.StateLayout`, S = 2 n + 3) with realizations contiguous, so
-every inner loop runs over realizations and vectorises.
+(:class:`~drill_twin.core.state.StateLayout`, S = 2 n + 3). The step takes it LANES = 8
+realizations at a time, one explicit AVX-512 vector per state row (:mod:`.simd`), with fused
+multiply-adds; the predictor and the corrector are each one pass over the rows. Lanes never
+mix, so R = 1 runs in lane 0 of the same code and a realization gets the same bits alone or in
+any batch. The Wiener increments come from counter-based normals drawn in the step
+(:mod:`.normals`) or are handed in.
 
 Stochastic Heun ("modified Euler"), fixed step: the same dW in predictor and corrector; the
 noise multiplies only the bit speed, which carries no noise of its own, so Ito and

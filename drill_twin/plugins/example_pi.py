@@ -28,11 +28,10 @@ def make_law(cfg):
             z = state["z"] = np.zeros_like(w_top)
         e = omega - w_top
         u = kp * e + ki * z
-        hi = u > lim
-        lo = u < -lim
-        # conditional integration: the integral stops while saturated and the error pushes further
-        dz = np.where(hi, np.minimum(e, 0.0), np.where(lo, np.maximum(e, 0.0), e))
-        z += period * dz
-        return np.where(hi, lim, np.where(lo, -lim, u))
+        out = np.clip(u, -lim, lim)  # the torque limit
+        # conditional integration: the integral stops while saturated (out != u) and the error pushes
+        # further (saturated high with e > 0, or low with e < 0: e and u of one sign)
+        z += period * np.where((out != u) & (e * u > 0.0), 0.0, e)
+        return out
 
     return law

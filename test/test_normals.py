@@ -106,3 +106,4 @@ def test_the_step_draws_the_same_normals_as_the_stream(continuous):
     g = realization_rng(3, 5, 0)
     run_batch(s, 1.7, x0, [g], window_s=1.0)
     assert g.position == 1 + round(1.7 / s.dt_s)
+

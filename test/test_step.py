@@ -201,3 +201,16 @@ def test_step_stability_check_names_the_fix():
     too_sharp = replace(STRIBECK, sign_eps_rad_s=0.01)
     msg = check_step_stability(_cfg("stiff", bitrock=too_sharp))
     assert "UNSTABLE" in msg and "sign_eps_rad_s" in msg
+
+
+def test_block_order_round_trips_and_pads_with_the_last_realization():
+    """The plug-in loop keeps the state in the step's block order (core.step.to_blocks)."""
+    from drill_twin.core.simd import LANES
+    from drill_twin.core.step import from_blocks, to_blocks
+
+    a = np.arange(3 * 11, dtype=float).reshape(3, 11)
+    b = to_blocks(a)
+    assert b.shape == (2, 3 * LANES) and b.flags.c_contiguous
+    np.testing.assert_array_equal(b[0, LANES:2 * LANES], a[1, :LANES])  # block 0, row 1
+    np.testing.assert_array_equal(b[1, :LANES], np.r_[a[0, LANES:], [a[0, -1]] * (2 * LANES - 11)])
+    np.testing.assert_array_equal(from_blocks(b, 3, 11), a)

@@ -168,8 +168,8 @@ def _store_positions(rngs, streams) -> None:  # noqa: ANN001
             g.position = int(row[3])
 
 
-def _run_law(cm, cfg, law, x, rngs, buf, streams, n_rec, chunk_records, ctrl, w_bound, i_win, wmax, wmin, blow,  # noqa: ANN001
-             rec):
+def _run_law(cm, cfg, law, x, rngs, buf, streams, n_rec, chunk_records, ctrl, w_bound, i_win, wmax,  # noqa: ANN001
+             wmin, blow, rec):
     """:func:`run`'s loop under a plug-in law: one call of the law, then one held control period."""
     R = x.shape[1]
     n_sub = cm.n_sub

@@ -23,9 +23,11 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from .simd import LANES, UVEC, bits, fma, from_bits, select_gt, splat, to_f64, uload, usplat, vfloor, vload, vsqrt, vstore
+from .simd import (LANES, bits, fma, from_bits, select_gt, splat, to_f64, uload, usplat, vfloor, vload, vsqrt,
+                   vstore)
 
-__all__ = ["NormalStream", "stream_for", "fill_lanes", "normal_pairs", "philox4x32", "stream_normals", "STREAM_DESCRIPTION"]
+__all__ = ["NormalStream", "stream_for", "fill_lanes", "normal_pairs", "philox4x32", "stream_normals",
+           "STREAM_DESCRIPTION"]
 
 STREAM_DESCRIPTION = ("drill_twin counter-based normals: Philox-4x32-10, counter (b mod 2^32, b div 2^32, r, g), "
                       "key (seed mod 2^32, seed div 2^32) -> Box-Muller sqrt(-2 ln u1) (cos, sin)(2 pi u2) = "

@@ -64,7 +64,8 @@ def _splat_ir(context, builder, value, ty):  # noqa: ANN001
         return value
     d = context.cast(builder, value, ty, types.float64)
     v = builder.insert_element(ir.Constant(_LL, ir.Undefined), d, ir.Constant(_I32, 0))
-    return builder.shuffle_vector(v, ir.Constant(_LL, ir.Undefined), ir.Constant(ir.VectorType(_I32, LANES), [0] * LANES))
+    return builder.shuffle_vector(v, ir.Constant(_LL, ir.Undefined),
+                                  ir.Constant(ir.VectorType(_I32, LANES), [0] * LANES))
 
 
 def _c_array_1d(arr) -> bool:  # noqa: ANN001

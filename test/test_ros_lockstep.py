@@ -210,3 +210,28 @@ def test_a_reader_of_top_drive_speed_is_not_taken_for_the_controller(tmp_path, r
     rep = json.loads(summary.read_text())
     assert rep["complete"] and rep["fault"] is None and rep["watchdog_trips"] == 0, rep
     assert rep["steps"] == 100 and not rep.get("fallback_steps"), rep
+
+
+def test_a_lost_first_sample_is_sent_again(ros_env):
+    """Sample 0 lost (its first copy can beat the match of the controller's reader on a loaded machine;
+    simulated: the controller leaves it unanswered): the plant sends sample 0 again after FIRST_RESEND_S
+    instead of waiting startup_timeout_s for nothing, and the run completes with one law call per step."""
+    from drill_twin.ros.plant_node import FIRST_RESEND_S
+
+    seen: list[float] = []
+
+    def law(w_top):
+        seen.append(w_top)
+        return None if len(seen) == 1 else 0.0
+
+    with RosProbe() as probe:
+        ExternalController(probe, law)
+        probe.collect("dmm/bit_speed")  # (what await_subscriber waits for)
+        with start_plant({"duration_s": 0.2, "startup_timeout_s": 600.0, **AWAIT_PROBE, **PATIENT}) as plant:
+            probe.spin_until(lambda: not plant.alive(), 2 * FIRST_RESEND_S + 20, "the plant to finish",
+                             procs=[plant])
+            assert plant.proc.returncode == 0, plant.output()
+            out = plant.output()
+    assert "sending it again" in out, out
+    assert seen[0] == seen[1]  # the copy sent again is sample 0 itself
+    assert len(seen) >= 21  # the lost copy, then one answered sample per step

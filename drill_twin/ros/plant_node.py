@@ -19,8 +19,9 @@ Modes (parameter ``mode``, read-only):
   ``use_sim_time:=true``): publish ``/clock``, ``top_drive/torque`` and ``top_drive/speed``
   of step k (then the DMM sample, while the controller computes), wait for exactly one
   ``top_drive/torque_cmd`` reply, then step. Start: once the controller is matched both
-  ways, sample 0 goes out once and the plant waits for its reply (up to
-  ``startup_timeout_s``; no re-sends, so the controller's law runs once per sample). A
+  ways, sample 0 goes out and the plant waits for its reply (up to ``startup_timeout_s``;
+  sample 0 alone is sent again every 3 s while no reply came, in case its first copy beat the
+  match of the controller's reader; the controller's law still runs once per sample). A
   reply that does not come within ``reply_timeout_s`` trips the watchdog: the step takes
   the fallback torque and the plant paces itself at real time until the controller answers
   every sample again (three in a row), then lock-step resumes. Replies received before the
@@ -136,6 +137,7 @@ def monitor_message(flat: list[float]) -> Float64MultiArray:
 
 
 _MAX_CATCH_UP = 5  # real time: periods stepped in one late tick before sim time is let slip
+FIRST_RESEND_S = 3.0  # lock-step: sample 0 again after this long without a reply (> the controller's 2 s hold)
 
 
 class PlantNode(Node):
@@ -193,6 +195,7 @@ class PlantNode(Node):
         self._t_pub_ns = 0
         self._t_pub_wall = 0.0
         self._matched_since: float | None = None
+        self.first_resends = 0  # lock-step: copies of sample 0 sent again for want of a reply
         self._last_cmd_wall = 0.0
         self._conflict_reported = False
         self._rtt: deque[float] = deque(maxlen=5000)
@@ -508,6 +511,27 @@ class PlantNode(Node):
         self._clear_conflict()
         self._send_sample()  # the current sample again, for the one controller left
 
+    def _await_first_reply(self, ex: Executor, timeout: float | None) -> bool:
+        """The reply to sample 0, which is sent again every ``FIRST_RESEND_S`` while none comes.
+
+        A copy that went out before the controller's reader was matched is lost (discovery on a
+        loaded machine can outlast the handshake's 2 s grace), and without the re-send lock-step would
+        wait ``startup_timeout_s`` for nothing. The controller holds a sample at most 2 s for its own
+        writer to match and a re-sent copy replaces a held one, so its law still runs once.
+        """
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            wait = FIRST_RESEND_S if deadline is None else max(0.0, min(FIRST_RESEND_S, deadline - time.monotonic()))
+            if self._await_reply(ex, wait):
+                return True
+            if deadline is not None and time.monotonic() >= deadline:
+                return False
+            self.first_resends += 1
+            self.get_logger().warning(f"no reply to the first top_drive/speed sample within {FIRST_RESEND_S:g} s: "
+                                      "sending it again (it may have gone out before the controller's reader "
+                                      "was matched)")
+            self._send_sample()
+
     def _await_reply(self, ex: Executor, timeout: float | None) -> bool:
         """Wait for the reply to the current sample (None: forever); conflicts are held out first."""
         sup = self.sup
@@ -535,7 +559,7 @@ class PlantNode(Node):
                 else:
                     timeout = self.get_parameter("reply_timeout_s").value
                     why = f"no torque_cmd reply within {timeout:g} s"
-                got = self._await_reply(ex, timeout)
+                got = self._await_first_reply(ex, timeout) if first else self._await_reply(ex, timeout)
                 if got:
                     self._rtt.append(time.monotonic() - self._t_pub_wall)
                 torque = sup.lockstep_command(got, why)

@@ -85,7 +85,7 @@ class RunResult:
     compiled: CompiledModel
 
 
-def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Sequence[np.random.Generator] | None, *,
+def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Sequence[NormalStream | np.random.Generator] | None, *,
         window_s: float = 60.0, record_period_s: float = 0.01, burn_in: bool = True, time_chunk_s: float = 10.0,
         record: bool = False, law: "PluginLaw | None" = None) -> RunResult:
     """Run ``len(rngs)`` realizations of ``cfg`` (one deterministic run when ``rngs`` is None).
@@ -111,7 +111,7 @@ def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Seque
     if not stochastic and rngs is not None:
         raise ValueError("rngs given for a deterministic configuration")
     if stochastic and rngs is None:
-        raise ValueError("a stochastic configuration needs one Generator per realization")
+        raise ValueError("a stochastic configuration needs one random stream per realization")
     R = 1 if rngs is None else len(rngs)
     x0 = np.asarray(x0, dtype=float)
     x = np.empty((S, R))
@@ -228,7 +228,7 @@ class BatchResult:
 
 
 def run_batch(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64],
-              rngs: Sequence[np.random.Generator] | None, *, window_s: float = 60.0,
+              rngs: Sequence[NormalStream | np.random.Generator] | None, *, window_s: float = 60.0,
               record_period_s: float = 0.01, burn_in: bool = True, time_chunk_s: float = 10.0,
               law: "PluginLaw | None" = None) -> BatchResult:
     """Severity of ``len(rngs)`` realizations (or one deterministic run when ``rngs`` is None); see :func:`run`."""

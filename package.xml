@@ -8,6 +8,9 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
@@ -17,10 +20,11 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-websockets</exec_depend>
-  <!-- pip-only (requirements.txt): numba, rosbags, mcap, dask[distributed], foxglove-sdk -->
+  <!-- pip-only (requirements.txt): numba, rosbags, mcap, dask[distributed], foxglove-sdk, lasio (LAS), dlisio (DLIS) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <!-- test-only, pip (requirements.txt): hypothesis, dliswriter (DLIS files written by another library) -->
 
   <export>
     <build_type>ament_python</build_type>

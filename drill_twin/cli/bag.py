@@ -35,15 +35,32 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pe.add_argument("--out", "-o", required=True, help="CSV file to create")
     pe.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="default: every numeric topic")
     pe.set_defaults(func=run_export)
-    pm = bsub.add_parser("import", help="a wide CSV (time + one column per topic) to a rosbag2 MCAP bag")
-    pm.add_argument("csv", help="CSV file with a header row")
+    pm = bsub.add_parser("import", help="a field log (LAS 2.0, WITSML 1.4.1.1, DLIS or CSV) to a rosbag2 MCAP bag",
+                         description="Each curve or column becomes a Float64 topic; the format is chosen by the "
+                                     "file's content. Nulls (the file's own, -999.25, -9999, empty cells) are dropped "
+                                     "and counted; the units the file states are recorded with the topics "
+                                     "(calibrate uses them); a time that goes backwards is refused.")
+    pm.add_argument("csv", metavar="FILE", help="LAS, WITSML, DLIS or CSV file (a CSV needs a header row)")
     pm.add_argument("--out", "-o", required=True, help="bag directory to create")
-    pm.add_argument("--time-column", default=None, help="header of the time column (default: the first)")
-    pm.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default="s", help="unit of the time column")
+    pm.add_argument("--format", choices=("auto", "las", "witsml", "dlis", "csv"), default="auto",
+                    help="the file's format (default: by its content)")
+    pm.add_argument("--time-column", default=None, help="CSV: header of the time column (default: the first)")
+    pm.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), default=None,
+                    help="unit of numeric times (default: the file's, e.g. a units row or a LAS index unit, else s)")
     pm.add_argument("--t0-ns", type=int, default=0, help="add this to every time [ns] (e.g. the log's start)")
     pm.add_argument("--rename", action="append", default=[], metavar="OLD=NEW",
-                    help="name column OLD's topic NEW (repeatable), e.g. 'Bit Speed [rpm]=dmm/bit_speed'; other "
-                         "headers that are not topic names are sanitised (Bit Speed [rpm] -> bit_speed_rpm)")
+                    help="name column or mnemonic OLD's topic NEW (repeatable), e.g. 'Bit Speed [rpm]=dmm/bit_speed' "
+                         "or 'RPM=dmm/bit_speed'; other names that are not topic names are sanitised "
+                         "(Bit Speed [rpm] -> bit_speed_rpm)")
+    pm.add_argument("--null", action="append", default=None, metavar="V", type=float,
+                    help="a value that means 'no sample' (repeatable; replaces the default -999.25 and -9999; the "
+                         "file's own null value and empty cells always count)")
+    pm.add_argument("--delimiter", default=None, metavar="C",
+                    help="CSV: cell delimiter (default: ',' or, by the header, ';' or tab; ';' with --decimal ,); "
+                         "'tab' for a tab")
+    pm.add_argument("--decimal", choices=(".", ","), default=".", help="CSV: decimal mark (default .)")
+    pm.add_argument("--units-row", action="store_true", default=None,
+                    help="CSV: the second row holds units (default: detected when none of its cells is a number)")
     pm.set_defaults(func=run_import)
 
 
@@ -107,10 +124,9 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def run_import(args: argparse.Namespace) -> int:
-    from ..io.bags import format_info, bag_info
-    from ..io.csvlog import import_csv
-
     from ..errors import BagError
+    from ..io.bags import bag_info, format_info
+    from ..io.fieldlog import import_log, sniff_format
 
     rename: dict[str, str] = {}
     for r in args.rename:
@@ -120,9 +136,18 @@ def run_import(args: argparse.Namespace) -> int:
         if old.strip() in rename:
             raise BagError(f"--rename: column {old.strip()!r} renamed twice")
         rename[old.strip()] = new.strip()
+    delimiter = "\t" if args.delimiter in ("tab", "\\t") else args.delimiter
+    csv_opts = {"time_column": args.time_column, "delimiter": delimiter, "decimal": args.decimal,
+                "units_row": args.units_row}
+    kind = sniff_format(args.csv) if args.format == "auto" else args.format
+    if kind != "csv":
+        given = [f"--{k.replace('_', '-')}" for k, v in csv_opts.items() if v not in (None, ".")]
+        if given:
+            raise BagError(f"{', '.join(given)}: only for CSV files; {args.csv} is {kind.upper()}")
+        csv_opts = {}
     report: list[str] = []
-    bag = import_csv(args.csv, args.out, time_column=args.time_column, time_unit=args.time_unit, t0_ns=args.t0_ns,
-                     rename=rename, report=report)
+    bag = import_log(args.csv, args.out, fmt=args.format, rename=rename, nulls=args.null, t0_ns=args.t0_ns,
+                     report=report, time_unit=args.time_unit, **csv_opts)
     for line in report:
         print(line)
     print(format_info(bag_info(bag)))

@@ -64,12 +64,13 @@ def _interleaved(prepared: list[tuple[str, NDArray[np.int64], NDArray[Any]]], pr
 
 
 def write_float_bag(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]], storage: str = "mcap",
-                    msgtype: str = "std_msgs/msg/Float64") -> Path:
+                    msgtype: str = "std_msgs/msg/Float64", custom_data: Mapping[str, str] | None = None) -> Path:
     """Write a rosbag2 bag (version 9) of numeric topics with rosbags' Writer; returns the bag dir.
 
     ``series``: topic -> (t_ns int64 [ns], values [unit of the topic]); topics are stored
     absolute (``/`` + name). ``storage``: ``mcap`` (what ``ros2 bag`` and Foxglove open)
-    or ``sqlite3``. ``out`` must not exist.
+    or ``sqlite3``. ``out`` must not exist. ``custom_data``: rosbag2's string map in
+    ``metadata.yaml`` (``bag import`` records each topic's unit there, :mod:`.units`).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -84,6 +85,8 @@ def write_float_bag(out: str | os.PathLike[str], series: Mapping[str, tuple[Any,
     store = get_typestore(Stores.ROS2_KILTED)
     writer = Writer(out, version=9, storage_plugin=plugins[storage])
     try:
+        for k, v in (custom_data or {}).items():
+            writer.set_custom_data(str(k), str(v))
         writer.open()
         conns = [writer.add_connection(name, msgtype, typestore=store) for name, _, _ in prepared]
         for i, t, raw in _interleaved(prepared, prim, cdr=True):

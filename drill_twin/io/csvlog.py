@@ -138,82 +138,186 @@ def column_topics(header: Sequence[str], time_index: int, rename: Mapping[str, s
 
 
 def import_csv(src: str | os.PathLike[str], out: str | os.PathLike[str], *, time_column: str | None = None,
-               time_unit: str = "s", t0_ns: int = 0, storage: str = "mcap",
-               rename: Mapping[str, str] | None = None, report: list[str] | None = None) -> Path:
+               time_unit: str | None = None, t0_ns: int = 0, storage: str = "mcap",
+               rename: Mapping[str, str] | None = None, report: list[str] | None = None,
+               delimiter: str | None = None, decimal: str = ".", units_row: bool | None = None,
+               nulls: Sequence[float] | None = None) -> Path:
     """Make a rosbag2 bag of Float64 topics from a wide CSV; returns the bag directory.
 
-    ``time_column``: its header name (default: the first column); ``time_unit``: s, ms, us
-    or ns. ``t0_ns`` is added to every time [ns]. That helps when the log's time is
-    relative and a wall-clock start is wanted. Other columns become topics named by
-    their headers (:func:`column_topics`: renamed by ``rename``, else sanitised). Lines
-    for the user (the column -> topic mapping, ``warning:`` lines on the time axis) are
-    appended to ``report``.
+    :func:`read_csv_log` reads it (``time_column``, ``time_unit``, ``delimiter``,
+    ``decimal``, ``units_row``), then :func:`drill_twin.io.fieldlog.import_log` writes it:
+    ``t0_ns`` is added to every time [ns]; other columns become topics named by their
+    headers (:func:`column_topics`: renamed by ``rename``, else sanitised); ``nulls`` and
+    empty cells are dropped and counted; the units found are recorded with the topics.
+    Lines for the user (the column -> topic mapping, ``warning:`` lines on the time axis)
+    are appended to ``report``.
     """
+    from .fieldlog import import_log
+
+    return import_log(src, out, fmt="csv", rename=rename, nulls=nulls, t0_ns=t0_ns, storage=storage, report=report,
+                      time_column=time_column, time_unit=time_unit, delimiter=delimiter, decimal=decimal,
+                      units_row=units_row)
+
+
+_UNIT_SUFFIX = re.compile(r"^(.*?)\s*[\[(]([^\[\]()]+)[\])]\s*$")
+
+
+def _header_unit(header: str) -> str:
+    """The unit a header states in brackets at its end (``Bit Speed [rpm]`` -> ``rpm``), else ''."""
+    m = _UNIT_SUFFIX.match(header)
+    return m.group(2).strip() if m else ""
+
+
+def _number(text: str, decimal: str) -> float:
+    t = text.strip()
+    if decimal != ".":
+        if "." in t and decimal == ",":
+            raise ValueError(t)  # 1.234,5 or 1.5 with --decimal ,: refuse rather than misread
+        t = t.replace(decimal, ".")
+    return float(t)
+
+
+def _is_number(text: str, decimal: str) -> bool:
+    try:
+        _number(text, decimal)
+    except ValueError:
+        return False
+    return True
+
+
+def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None, time_unit: str | None = None,
+                 delimiter: str | None = None, decimal: str = ".", units_row: bool | None = None):  # noqa: ANN201
+    """Read a wide CSV as a :class:`~drill_twin.io.fieldlog.FieldLog`.
+
+    ``delimiter``: one character (default: ``;`` or a tab when the header has one and
+    no ``,``, else ``,``; with ``decimal=','`` the default is ``;``). ``decimal``: ``.``
+    or ``,``. ``units_row``: the second row holds units (None: detected when none of
+    its cells is a number or a time). Times: numbers in ``time_unit`` (s, ms, us, ns;
+    default the units row's or the header's ``[ms]``, else s; an integer exactly, a
+    decimal rounded to the ns), or ISO-8601 date-times (absolute, UTC when no offset is
+    given). Units: the units row's, else a header's bracketed suffix (``Bit Speed [rpm]``).
+    """
+    from .fieldlog import Channel, FieldLog, parse_iso8601_ns
+    from .units import TIME_UNITS_NS as TU
+    from .units import time_unit_ns
+
     src = Path(src)
-    if time_unit not in TIME_UNITS_NS:
-        raise BagError(f"unknown time unit {time_unit!r} (use {', '.join(TIME_UNITS_NS)})")
+    if decimal not in (".", ","):
+        raise BagError(f"--decimal {decimal!r}: use . or ,")
+    if delimiter is not None and (len(delimiter) != 1 or delimiter in "\r\n\"" or (delimiter == decimal)):
+        raise BagError(f"--delimiter {delimiter!r}: give one character other than the decimal mark, a quote or a "
+                       "newline (e.g. ';' or tab)")
     try:
         with open(src, newline="", encoding="utf-8-sig") as fh:
-            rows = list(csv.reader(fh))
+            text = fh.read()
     except FileNotFoundError as err:
         raise BagError(f"no such CSV file: {src}") from err
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
+    except (OSError, UnicodeDecodeError) as err:
+        raise BagError(f"cannot read {src} as CSV: {err}") from err
+    first = text.split("\n", 1)[0]
+    if delimiter is None:
+        if decimal == ",":
+            delimiter = "\t" if "\t" in first and ";" not in first else ";"
+        elif "," not in first and (";" in first or "\t" in first):
+            delimiter = ";" if ";" in first else "\t"
+        else:
+            delimiter = ","
+    try:
+        rows = list(csv.reader(text.splitlines(), delimiter=delimiter))
+    except csv.Error as err:
         raise BagError(f"cannot read {src} as CSV: {err}") from err
     if not rows or len(rows[0]) < 2:
-        raise BagError(f"{src}: need a header row with a time column and at least one value column")
+        shown = {",": "','", ";": "';'", "\t": "tab"}.get(delimiter, repr(delimiter))
+        raise BagError(f"{src}: need a header row with a time column and at least one value column, separated by "
+                       f"{shown} (give --delimiter)")
     header = [h.strip() for h in rows[0]]
     ti = 0 if time_column is None else (header.index(time_column) if time_column in header else -1)
     if ti < 0:
         raise BagError(f"{src}: no time column {time_column!r}; the header is {', '.join(header)}")
-    mapping = column_topics(header, ti, rename, str(src))
-    topic_of = {h: t for h, t, _how in mapping}
-    if report is not None:
-        for h, t, how in mapping:
-            if how != "as is":
-                report.append(f"column {h!r} -> topic {t} ({how})")
-    scale = TIME_UNITS_NS[time_unit]
-    data: dict[str, tuple[list[int], list[float]]] = {h: ([], []) for k, h in enumerate(header) if k != ti}
-    for line, row in enumerate(rows[1:], start=2):
+    notes: list[str] = []
+    body_start = 1
+    units = [_header_unit(h) for h in header]
+    if len(rows) > 1:
+        second = [c.strip() for c in rows[1]]
+        looks = any(second) and not any(_is_number(c, decimal) for c in second if c) and (
+            ti >= len(second) or parse_iso8601_ns(second[ti]) is None)
+        if units_row or (units_row is None and looks):
+            units = [second[k] if k < len(second) and second[k] else units[k] for k in range(len(header))]
+            body_start = 2
+            notes.append(f"units row: line 2 ({', '.join(f'{h} [{u}]' for h, u in zip(header, units) if u)})")
+    # the time unit: --time-unit, else a units row's (a header's "[ms]" is only checked: see _time_check)
+    stated = units[ti] if body_start == 2 else ""
+    if time_unit is not None and time_unit not in TU:
+        raise BagError(f"unknown time unit {time_unit!r} (use {', '.join(TIME_UNITS_NS)})")
+    if time_unit is not None and stated and time_unit_ns(stated) not in (None, TU[time_unit]):
+        raise BagError(f"{src}: --time-unit {time_unit} contradicts the file's time unit {stated!r} (column "
+                       f"{header[ti]!r}); leave --time-unit out to use the file's")
+    scale = TU[time_unit] if time_unit is not None else (time_unit_ns(stated) or TU["s"])
+    unit_name = next((k for k, v in TU.items() if v == scale), "s")
+    ts: list[int] = []
+    lines: list[int] = []
+    cols: list[list[float]] = [[] for _ in header]
+    iso: bool | None = None
+    naive = False
+    nan = math.nan
+    for line, row in enumerate(rows[body_start:], start=body_start + 1):
         if not any(c.strip() for c in row):
             continue
         if len(row) > len(header):
-            raise BagError(f"{src}:{line}: {len(row)} cells, the header has {len(header)}")
-        try:
-            tv = float(row[ti])
-        except (ValueError, IndexError) as err:
-            raise BagError(f"{src}:{line}: time {row[ti] if ti < len(row) else ''!r} is not a number") from err
-        if not math.isfinite(tv):
-            raise BagError(f"{src}:{line}: time {row[ti]!r} is not finite")
-        text = row[ti].strip()
-        # integers exactly (ns times do not survive a float), decimals rounded to the ns
-        t = t0_ns + (int(text) * scale if re.fullmatch(r"[+-]?\d+", text) else round(tv * scale))
-        if t < 0:
-            raise BagError(f"{src}:{line}: time {row[ti]!r} {time_unit} is before 0 (give --t0-ns)")
-        if t > _MAX_NS:
-            raise BagError(f"{src}:{line}: time {row[ti]!r} {time_unit} (+ t0) is past 2262 (bag times are int64 ns); "
-                           f"check --time-unit and --t0-ns")
+            raise BagError(f"{src}:{line}: {len(row)} cells, the header has {len(header)}"
+                           + (" (a decimal comma read as a delimiter? give --decimal , --delimiter ';')"
+                              if delimiter == "," else ""))
+        cell = row[ti].strip() if ti < len(row) else ""
+        if iso is None:
+            iso = not _is_number(cell, decimal) and parse_iso8601_ns(cell) is not None
+        if iso:
+            got = parse_iso8601_ns(cell)
+            if got is None:
+                raise BagError(f"{src}:{line}: time {cell!r} is not an ISO-8601 date-time like the rows before")
+            t, has_tz = got
+            naive = naive or not has_tz
+        else:
+            try:
+                tv = _number(cell, decimal)
+            except ValueError as err:
+                raise BagError(f"{src}:{line}: time {cell!r} is not a number"
+                               + (" (a units row? give --units-row)" if line == 2 else "")) from err
+            if not math.isfinite(tv):
+                raise BagError(f"{src}:{line}: time {cell!r} is not finite")
+            # integers exactly (ns times do not survive a float), decimals rounded to the ns
+            t = int(cell) * scale if re.fullmatch(r"[+-]?\d+", cell) else round(tv * scale)
+            if t > _MAX_NS:
+                raise BagError(f"{src}:{line}: time {cell!r} {unit_name} (+ t0) is past 2262 (bag times are int64 ns);"
+                               f" check --time-unit and --t0-ns")
+        ts.append(t)
+        lines.append(line)
         for k, h in enumerate(header):
-            if k == ti or k >= len(row) or not row[k].strip():
+            if k == ti:
+                continue
+            c = row[k].strip() if k < len(row) else ""
+            if not c:
+                cols[k].append(nan)
                 continue
             try:
-                v = float(row[k])
+                cols[k].append(_number(c, decimal))
             except ValueError as err:
-                raise BagError(f"{src}:{line}: column {h!r}: {row[k]!r} is not a number") from err
-            data[h][0].append(t)
-            data[h][1].append(v)
-    series = {topic_of[h]: (np.asarray(ts, dtype=np.int64), np.asarray(vs)) for h, (ts, vs) in data.items() if ts}
-    if not series:
-        raise BagError(f"{src}: no samples (only a header?)")
-    if report is not None:
-        report.extend(_time_check(series, time_unit))
-    return write_float_bag(out, series, storage=storage)
+                hint = " (decimal commas? give --decimal ,)" if decimal == "." and re.fullmatch(r"[+-]?\d+,\d+", c) \
+                    else ""
+                raise BagError(f"{src}:{line}: column {h!r}: {c!r} is not a number{hint}") from err
+    if naive:
+        notes.append("note: the ISO-8601 times give no UTC offset; taken as UTC")
+    channels = tuple(Channel(h, units[k], np.asarray(cols[k], dtype=np.float64))
+                     for k, h in enumerate(header) if k != ti)
+    return FieldLog(str(src), "csv", header[ti], "" if iso else unit_name, np.asarray(ts, dtype=np.int64), channels,
+                    np.asarray(lines, dtype=np.int64), tuple(notes))
 
 
 _MAX_NS = 2**63 - 1
 
 
-def _time_check(series: Mapping[str, tuple[np.ndarray, np.ndarray]], time_unit: str) -> list[str]:
-    """The time axis's span and rate, and a warning when the rate says the unit is wrong."""
+def _time_check(series: Mapping[str, tuple[np.ndarray, np.ndarray]], time_unit: str | None) -> list[str]:
+    """The time axis's span and rate, and a warning when the rate says the unit is wrong
+    (``time_unit`` None: date-times, no other unit to suggest)."""
     t = max((ts for ts, _v in series.values()), key=len)
     if t.size < 2:
         return []
@@ -221,6 +325,12 @@ def _time_check(series: Mapping[str, tuple[np.ndarray, np.ndarray]], time_unit: 
     d = np.diff(t)
     med = float(np.median(d[d > 0])) * 1e-9 if np.any(d > 0) else 0.0
     rate = 1.0 / med if med > 0 else math.inf
+    if time_unit is None:
+        lines = [f"time: {t.size} samples over {span_s:.6g} s ({rate:.4g} Hz)"]
+        if not span_s > 0 or rate > 100e3 or rate < 5.0:
+            lines.append(f"warning: {rate:.3g} Hz over {span_s:.3g} s is not a drilling sensor's rate: check the "
+                         "time column")
+        return lines
     lines = [f"time: {t.size} samples over {span_s:.6g} s ({rate:.4g} Hz) with --time-unit {time_unit}"]
     units = list(TIME_UNITS_NS)
     if not span_s > 0 or rate > 100e3:

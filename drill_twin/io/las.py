@@ -1,0 +1,79 @@
+"""LAS 2.0 time logs (lasio) as a :class:`~drill_twin.io.fieldlog.FieldLog`. No rclpy here.
+
+The index is the first curve; it must be a time (unit s, ms, min ...; a depth-indexed
+log is refused, since the twin needs time series). The header's ``NULL`` is kept with
+each curve so that :func:`~drill_twin.io.fieldlog.import_log` drops and counts it; the
+curve units are kept as the file states them.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BagError
+from .fieldlog import Channel, FieldLog
+
+__all__ = ["read_las"]
+
+_DEPTH_UNITS = {"m", "ft", "f", "0.1in", ".1in", "in", "cm", "mm"}
+
+
+def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> FieldLog:
+    """Read a LAS 2.0 file whose index is time; ``time_unit`` (s, ms, us, ns) for an index
+    that states no unit, and must agree with one it states."""
+    import lasio
+
+    from .units import TIME_UNITS_NS, canonical_unit, time_unit_ns
+
+    p = Path(path)
+    logging.getLogger("lasio").setLevel(logging.ERROR)  # its "engine" chatter is not the user's business
+    try:
+        las = lasio.read(str(p), null_policy="none", ignore_header_errors=False)
+    except FileNotFoundError as err:
+        raise BagError(f"no such LAS file: {p}") from err
+    except Exception as err:  # noqa: BLE001 - lasio raises many types for a bad file
+        raise BagError(f"{p}: cannot read as LAS 2.0: {str(err).splitlines()[0] if str(err) else type(err).__name__}"
+                       ) from err
+    curves = list(las.curves)
+    if len(curves) < 2:
+        raise BagError(f"{p}: a LAS log needs an index curve and at least one data curve, found {len(curves)} curve(s)")
+    idx = curves[0]
+    unit = (idx.unit or "").strip()
+    ns = time_unit_ns(unit) if unit else None
+    if ns is None and unit:
+        kind = "depth" if unit.lower() in _DEPTH_UNITS or idx.mnemonic.upper().startswith("DEP") else "not time"
+        raise BagError(f"{p}: the index curve {idx.mnemonic} is in {unit!r} ({kind}): bag import needs a "
+                       f"time-indexed log (index unit s, ms, min ...)")
+    if time_unit is not None:
+        if time_unit not in TIME_UNITS_NS:
+            raise BagError(f"unknown time unit {time_unit!r} (use s, ms, us or ns)")
+        if ns is not None and ns != TIME_UNITS_NS[time_unit]:
+            raise BagError(f"{p}: --time-unit {time_unit} contradicts the index curve {idx.mnemonic} [{unit}]; leave "
+                           "--time-unit out to use the file's")
+        ns = TIME_UNITS_NS[time_unit]
+    if ns is None:
+        ns = TIME_UNITS_NS["s"]
+    null = las.well["NULL"].value if "NULL" in las.well else None
+    try:
+        nulls = (float(null),) if null not in (None, "") else ()
+    except (TypeError, ValueError):
+        nulls = ()
+    t_raw = np.asarray(idx.data, dtype=np.float64)
+    bad = ~np.isfinite(t_raw) | np.isin(t_raw, nulls)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise BagError(f"{p}: data row {i + 1}: the index {idx.mnemonic} is null or not a number; a time log needs "
+                       "a time on every row")
+    t_ns = np.rint(t_raw * ns).astype(np.int64)
+    channels = tuple(Channel(c.mnemonic, (c.unit or "").strip(), np.asarray(c.data, dtype=np.float64), nulls)
+                     for c in curves[1:])
+    notes = []
+    if any(c.mnemonic.endswith(":1") for c in curves):
+        notes.append("note: duplicate curve mnemonics were numbered by lasio (NAME:1, NAME:2)")
+    unit_name = canonical_unit(unit) if unit else time_unit or "s"
+    return FieldLog(str(p), "las", idx.mnemonic, unit_name or "s", t_ns, channels,
+                    np.zeros(len(t_ns), dtype=np.int64), tuple(notes))

@@ -30,6 +30,7 @@
     seed: 0
     dt_s: 0.001
     control_rate_hz: 100.0
+    command_delay_periods: 0      # latency rule: sample k's command applies over period k + this (docs/ros.md)
     dmm_rate_hz: 50.0
     strategy: stiff
     torque_limit_nm: 0.0          # 0 = unlimited (the paper's ideal drive)

@@ -190,6 +190,8 @@ class ControllerConfig:
 
     ``control_period_s = 0`` is the paper's continuous-time controller; a positive value
     samples it with a zero-order hold. ``torque_limit_nm = inf`` is an ideal drive.
+    ``delay_periods``: the command computed from sample k is applied over period k + delay_periods
+    (the latency rule of docs/ros.md; sampled control only).
     """
 
     strategy: str = _DEFAULT["strategy"]
@@ -199,6 +201,7 @@ class ControllerConfig:
     control_period_s: float = 0.0
     mobility: float = _DEFAULT["ztorque.mobility"]  # ZTorque torque-feedback weight a [-]
     hp_tau_s: float = _DEFAULT["ztorque.hp_tau_s"]  # ZTorque high-pass time constant [s]
+    delay_periods: int = 0  # command delay [control periods]
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -210,6 +213,13 @@ class ControllerConfig:
             raise ConfigError(f"controller.torque_limit_nm must be > 0 [N m] (inf = unlimited), got {self.torque_limit_nm!r}")
         _nonneg("controller", "mobility", self.mobility, "-")
         _positive("controller", "hp_tau_s", self.hp_tau_s, "s")
+        if isinstance(self.delay_periods, bool) or not isinstance(self.delay_periods, int) or not (
+                0 <= self.delay_periods <= 100):
+            raise ConfigError(f"controller.delay_periods must be a whole number of control periods in [0, 100], "
+                              f"got {self.delay_periods!r}")
+        if self.delay_periods and not self.sampled:
+            raise ConfigError(f"a command delay ({self.delay_periods} periods) needs a sampled controller: "
+                              f"give a control rate (control_period_s > 0)")
 
     @property
     def sampled(self) -> bool:
@@ -271,6 +281,11 @@ def config_dir() -> Path:
     raise ConfigError("cannot find drill_twin's config directory (config/drill_string.yaml); reinstall the package")
 
 
+#: The largest config file read [bytes]: the shipped ones are ~1 kB; a YAML parse of 50 MB takes
+#: minutes and gigabytes, so anything past this is refused before it is parsed.
+MAX_CONFIG_BYTES = 256 * 1024
+
+
 def _read_yaml(path: str | os.PathLike) -> Any:
     p = Path(path)
     if not p.exists():
@@ -278,6 +293,10 @@ def _read_yaml(path: str | os.PathLike) -> Any:
     if not p.is_file():
         raise ConfigError(f"{p} is not a file (give a YAML file)")
     try:
+        size = p.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(f"{p} is {size} bytes, more than a config file holds (at most {MAX_CONFIG_BYTES} "
+                              "bytes): is it the right file?")
         raw = p.read_bytes()
     except OSError as err:
         raise ConfigError(f"cannot read {p}: {err.strerror}") from err
@@ -572,6 +591,7 @@ def twin_config(params: Mapping[str, Any] | None = None, *, continuous: bool = F
         control_period_s=0.0 if continuous else 1.0 / p["control_rate_hz"],
         mobility=p["ztorque.mobility"],
         hp_tau_s=p["ztorque.hp_tau_s"],
+        delay_periods=0 if continuous else int(p["command_delay_periods"]),
     )
     stoch = StochasticParams(p["nu1"], p["nu2"], p["a0m"]) if p["stochastic"] else None
     return TwinConfig(

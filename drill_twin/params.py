@@ -63,6 +63,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _P("seed", 0, "random seed of the stochastic bit-rock", "-", 0, 2**31 - 1, read_only=True),
     _P("dt_s", 0.001, "integrator step (stochastic Heun)", "s", 1e-5, 0.01, read_only=True),
     _P("control_rate_hz", 100.0, "top-drive control / top_drive/speed rate", "Hz", 1.0, 1000.0, read_only=True),
+    _P("command_delay_periods", 0, "latency rule: the command answering top_drive/speed sample k is applied over "
+       "control period k + this (0: the period that sample starts); offline the same", "-", 0, 100, read_only=True),
     _P("dmm_rate_hz", 50.0, "downhole DMM stream rate", "Hz", 1.0, 1000.0, read_only=True),
     _P("strategy", "stiff", "top-drive controller", choices=STRATEGIES),
     _P("torque_limit_nm", 0.0, "drive torque limit with anti-windup; 0 = unlimited", "N m", 0.0, 1e7),

@@ -184,14 +184,17 @@ def test_realtime_conflict_falls_back_and_resumes_when_cleared():
 
 
 def test_realtime_watchdog_trips_after_the_timeout_only():
-    sup, _ = _sup(fallback="zero")
+    sup, _ = _sup(fallback="hold")
     sup.begin_sample()
     sup.offer(500.0, "A")
-    sup.realtime_command(0.0, 0.2, True)
+    assert sup.step(sup.realtime_command(0.0, 0.2, True))
     sup.begin_sample()
-    assert sup.realtime_command(0.1, 0.2, True) == 500.0 and sup.late_commands == 1  # zero-order hold
+    # a late period is bridged by the fallback (here: hold the applied torque), not a watchdog trip
+    assert sup.realtime_command(0.1, 0.2, True) == 500.0 and sup.late_commands == 1 and sup.bridged_periods == 1
     assert not sup.fallback_active
-    assert sup.realtime_command(0.25, 0.2, False) == 0.0 and sup.fallback_active and sup.watchdog_trips == 1
+    sup.step(500.0)
+    sup.begin_sample()
+    assert sup.realtime_command(0.25, 0.2, True) == 500.0 and sup.fallback_active and sup.watchdog_trips == 1
 
 
 def test_blow_up_is_a_fault():

@@ -15,7 +15,7 @@ from ..errors import DrillTwinError
 
 __all__ = ["main", "OneLineParser"]
 
-_MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate", "view", "tune")
+_MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate", "view", "tune", "warm")
 
 
 class OneLineParser(argparse.ArgumentParser):

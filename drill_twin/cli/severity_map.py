@@ -47,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (realization r at point g uses [seed, g, r])")
     p.add_argument("--control-rate-hz", type=float, default=None,
                    help="sampled top-drive control at this rate (default: the paper's continuous controller)")
+    p.add_argument("--command-delay-periods", type=int, default=None, metavar="N",
+                   help="apply each sampled command N control periods late, as a real-time twin whose controller "
+                        "answers within N + 1 periods does (needs --control-rate-hz; default: the config's, 0)")
     p.add_argument("--start", default="spinup", choices=START_MODES,
                    help="deterministic run's start: from rest (default) or on the steady rotation")
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
@@ -83,6 +86,8 @@ def _spec(args: argparse.Namespace):
     check_number("--seed", args.seed, 0, 2**63 - 1)
     if args.control_rate_hz is not None:
         check_param_flag("--control-rate-hz", "control_rate_hz", args.control_rate_hz)
+    if args.command_delay_periods is not None:
+        check_param_flag("--command-delay-periods", "command_delay_periods", args.command_delay_periods)
     if args.workers is not None:
         check_number("--workers", args.workers, 1, MAX_WORKERS)
     if args.scheduler is not None:
@@ -94,7 +99,8 @@ def _spec(args: argparse.Namespace):
                    stochastic_label=str(args.stochastic or ""), realizations=args.realizations if sp else 1,
                    percentile=args.percentile, duration_s=args.duration, window_s=args.window, seed=args.seed,
                    config_path=str(Path(args.config).resolve()) if args.config else None,
-                   control_rate_hz=args.control_rate_hz, start=args.start)
+                   control_rate_hz=args.control_rate_hz, start=args.start,
+                   command_delay_periods=args.command_delay_periods)
     base = spec.base_config()  # config errors surface now, before any work
     from ..core.plugin import probe
 

@@ -12,7 +12,8 @@ import numpy as np
 from ..core.severity import SEVERE
 from ..core.simulate import simulate
 from ..errors import ConfigError
-from .common import MAX_DURATION_S, PLOT_SUFFIXES, add_case_args, case_config, check_number, check_out_file
+from .common import (MAX_DURATION_S, PLOT_SUFFIXES, add_case_args, case_config, check_number, check_out_file,
+                     check_param_flag)
 
 __all__ = ["register", "run"]
 
@@ -21,18 +22,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate one case offline and print its severity",
                        description="Simulate one case offline (same model and step as the ROS plant).")
     add_case_args(p)
-    p.add_argument("--duration", type=float, default=150.0, help="simulated time [s] (default 150)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time [s] (default 150; a replay: the log's duration)")
     p.add_argument("--window", type=float, default=None,
                    help="severity window at the end [s] (default: 60, or half the duration if shorter)")
     p.add_argument("--start", choices=("spinup", "equilibrium", "deterministic"), default=None,
                    help="initial condition (default: spinup; stochastic: the deterministic run's end state)")
+    p.add_argument("--command-delay-periods", type=int, default=None, metavar="N",
+                   help="apply each sampled command N control periods late: what a real-time twin does with a "
+                        "controller that answers within N + 1 periods (needs --control-rate-hz; docs/ros.md)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PNG", help="write bit/top speed and TOB against time")
     p.add_argument("--csv", metavar="CSV", help="write the sampled trajectories")
+    from .replay import add_replay_args
+
+    add_replay_args(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "top_speed_from", None):
+        from .replay import run_replay
+
+        return run_replay(args)
+    if getattr(args, "validate", False):
+        raise ConfigError("--validate compares a replay with its log: give --top-speed-from BAG")
+    if args.duration is None:
+        args.duration = 150.0
     check_number("--duration", args.duration, 0.0, MAX_DURATION_S, "s", lo_open=True)
     if args.window is None:
         args.window = min(60.0, args.duration / 2)
@@ -44,6 +60,18 @@ def run(args: argparse.Namespace) -> int:
     if args.csv:
         check_out_file(args.csv, "--csv")
     cfg = case_config(args)
+    if args.command_delay_periods is not None:
+        d = int(check_param_flag("--command-delay-periods", "command_delay_periods", args.command_delay_periods))
+        if not cfg.controller.sampled:
+            raise ConfigError("--command-delay-periods needs a sampled controller: add --control-rate-hz "
+                              "(e.g. 100, the ROS twin's rate)")
+        from dataclasses import replace
+
+        cfg = replace(cfg, controller=replace(cfg.controller, delay_periods=d))
+    from ..core.controllers import check_sampled_stability
+
+    if check_sampled_stability(cfg.controller, cfg.string.ir_kg_m2):
+        sys.stderr.write(f"warning: {check_sampled_stability(cfg.controller, cfg.string.ir_kg_m2)}\n")
     if cfg.controller.sampled and args.duration < cfg.controller.control_period_s:
         raise ConfigError(f"--duration {args.duration:g} s is shorter than one control period "
                           f"({cfg.controller.control_period_s:g} s)")
@@ -65,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         "duration_s": args.duration,
         "window_s": args.window,
         "control_period_s": cfg.controller.control_period_s,
+        "command_delay_periods": cfg.controller.delay_periods,
         **res.summary(),
     }
     if args.csv:

@@ -340,7 +340,7 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
         code = 1
     if report is not None and report.get("conflict"):
         conflict = conflict or report["conflict"]
-    if report is None or report.get("fault") or conflict:
+    if report is None or report.get("fault") or conflict or external_lost(report):
         code = 1
     elif duration_s is not None and not report.get("complete") and not interrupted:
         code = 1
@@ -353,6 +353,17 @@ def _read_report(path: Path) -> dict[str, Any] | None:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
+
+
+def external_lost(r: dict[str, Any]) -> str | None:
+    """Why a run's severity is the plant's internal loop's rather than the controller's (None: it is not)."""
+    if r.get("controller_matched") is False:
+        return "no controller was ever matched: the whole run was on the plant's fallback"
+    t = r.get("sim_time_s") or 0.0
+    if t > 0 and r.get("fallback_s", 0.0) > 0.5 * t:
+        return (f"the run spent {r['fallback_s']:.1f} s of {t:.1f} s on the plant's fallback (the controller was "
+                f"silent or lost)")
+    return None
 
 
 def format_report(r: dict[str, Any]) -> str:
@@ -371,6 +382,17 @@ def format_report(r: dict[str, Any]) -> str:
         lines.append(f"DMM period jitter p50/p99/max {r['dmm_jitter_p50_ms']:.2f}/{r['dmm_jitter_p99_ms']:.2f}/"
                      f"{r['dmm_jitter_max_ms']:.2f} ms, missed periods {r['dmm_missed_periods']}, late commands "
                      f"{r['late_commands']}, slipped periods {r.get('slipped_periods', 0)}")
+    if r.get("bridged_periods") or r.get("handovers"):
+        lines.append(f"late or rejected commands: {r.get('bridged_periods', 0)} periods bridged by the fallback, "
+                     f"{r.get('handovers', 0)} hand-overs to the internal speed loop "
+                     f"({r.get('degraded_s', 0.0):.2f} s on it){'; still handed over' if r.get('degraded') else ''}")
+    if r.get("unsolicited_replies"):
+        lines.append(f"warning: {r['unsolicited_replies']} unsolicited torque_cmd replies (no sample was waiting for "
+                     f"them: a controller that answers more than once per top_drive/speed sample?)")
+    if r.get("stability_warning"):
+        lines.append(f"warning: internal speed loop: {r['stability_warning']}")
+    if external_lost(r):
+        lines.append(f"FAULT: {external_lost(r)}; the severity above is the internal loop's, not the controller's")
     if r.get("implausible_commands"):
         lines.append(f"warning: {r['implausible_commands']} torque commands beyond max_torque_cmd_nm = "
                      f"{r.get('max_torque_cmd_nm', 0):g} N m were rejected")

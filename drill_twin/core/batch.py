@@ -23,13 +23,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import TwinConfig
+from ..errors import ConfigError
 from .bitrock import burn_in_h
 from .normals import NormalStream
 from .plant import make_plant
 from .severity import severity_from_extrema
 from .simd import LANES
 from .step import (CONTINUOUS, HELD, REC_COLUMNS, SAMPLED, CompiledModel, advance, compile_twin, controller_coeffs,
-                   from_blocks, held_runner, speed_bound, to_blocks)
+                   ctrl_rows, from_blocks, held_runner, speed_bound, to_blocks)
 
 if TYPE_CHECKING:
     from .plugin import PluginLaw
@@ -101,6 +102,9 @@ def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Seque
     if law is not None:
         if not cfg.controller.sampled:
             raise ValueError("a plug-in law needs a sampled controller (control_period_s > 0)")
+        if cfg.controller.delay_periods:
+            raise ConfigError("a command delay (command_delay_periods) is not offered for plug-in laws yet: "
+                              "delay the command inside the law, or use a built-in controller")
         mode, period = HELD, cfg.controller.control_period_s
     else:
         mode, period = drive_mode(cfg, record_period_s)
@@ -129,7 +133,7 @@ def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Seque
         wmax = np.full(R, -np.inf)
         wmin = np.full(R, np.inf)
     blow = np.full(R, -1, dtype=np.int64)
-    ctrl = np.zeros((4, R))
+    ctrl = np.zeros((4 if law is not None else ctrl_rows(cfg), R))  # + SAMPLED's command delay line
     cc = controller_coeffs(cfg)
     rec = np.zeros((n_rec + 1, len(REC_COLUMNS), R)) if record else None
     chunk_records = max(1, int(round(time_chunk_s / cm.period_s)))

@@ -37,7 +37,9 @@ __all__ = [
     "SoftSpeedDesign",
     "reflection_coefficient",
     "sampled_stiffness_ratio",
+    "delay_stability_limit",
     "check_sampled_stability",
+    "bumpless_integral",
 ]
 
 
@@ -161,6 +163,17 @@ class PIController:
             self.z -= self.cfg.kp * (omega_set - self.omega_set) / self.cfg.ki
         self.cc = self.cc._replace(omega=float(omega_set))
 
+    def set_torque_limit(self, torque_limit_nm: float) -> None:
+        """Change the drive's torque limit [N m] (inf: none) from the next sample on (the compiled
+        coefficients are rebuilt; the integral carries on)."""
+        self.cfg = replace(self.cfg, torque_limit_nm=float(torque_limit_nm))
+        self.cc = self.cc._replace(limit=float(torque_limit_nm))
+
+    def take_over(self, torque_nm: float, w_prev: float, dt: float) -> None:
+        """Carry on from ``torque_nm`` [N m], sent at the top speed ``w_prev`` [rad/s] one period
+        ``dt`` [s] ago, bumplessly (:func:`bumpless_integral`)."""
+        self.z = bumpless_integral(self.cfg.kp, self.cfg.ki, torque_nm, self.omega_set - w_prev, dt)
+
     def reset(self, z: float = 0.0, lp: float = 0.0) -> None:
         self.z, self.lp, self._prev_w, self._prev_torque = z, lp, None, 0.0
 
@@ -224,19 +237,59 @@ def sampled_stiffness_ratio(kp: float, dt: float, ir: float) -> float:
     return kp * dt / ir
 
 
-def check_sampled_stability(cfg: ControllerConfig, ir: float) -> str | None:
-    """A warning text when the control period is too long for the gains, else None."""
+def delay_stability_limit(delay_periods: int) -> float:
+    """The largest stable KP dt / Ir of sampled P control of the top inertia with a command delay [periods].
+
+    With the command of sample k applied over period k + d, w[k+1] = w[k] - g w[k-d]
+    (g = KP dt / Ir): the roots of z^(d+1) - z^d + g stay inside the unit circle for
+    g < 2 sin(pi / (2 (2 d + 1))): 2 with no delay, 1 with one period, 0.618 with two.
+    """
+    d = int(delay_periods)
+    if d < 0:
+        raise ConfigError(f"command delay must be >= 0 periods, got {delay_periods}")
+    return 2.0 * math.sin(math.pi / (2.0 * (2 * d + 1)))
+
+
+def check_sampled_stability(cfg: ControllerConfig, ir: float, delay_periods: int | None = None,
+                            why: str = "") -> str | None:
+    """A warning text when the control period is too long for the gains under a command delay, else None.
+
+    ``delay_periods`` (default ``cfg.delay_periods``): periods between a sample and the period
+    its command is applied over; ``why`` says where the delay comes from (added to the text).
+    The text says what to change: a control rate, a smaller KP or a shorter delay.
+    """
     if not cfg.sampled:
         return None
+    d = cfg.delay_periods if delay_periods is None else int(delay_periods)
     r = sampled_stiffness_ratio(cfg.kp, cfg.control_period_s, ir)
-    if r >= 2.0:
+    lim = delay_stability_limit(d)
+    delay = f"a command delay of {d} period{'s' if d != 1 else ''}{why}" if d else "no command delay"
+    if r >= lim:
+        rate = cfg.kp / (lim * ir)  # [Hz] the control rate where r = lim
+        fix = (f"raise control_rate_hz above {rate:.0f} Hz, or lower KP below {lim * ir / cfg.control_period_s:.4g} "
+               f"N m s/rad" + (", or shorten the delay (command_delay_periods)" if d else ""))
         return (f"control period {cfg.control_period_s * 1e3:.3g} ms is UNSTABLE for KP = {cfg.kp:g} N m s/rad "
-                f"and Ir = {ir:g} kg m^2 (KP dt / Ir = {r:.2f} >= 2): raise the control rate above "
-                f"{cfg.kp / (2 * ir):.0f} Hz")
-    if r >= 1.5:
+                f"and Ir = {ir:g} kg m^2 with {delay} (KP dt / Ir = {r:.2f} >= {lim:.3g}, the limit with that "
+                f"delay): {fix}")
+    if r >= 0.75 * lim:
         return (f"control period {cfg.control_period_s * 1e3:.3g} ms is long for KP = {cfg.kp:g} N m s/rad "
-                f"(KP dt / Ir = {r:.2f} >= 1.5: the top-drive loop rings at the Nyquist frequency; stable below 2)")
+                f"with {delay} (KP dt / Ir = {r:.2f} >= {0.75 * lim:.3g}: the top-drive loop rings; stable below "
+                f"{lim:.3g})")
     return None
+
+
+def bumpless_integral(kp: float, ki: float, torque_nm: float, e_prev: float, dt: float) -> float:
+    """THE bumpless transfer: the PI integral [rad] that continues ``torque_nm`` [N m] as a PI would.
+
+    A PI that sent ``torque_nm`` at the speed error ``e_prev`` [rad/s] (the sample before) sends
+    next ``torque_nm + KP (e - e_prev) + KI dt e_prev`` (its velocity form): the integral
+    ``(torque_nm - KP e_prev) / KI + dt e_prev`` gives exactly that. Used wherever a PI takes over
+    from another torque source (the plant's internal loop after the controller, a gain or
+    strategy change on controller_node). With KI = 0 there is no integral to carry it: 0.
+    """
+    if ki <= 0:
+        return 0.0
+    return (float(torque_nm) - kp * float(e_prev)) / ki + float(dt) * float(e_prev)
 
 
 def with_paper_gains(cfg: ControllerConfig) -> ControllerConfig:

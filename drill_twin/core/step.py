@@ -63,6 +63,7 @@ __all__ = [
     "from_blocks",
 ]
 
+    "ctrl_rows",
 HELD, SAMPLED, CONTINUOUS = 0, 1, 2
 REC_COLUMNS = ("w_bit", "w_top", "torque_top", "tob", "H")  # what the step records at chunk ends
 SPEED_BOUND_FACTOR = 100.0  # a node speed beyond this many times the set speed is a blow-up
@@ -342,11 +343,13 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
     nu2 = sc.nu2
     gen = streams.shape[0] > 0
     noisy = gen or z.shape[1] > 0
+    C = ctrl_all.shape[1] // L if blocked else ctrl_all.shape[0]  # 4 + the delay line's length
+    nd = C - 4
     recording = rec_all.shape[0] > 0
     lct = (lc[0], lc[1], lc[2], lc[3], lc[4])
     # the block's working arrays, allocated once here (separate allocations: LLVM knows they do not overlap)
     x = np.empty(S * L)
-    ctrl = np.empty(4 * L)
+    ctrl = np.empty(C * L)
     kw = np.zeros(5 * L, dtype=np.uint64)
     blow = np.empty(L, dtype=np.int64)
     wmax = np.empty(L)
@@ -362,18 +365,18 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
         if blocked:
             for i in range(S):
                 vstore(x, i * L, vload2(x_all, b0 // L, i * L))
-            for i in range(4):
+            for i in range(C):
                 vstore(ctrl, i * L, vload2(ctrl_all, b0 // L, i * L))
         elif nb == L:  # row by row: x_all[i, b0:b0 + L] is contiguous
             for i in range(S):
                 vstore(x, i * L, vload2(x_all, i, b0))
-            for i in range(4):
+            for i in range(C):
                 vstore(ctrl, i * L, vload2(ctrl_all, i, b0))
         else:
             for i in range(S):
                 for r in range(L):
                     x[i * L + r] = x_all[i, b0 + min(r, nb - 1)]
-            for i in range(4):
+            for i in range(C):
                 for r in range(L):
                     ctrl[i * L + r] = ctrl_all[i, b0 + min(r, nb - 1)]
         for r in range(L):
@@ -398,7 +401,7 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
                     x[iz + r] = zn
                     x[ilp + r] = lpn
                     ctrl[r] = x[it + r]
-                    ctrl[L + r] = torque
+                    ctrl[L + r] = torque  # the torque applied over this period (ZTorque's estimate reads it)
                     ctrl[2 * L + r] = 1.0
                     ctrl[3 * L + r] = torque
                     held[r] = torque
@@ -408,6 +411,15 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
                 fill_lanes(uload(kw, 0), uload(kw, L), uload(kw, 2 * L), uload(kw, 3 * L),
                            uload(kw, 4 * L) + np.uint64(c * n_sub), n_sub, sqdt, seq, dwc)
             elif noisy:
+                    if nd > 0:  # the delay line (rows 4..): sample k's command is applied over period k + nd
+                        if ctrl[2 * L + r] == 0.0:  # the first sample: the line starts full of its command
+                            for j in range(nd):
+                                ctrl[(4 + j) * L + r] = torque
+                        applied = ctrl[4 * L + r]
+                        for j in range(nd - 1):
+                            ctrl[(4 + j) * L + r] = ctrl[(5 + j) * L + r]
+                        ctrl[(3 + nd) * L + r] = torque
+                        torque = applied
                 for r in range(L):
                     rr = b0 + min(r, nb - 1)
                     for s in range(n_sub):
@@ -445,18 +457,18 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
         if blocked:
             for i in range(S):
                 vstore2(x_all, b0 // L, i * L, vload(x, i * L))
-            for i in range(4):
+            for i in range(C):
                 vstore2(ctrl_all, b0 // L, i * L, vload(ctrl, i * L))
         elif nb == L:
             for i in range(S):
                 vstore2(x_all, i, b0, vload(x, i * L))
-            for i in range(4):
+            for i in range(C):
                 vstore2(ctrl_all, i, b0, vload(ctrl, i * L))
         else:
             for i in range(S):
                 for r in range(nb):
                     x_all[i, b0 + r] = x[i * L + r]
-            for i in range(4):
+            for i in range(C):
                 for r in range(nb):
                     ctrl_all[i, b0 + r] = ctrl[i * L + r]
         for r in range(nb):
@@ -506,8 +518,10 @@ def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: i
             rec: NDArray[np.float64] | None = None) -> None:
     """Advance ``x`` (S, R) in place by ``n_chunks`` chunks of ``cm.n_sub`` steps.
 
-    ``ctrl`` (4, R) is the drive's memory (previous top speed, previous torque, has-previous
-    flag, held torque): for :data:`HELD` set ``ctrl[3]`` to the torques to hold. The Wiener
+    ``ctrl`` (4 + D, R) is the drive's memory (previous top speed, torque applied over the previous
+    period, has-previous flag, held torque, then :data:`SAMPLED`'s delay line of D commands: the
+    command of sample k is applied over period k + D, the line starting full of the first
+    command; :func:`ctrl_rows`): for :data:`HELD` set ``ctrl[3]`` to the torques to hold. The Wiener
     increments are ``sqdt`` (default sqrt(dt)) times standard normals, either drawn in the step
     from ``streams`` (R, 4) uint64 rows (seed, g, r, position) of :mod:`.normals` (the
     positions are advanced by the steps taken), or given as ``normals`` (R, >= n_chunks * n_sub)
@@ -595,3 +609,8 @@ def drift(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, *, torque: fl
 def controller_coeffs(cfg: TwinConfig, omega_set: float | None = None) -> CtrlCoeffs:
     """The PI coefficients of ``cfg``'s controller (at ``omega_set`` [rad/s], default the set speed)."""
     return ctrl_coeffs(cfg.controller, cfg.omega_set if omega_set is None else omega_set, cfg.string.pipe_impedance)
+def ctrl_rows(cfg: TwinConfig) -> int:
+    """Rows of the drive memory ``ctrl`` that :func:`advance` needs for ``cfg``: 4 plus the command delay line."""
+    return 4 + (cfg.controller.delay_periods if cfg.controller.sampled else 0)
+
+

@@ -108,6 +108,7 @@ class MapSpec:
     control_rate_hz: float | None = None
     start: str = "spinup"
     record_period_s: float = 0.01
+    command_delay_periods: int | None = None  # None: the config's (the latency rule, docs/ros.md)
 
     def __post_init__(self) -> None:
         if not self.rpm or not self.wob_kn:
@@ -151,7 +152,7 @@ class MapSpec:
 
     def base_config(self) -> TwinConfig:
         """The deterministic twin config (validated; raises ConfigError on bad input)."""
-        return _base_config(self.config_path, self.controller, self.control_rate_hz)
+        return _base_config(self.config_path, self.controller, self.control_rate_hz, self.command_delay_periods)
 
     def point_config(self, g: int, base: TwinConfig | None = None) -> TwinConfig:
         """Deterministic config of grid point ``g`` (from ``base`` if given, else loaded)."""
@@ -175,12 +176,18 @@ class MapSpec:
 
 
 @lru_cache(maxsize=8)
-def _base_config(config_path: str | None, controller: str, control_rate_hz: float | None) -> TwinConfig:
+def _base_config(config_path: str | None, controller: str, control_rate_hz: float | None,
+                 command_delay_periods: int | None = None) -> TwinConfig:
     from ..core.plugin import base_strategy, is_plugin  # a plug-in starts from stiff's parameters, sampled
 
     over: dict[str, Any] = {"strategy": base_strategy(controller)}
     if control_rate_hz is not None:
         over["control_rate_hz"] = float(control_rate_hz)
+    if command_delay_periods is not None:
+        if control_rate_hz is None and not is_plugin(controller):
+            raise ConfigError("--command-delay-periods needs a sampled controller: add --control-rate-hz "
+                              "(e.g. 100, the ROS twin's rate)")
+        over["command_delay_periods"] = int(command_delay_periods)
     cfg = load_twin_config(config_path, over, continuous=control_rate_hz is None and not is_plugin(controller))
     return replace(cfg, stochastic=None)
 

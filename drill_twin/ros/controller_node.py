@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import replace
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,6 +37,7 @@ from ..core.plant import substeps_per_period
 from ..core.plugin import PLUGIN_STRATEGY, SampleLaw, plugin_values
 from ..core.simulate import make_controller
 from ..errors import ConfigError
+from ..runtime.warm import warm_controller
 from .. import topics
 from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, ERROR, OK, WARN, NodeParam, PeriodStats, accept, build_config,
                      declare_node_params, declare_schema_params, diag_array, diag_status, finite_float, live_values,
@@ -47,7 +47,7 @@ __all__ = ["ControllerNode", "CONTROLLER_SCHEMA_PARAMS", "CONTROLLER_RUNTIME_PAR
 
 CONTROLLER_SCHEMA_PARAMS: tuple[str, ...] = (
     "string_config_file", "n_pipe_elements", "ir_kg_m2", "set_speed_rpm", "dt_s", "control_rate_hz",
-    "strategy", "torque_limit_nm", "stiff.kp", "stiff.ki", "softspeed.kp", "softspeed.ki",
+    "command_delay_periods", "strategy", "torque_limit_nm", "stiff.kp", "stiff.ki", "softspeed.kp", "softspeed.ki",
     "ztorque.kp", "ztorque.ki", "ztorque.mobility", "ztorque.hp_tau_s",
 )
 CONTROLLER_RUNTIME_PARAMS: tuple[str, ...] = (
@@ -80,6 +80,7 @@ class ControllerNode(Node):
         self.ctrl: PIController = make_controller(self.cfg)
         self.plugin: SampleLaw | None = self._load_plugin()
         self.stability_warning = self._check_stability()
+        self.warm_s = warm_controller(self.cfg, self.period_s)  # compiled or loaded before the first sample
         self.replies = 0
         self.rejected_inputs = 0
         self.deadline_misses = 0
@@ -106,7 +107,8 @@ class ControllerNode(Node):
         self.add_post_set_parameters_callback(self._apply)
         c = self.cfg.controller
         self.get_logger().info(f"controller: {c.strategy} KP {c.kp:g} N m s/rad, KI {c.ki:g} N m/rad, "
-                               f"set speed {self.cfg.set_speed_rpm:g} rpm, period {self.period_s * 1e3:g} ms")
+                               f"set speed {self.cfg.set_speed_rpm:g} rpm, period {self.period_s * 1e3:g} ms, "
+                               f"command delay {c.delay_periods} periods; kernels ready in {self.warm_s:.2f} s")
 
     def _check_stability(self) -> str | None:
         w = check_sampled_stability(self.cfg.controller, self.cfg.string.ir_kg_m2)
@@ -135,13 +137,12 @@ class ControllerNode(Node):
             old.set_speed(self.cfg.omega_set)  # bumpless
         elif names <= {"set_speed_rpm", "torque_limit_nm"}:
             old.set_speed(self.cfg.omega_set)
-            old.cfg = replace(old.cfg, torque_limit_nm=self.cfg.controller.torque_limit_nm)
+            old.set_torque_limit(self.cfg.controller.torque_limit_nm)  # the compiled coefficients too
         else:  # new law: carry the torque on through the integral
             new = make_controller(self.cfg)
             self.plugin = self._load_plugin()
-            c = new.cfg
-            if old._prev_w is not None and c.ki > 0:
-                new.z = (self._last_torque - c.kp * (new.omega_set - old._prev_w)) / c.ki
+            if old._prev_w is not None:
+                new.take_over(self._last_torque, old._prev_w, self.period_s)
             new.lp, new._prev_w, new._prev_torque = old.lp, old._prev_w, old._prev_torque
             self.ctrl = new
         self.stability_warning = self._check_stability()
@@ -277,6 +278,7 @@ class ControllerNode(Node):
             "replies": self.replies, "rejected_inputs": self.rejected_inputs,
             "deadline_misses": self.deadline_misses, "speed_jitter_p50_ms": p50, "speed_jitter_p99_ms": p99,
             "speed_jitter_max_ms": jmax, "stability_warning": self.stability_warning or "",
+            "torque_limit_nm": self.ctrl.cc.limit, "command_delay_periods": self.cfg.controller.delay_periods,
         }
         unstable = bool(self.stability_warning) and "UNSTABLE" in self.stability_warning
         level = ERROR if unstable else WARN if self.stability_warning else OK

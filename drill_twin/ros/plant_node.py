@@ -71,8 +71,10 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from .. import topics
 from ..config import TwinConfig
+from ..core.controllers import check_sampled_stability
 from ..errors import ConfigError
 from ..params import PARAMS
+from ..runtime.warm import warm_twin
 from ..runtime.supervisor import (CONFLICT_TEXT, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS, Supervisor, SupervisorSettings,
                                   write_summary)
 from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, MONITOR_QOS, OK, WARN, NodeParam,
@@ -209,13 +211,21 @@ class PlantNode(Node):
         self._rt_t0 = 0.0
         self._rt_step0 = 0
         self.unacked_topics: list[str] = []
+        self.controller_matched: bool | None = None  # None: the handshake has not ended yet
 
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
         self.get_logger().info(
             f"plant: {self.mode}, control {1.0 / self.period_s:g} Hz, DMM {cfg.dmm_rate_hz:g} Hz, "
             f"WOB {cfg.wob_kn:g} kN, {'stochastic' if cfg.stochastic else 'deterministic'}, "
-            f"seed {cfg.seed}, fallback {settings.fallback}")
+            f"seed {cfg.seed}, fallback {settings.fallback}, command delay {self.sup.delay} periods")
+        # the latency rule's stability, for the plant's own loop (the internal fallback and hand-over)
+        self.stability_warning = check_sampled_stability(cfg.controller, cfg.string.ir_kg_m2)
+        if self.stability_warning:
+            self.get_logger().warning(f"internal speed loop: {self.stability_warning}")
+        # every kernel compiled or loaded now, before the handshake: never inside the first period
+        self.warm_s = warm_twin(cfg, self.period_s)
+        self.get_logger().info(f"kernels ready in {self.warm_s:.2f} s (compiled or loaded before the handshake)")
 
     # ------------------------------------------------------------------ plumbing
     @property
@@ -365,6 +375,9 @@ class PlantNode(Node):
             "reply_rtt_p50_ms": float(np.percentile(rtt, 50)),
             "reply_rtt_p99_ms": float(np.percentile(rtt, 99)),
             "unacked_topics": list(self.unacked_topics),
+            "kernels_ready_s": self.warm_s,
+            "controller_matched": self.controller_matched,
+            "stability_warning": self.stability_warning or "",
         })
 
     def _publish_diagnostics(self) -> None:
@@ -373,6 +386,8 @@ class PlantNode(Node):
             level, message = ERROR, f"fault: {self.fault}"
         elif self.sup.conflict:
             level, message = ERROR, self.sup.conflict
+        elif self.sup.degraded is not None:
+            level, message = WARN, f"handed over to the internal speed loop: {self.sup.degraded}"
         elif self.sup.fallback_active:
             level, message = WARN, f"fallback '{r['fallback']}': controller silent"
         elif self.mode == "realtime" and r["dmm_jitter_p99_ms"] > 2.0:
@@ -485,6 +500,7 @@ class PlantNode(Node):
 
     def run(self, ex: Executor) -> int:
         matched = self.handshake(ex)
+        self.controller_matched = matched
         if self.mode == "lockstep":
             return self._run_lockstep(ex, matched)
         return self._run_realtime(ex, matched)
@@ -648,10 +664,10 @@ class PlantNode(Node):
             self._rt_t0, self._rt_step0 = now, self.twin.steps + 1
             due = 1
         for i in range(due):
-            was = sup.fallback_active
+            was = sup.fallback_active, sup.degraded
             torque = sup.realtime_command(now - self._last_cmd_wall, self.get_parameter("watchdog_timeout_s").value,
                                           first=i == 0)
-            if sup.fallback_active != was:
+            if (sup.fallback_active, sup.degraded) != was:
                 self._publish_diagnostics()
             if not sup.step(torque):
                 self._on_fault()

@@ -47,14 +47,14 @@ import json
 import math
 import os
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Hashable, Iterable, Mapping
 
 import numpy as np
 
 from ..config import ControllerConfig, TwinConfig
-from ..core.controllers import PIController
+from ..core.controllers import PIController, bumpless_integral
 from ..core.plant import TwinPlant, make_plant
 from ..errors import BlowUpError, ConfigError
 from ..topics import TORQUE_CMD
@@ -89,6 +89,8 @@ class SupervisorSettings:
     max_torque_cmd_nm: float = DEFAULT_MAX_TORQUE_CMD_NM
     severity_window_s: float = 60.0
     sync_to_resume: int = 3
+    degrade_late_fraction: float = 0.2
+    degrade_window_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.fallback not in FALLBACKS:
@@ -99,6 +101,10 @@ class SupervisorSettings:
             raise ConfigError(f"severity_window_s must be > 0 s, got {self.severity_window_s}")
         if self.sync_to_resume < 1:
             raise ConfigError(f"sync_to_resume must be >= 1, got {self.sync_to_resume}")
+        if not (0.0 < self.degrade_late_fraction <= 1.0):
+            raise ConfigError(f"degrade_late_fraction must be in (0, 1], got {self.degrade_late_fraction}")
+        if not (math.isfinite(self.degrade_window_s) and self.degrade_window_s > 0):
+            raise ConfigError(f"degrade_window_s must be > 0 s, got {self.degrade_window_s}")
 
 
 def _nolog(level: str, text: str) -> None:
@@ -125,6 +131,16 @@ class Supervisor:
         self.deadline_misses = 0
         self.slipped_periods = 0
         self.conflicts = 0
+        self.bridged_periods = 0  # real time: periods whose command was not there in time, driven by the fallback
+        self.handovers = 0  # real time: hand-overs to the internal speed loop (too many late or rejected commands)
+        self.degraded_steps = 0  # periods spent handed over
+        self.fallback_steps = 0  # periods stepped on the fallback (any cause)
+        # the latency rule: sample k's command is applied over period k + delay
+        self.delay = cfg.controller.delay_periods if cfg.controller.sampled else 0
+        self._answers: dict[int, float] = {}  # sample index -> its command, until its period comes
+        self.degraded: str | None = None  # why the plant handed over to its internal loop (None: not)
+        self._health: deque[bool] = deque(maxlen=max(1, int(round(self.settings.degrade_window_s / self.period_s))))
+        self._w_last = self.twin.top_speed  # top speed at the start of the last stepped period
         # state machine
         self.fallback_active = False
         self.fault: str | None = None
@@ -149,8 +165,7 @@ class Supervisor:
         return self.settings.fallback
 
     def set_fallback(self, kind: str) -> None:
-        self.settings = SupervisorSettings(kind, self.settings.max_torque_cmd_nm, self.settings.severity_window_s,
-                                           self.settings.sync_to_resume)
+        self.settings = replace(self.settings, fallback=kind)
         self._internal_live = False
 
     def queue_params(self, cfg: TwinConfig, names: Iterable[str]) -> None:
@@ -248,6 +263,7 @@ class Supervisor:
         self.fallback_active = True
         self._sync = 0
         self._locked = None
+        self._answers.clear()  # the delay line starts again, full of the first command after the resume
         self.log("warning", f"watchdog: {why}; fallback '{self.fallback}' at t = {self.twin.t:.3f} s")
 
     def resume(self) -> None:
@@ -256,9 +272,9 @@ class Supervisor:
         self._lock()
         self.log("info", f"controller answers again: closed loop resumed at t = {self.twin.t:.3f} s")
 
-    def fallback_torque(self) -> float:
-        """The fallback's torque for the next period [N m]."""
-        kind = self.fallback
+    def fallback_torque(self, kind: str | None = None) -> float:
+        """The fallback's torque for the next period [N m] (``kind``: default the ``fallback`` setting)."""
+        kind = kind or self.fallback
         tw = self.twin
         if kind == "zero":
             self._internal_live = False
@@ -273,9 +289,9 @@ class Supervisor:
                                                            control_period_s=self.period_s,
                                                            mobility=c.mobility, hp_tau_s=c.hp_tau_s),
                                           self.cfg.omega_set, self.cfg.string.ir_kg_m2, self.cfg.string.pipe_impedance)
-            e = self.cfg.omega_set - tw.top_speed
-            if c.ki > 0:  # bumpless: the integral carries the torque applied so far
-                self._internal.z = (tw.torque_nm - c.kp * e) / c.ki
+            # bumpless: the integral carries on the torque applied so far, as a PI that sent it would
+            self._internal.z = bumpless_integral(c.kp, c.ki, tw.torque_nm, self.cfg.omega_set - self._w_last,
+                                                 self.period_s)
             self._internal_live = True
         return self._internal.update(tw.top_speed, self.period_s)
 
@@ -287,7 +303,20 @@ class Supervisor:
             return self.fallback_torque()
         self._lock()
         v = self.replies[0]
-        return v if v is not None else self.last_good_cmd
+        return self._delayed(v if v is not None else self.last_good_cmd)
+
+    def _delayed(self, cmd: float) -> float:
+        """The latency rule: ``cmd`` answers sample k (the current state); apply the answer to sample k - delay.
+
+        The line starts full of the first command (as the offline step's delay line does)."""
+        if self.delay == 0:
+            return cmd
+        k = self.twin.steps
+        if not self._answers:
+            for j in range(k - self.delay, k):
+                self._answers[j] = cmd
+        self._answers[k] = cmd
+        return self._answers.pop(k - self.delay)
 
     def paced_command(self) -> float:
         """Lock-step on the fallback, paced at real time: the newest good reply or the fallback; may resume."""
@@ -309,30 +338,72 @@ class Supervisor:
         return torque
 
     def realtime_command(self, silent_s: float, watchdog_timeout_s: float, first: bool) -> float:
-        """Real time: the newest good reply (resuming if on the fallback), else hold / trip after the timeout.
+        """Real time, the latency rule: the torque for the period from the current state k [N m].
 
-        ``silent_s`` [s]: wall time since the last reply; ``first``: the first step of this tick.
+        The replies received since sample k went out answer it (the newest good one wins); the
+        answer to sample k - delay is applied. A period whose answer is not there (late, rejected,
+        or a catch-up period the controller never saw) is *bridged* by the fallback (the internal
+        loop, bumpless from the last applied torque; ``hold``: that torque), never by a stale
+        command held over again (with the stiff gains at 100 Hz that is an unstable one-period
+        delay). Too many such periods in ``degrade_window_s`` (a fraction above
+        ``degrade_late_fraction``) hand over to the internal speed loop (:attr:`degraded`) until
+        one whole window is answered in time again. No reply for ``watchdog_timeout_s`` trips the
+        watchdog. ``silent_s`` [s]: wall time since the last reply; ``first``: the tick's first step.
         """
         if self.conflict is not None:
             if not self.fallback_active:
                 self.trip(self.conflict)
             return self.fallback_torque()
+        k = self.twin.steps
         good = [v for v in self.replies if v is not None]
         if good:
+            if not self._answers:  # the delay line starts full of the first answer
+                for j in range(k - self.delay, k):
+                    self._answers[j] = good[-1]
+            self._answers[k] = good[-1]
+        elif first and not self.replies:
+            self.late_commands += 1
+        cmd = self._answers.pop(k - self.delay, None)
+        self._health.append(cmd is not None)
+        if self.degraded is not None:
+            self.degraded_steps += 1
+            if len(self._health) == self._health.maxlen and all(self._health):
+                self.log("info", f"hand-back: the external controller answered every period in time for "
+                                 f"{self.settings.degrade_window_s:g} s; closed loop resumed at t = {self.twin.t:.3f} s")
+                self.degraded = None
+                self.resume()
+            else:
+                return self.fallback_torque("internal")
+        elif not self.fallback_active and len(self._health) == self._health.maxlen:
+            bad = self._health.count(False) / len(self._health)
+            if bad > self.settings.degrade_late_fraction:
+                self.handovers += 1
+                self.degraded = (f"{bad:.0%} of the last {self.settings.degrade_window_s:g} s of periods had no "
+                                 f"command in time (late or rejected)")
+                self.log("warning", f"hand-over to the internal speed loop: {self.degraded} at t = {self.twin.t:.3f} s;"
+                                    f" hand-back after {self.settings.degrade_window_s:g} s answered in time")
+                self._health.clear()
+                self.fallback_active = True
+                self.degraded_steps += 1
+                return self.fallback_torque("internal")
+        if cmd is not None:
             if self.fallback_active:
                 self.resume()
             self._lock()
             self._internal_live = False
-            return good[-1]
-        if first and not self.replies:
-            self.late_commands += 1
+            return cmd
         if not self.fallback_active and silent_s > watchdog_timeout_s:
             self.trip(f"no torque_cmd for {silent_s:.3f} s")
-        return self.fallback_torque() if self.fallback_active else self.last_good_cmd
+        if not self.fallback_active:
+            self.bridged_periods += 1
+        return self.fallback_torque()
 
     # ------------------------------------------------------------------ stepping
     def step(self, torque: float) -> bool:
         """Advance one period with ``torque`` (clamped); False (and ``fault`` set) on a blow-up."""
+        self._w_last = self.twin.top_speed
+        if self.fallback_active:
+            self.fallback_steps += 1
         try:
             self.twin.step(self.limit(torque))
         except BlowUpError as err:
@@ -377,6 +448,8 @@ class Supervisor:
             "deadline_misses": self.deadline_misses,
             "slipped_periods": self.slipped_periods,
             "conflicts": self.conflicts,
+            "bridged_periods": self.bridged_periods,
+            "handovers": self.handovers,
         }
 
     def report(self, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -391,6 +464,10 @@ class Supervisor:
             "severity_window_s": self.severity_window_s,
             "fallback": self.fallback,
             "fallback_active": self.fallback_active,
+            "command_delay_periods": self.delay,
+            "degraded": self.degraded,
+            "degraded_s": self.degraded_steps * self.period_s,
+            "fallback_s": self.fallback_steps * self.period_s,
             "max_torque_cmd_nm": self.settings.max_torque_cmd_nm,
             **self.counters(),
             "complete": self.finished,

@@ -4,12 +4,20 @@
 every asset ships in the package, nothing is fetched from elsewhere); ``GET /events``
 a Server-Sent-Events stream of :meth:`TwinView.snapshot` deltas, ``rate_hz`` a second
 while anything changes, once a second while nothing does (``?ns=/rig1`` picks a twin); ``GET /state.json`` one full snapshot; ``GET /healthz``.
-Read-only: every other method is refused (405).
+``HEAD`` answers as ``GET`` without the body. Read-only: every other method is refused (405).
+
+Hardening: every answer carries ``X-Content-Type-Options: nosniff``,
+``Content-Security-Policy: default-src 'self'; frame-ancestors 'none'`` and
+``Referrer-Policy: no-referrer``; a request whose ``Host`` header names neither the bound
+address nor (for a loopback or wildcard bind) ``localhost`` / this machine is refused with
+403 (a DNS-rebinding page cannot read the stream); a client that goes away mid-answer ends
+its request quietly (no traceback).
 """
 
 from __future__ import annotations
 
 import json
+import socket
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -19,7 +27,12 @@ from urllib.parse import parse_qs, urlparse
 
 from .state import TwinView
 
-__all__ = ["DashboardServer", "ASSETS"]
+__all__ = ["DashboardServer", "ASSETS", "SECURITY_HEADERS"]
+
+SECURITY_HEADERS = (("X-Content-Type-Options", "nosniff"),
+                    ("Content-Security-Policy", "default-src 'self'; frame-ancestors 'none'"),
+                    ("Referrer-Policy", "no-referrer"))
+_GONE = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError, TimeoutError)
 
 ASSETS = {"/": ("index.html", "text/html; charset=utf-8"),
           "/index.html": ("index.html", "text/html; charset=utf-8"),
@@ -45,15 +58,37 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, fmt: str, *args: Any) -> None:  # quiet: no line per request
         pass
 
-    def _send(self, code: int, body: bytes, ctype: str) -> None:
+    def _head(self, code: int, ctype: str, length: int | None) -> None:
         self.send_response(code)
         self.send_header("Content-Type", ctype)
-        self.send_header("Content-Length", str(len(body)))
+        if length is not None:
+            self.send_header("Content-Length", str(length))
         self.send_header("Cache-Control", "no-store")
-        self.end_headers()
-        self.wfile.write(body)
+        for k, v in SECURITY_HEADERS:
+            self.send_header(k, v)
+
+    def _send(self, code: int, body: bytes, ctype: str) -> None:
+        try:
+            self._head(code, ctype, len(body))
+            self.end_headers()
+            if self.command != "HEAD":
+                self.wfile.write(body)
+        except _GONE:  # the client closed early: nothing to answer
+            self.close_connection = True
+
+    def _host_ok(self) -> bool:
+        host = self.headers.get("Host")
+        if host is None:
+            return False
+        return self.server.dashboard.host_allowed(host)
+
+    def do_HEAD(self) -> None:  # noqa: N802
+        self.do_GET()
 
     def do_GET(self) -> None:  # noqa: N802
+        if not self._host_ok():
+            self._send(403, b"forbidden: the Host header names another server\n", "text/plain")
+            return
         url = urlparse(self.path)
         q = parse_qs(url.query)
         ns = q.get("ns", [None])[0]
@@ -78,11 +113,16 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _events(self, ns: str | None) -> None:
         dash = self.server.dashboard
-        self.send_response(200)
-        self.send_header("Content-Type", "text/event-stream")
-        self.send_header("Cache-Control", "no-store")
-        self.send_header("Connection", "keep-alive")
-        self.end_headers()
+        try:
+            self._head(200, "text/event-stream", None)
+            self.send_header("Connection", "keep-alive")
+            self.end_headers()
+            if self.command == "HEAD":
+                self.close_connection = True
+                return
+        except _GONE:
+            self.close_connection = True
+            return
         seq, epoch = 0, -1
         period = 1.0 / dash.rate_hz
         last_state, last_sent = "", 0.0
@@ -103,7 +143,7 @@ class _Handler(BaseHTTPRequestHandler):
                     self.wfile.flush()
                     last_state, last_sent = state, t0
                 dash.stopping.wait(max(0.0, period - (time.monotonic() - t0)))
-        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+        except _GONE:
             pass
         finally:
             with dash._clients_lock:
@@ -137,6 +177,33 @@ class DashboardServer:
     @property
     def port(self) -> int:
         return self._httpd.server_address[1] if self._httpd is not None else self._want_port
+
+    def host_allowed(self, host_header: str) -> bool:
+        """Whether a request's ``Host`` names this server: the bound address and port, or for a
+        loopback bind ``localhost``, or for a wildcard bind (0.0.0.0, ::) any IP literal,
+        ``localhost`` or this machine's name. Anything else is a page of another origin
+        reaching us through DNS rebinding."""
+        h = host_header.strip().lower()
+        if h.startswith("["):
+            name, _, rest = h[1:].partition("]")
+            port = rest[1:] if rest.startswith(":") else ""
+        else:
+            name, _, port = h.rpartition(":") if h.count(":") == 1 else (h, "", "")
+        if port and port != str(self.port):
+            return False
+        bound = self.host.lower()
+        if name == bound:
+            return True
+        loop = {"localhost", "127.0.0.1", "::1"}
+        if bound in loop or bound.startswith("127."):
+            return name in loop or name.startswith("127.")
+        if bound in ("0.0.0.0", "::", ""):
+            try:
+                socket.inet_pton(socket.AF_INET6 if ":" in name else socket.AF_INET, name)
+                return True
+            except OSError:
+                return name in {"localhost", socket.gethostname().lower(), socket.getfqdn().lower()}
+        return False
 
     @property
     def url(self) -> str:

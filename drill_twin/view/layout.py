@@ -1,8 +1,10 @@
 """The Foxglove layout for the twin, live or from our bags (``config/foxglove_layout.json``).
 
 The file is what the Foxglove app imports with *Layouts > Import from file* (its
-``configById`` / ``layout`` export format). Speeds are plotted in rpm and torques in
-kN m with message-path functions (``.@mul`` / ``.@div``) over the SI topics; WOB in kN.
+``configById`` / ``layout`` export format), and what Lichtblick (the open-source fork) opens
+too: the plots read the SI topics' ``.data`` as they are (rad/s, N m, N), because
+message-path functions such as ``.@mul(...)`` / ``.@div(...)`` are Foxglove's alone and
+Lichtblick's path grammar rejects them (every plot fails there).
 The same topic names are in the bags ``drill-twin up --record`` writes, so one layout
 serves both. :func:`layout` builds it for any namespace; the shipped file is
 ``layout('')`` (a test keeps the two equal).
@@ -11,15 +13,11 @@ serves both. :func:`layout` builds it for any namespace; the shipped file is
 from __future__ import annotations
 
 import json
-import math
 from typing import Any
 
 from .. import topics
 
 __all__ = ["layout", "layout_json"]
-
-_RPM = 60.0 / (2.0 * math.pi)
-
 
 def _plot(title: str, series: list[tuple[str, str]], ymin: float | None = None) -> dict[str, Any]:
     cfg: dict[str, Any] = {
@@ -38,13 +36,14 @@ def layout(namespace: str = "") -> dict[str, Any]:
     """The layout as a dict, for the twin in ``namespace`` ('' or e.g. '/rig1')."""
     ns = ("/" + namespace.strip("/")) if namespace.strip("/") else ""
     t = lambda rel: f"{ns}/{rel}"  # noqa: E731
-    rpm = f".data.@mul({_RPM!r})"
+    d = ".data"  # plain message paths: Foxglove and Lichtblick alike (no .@mul / .@div)
     config = {
-        "Plot!speed": _plot("Speed [rpm]", [(t(topics.BIT_SPEED) + rpm, "bit"), (t(topics.TOP_SPEED) + rpm, "top")], 0.0),
-        "Plot!tob": _plot("Torque on bit [kN m]", [(t(topics.TOB) + ".data.@div(1000)", "TOB")], 0.0),
-        "Plot!wob": _plot("Weight on bit [kN]", [(t(topics.WOB) + ".data.@div(1000)", "WOB")], 0.0),
-        "Plot!top": _plot("Top drive torque [kN m]", [(t(topics.TOP_TORQUE) + ".data.@div(1000)", "applied"),
-                                                       (t(topics.TORQUE_CMD) + ".data.@div(1000)", "command")]),
+        "Plot!speed": _plot("Speed [rad/s] (x 9.549 = rpm)", [(t(topics.BIT_SPEED) + d, "bit"),
+                                                             (t(topics.TOP_SPEED) + d, "top")], 0.0),
+        "Plot!tob": _plot("Torque on bit [N m]", [(t(topics.TOB) + d, "TOB")], 0.0),
+        "Plot!wob": _plot("Weight on bit [N]", [(t(topics.WOB) + d, "WOB")], 0.0),
+        "Plot!top": _plot("Top drive torque [N m]", [(t(topics.TOP_TORQUE) + d, "applied"),
+                                                      (t(topics.TORQUE_CMD) + d, "command")]),
         "DiagnosticSummary!diag": {"foxglovePanelTitle": "Health", "topicToRender": topics.DIAGNOSTICS,
                                    "minLevel": 0, "pinnedIds": [], "hardwareIdFilter": f"drill_twin{ns}",
                                    "sortByLevel": True},

@@ -28,18 +28,11 @@ from ..core.bitrock import LAWS
 from ..core.calibration import (MAX_RMS, MIN_SAMPLES, CalibrationResult, LogData, calibrate, parse_window, prepare_log,
                                 validation_runs)
 from ..errors import BagError, CalibrationError, ConfigError
+from ..io.units import UNITS  # unit name -> exact factor to SI, per quantity (the table of docs/calibration.md)
 from .common import check_out_file
 
 __all__ = ["register", "run", "read_log", "resolve_rig", "write_params_file", "read_calibration", "UNITS", "RIG_KEYS",
            "META_NODE"]
-
-#: unit name -> factor to SI, per quantity
-UNITS: dict[str, dict[str, float]] = {
-    "bit speed": {"rad/s": 1.0, "rpm": math.pi / 30.0},
-    "TOB": {"N.m": 1.0, "kN.m": 1e3},
-    "WOB": {"N": 1.0, "kN": 1e3},
-}
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -84,9 +77,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     wob.add_argument("--wob-topic", default=None, metavar="T", help=f"WOB topic (default {topics.WOB})")
     wob.add_argument("--wob-kn", type=float, nargs="+", default=None, metavar="X",
                      help="WOB [kN] when it was not logged: one value for both logs, or two (stick-slip, steady)")
-    p.add_argument("--bit-speed-unit", choices=tuple(UNITS["bit speed"]), default="rad/s")
-    p.add_argument("--tob-unit", choices=tuple(UNITS["TOB"]), default="N.m")
-    p.add_argument("--wob-unit", choices=tuple(UNITS["WOB"]), default="N")
+    for flag, q, si in (("--bit-speed-unit", "bit speed", "rad/s"), ("--tob-unit", "TOB", "N.m"),
+                        ("--wob-unit", "WOB", "N")):
+        p.add_argument(flag, choices=tuple(UNITS[q]), default=None,
+                       help=f"unit of the {q} topic (default: the unit the bag records for it, else {si}; a flag "
+                            "that contradicts a recorded unit is an error)")
     p.add_argument("--rpm", type=float, default=None, metavar="NOMINAL",
                    help="nominal top-drive speed [rpm] (default: the steady log's mean bit speed)")
     p.add_argument("--nan", choices=("refuse", "skip"), default="refuse",
@@ -116,9 +111,12 @@ def _t_seconds(t_ns: np.ndarray, t0: int) -> np.ndarray:
 
 
 def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | None,
-             window: tuple[float, float] | None = None, cache: dict[str, Any] | None = None) -> LogData:
+             window: tuple[float, float] | None = None, cache: dict[str, Any] | None = None,
+             units_out: dict[str, str] | None = None) -> LogData:
     """Read one bag's bit speed, TOB (and WOB) topics, convert to SI and condition them
-    (window, sign); ``cache`` keeps what was read per path (one log serving both steps)."""
+    (window, sign); ``cache`` keeps what was read per path (one log serving both steps).
+    Units: the ``--*-unit`` flags, else those the bag records (:func:`drill_twin.io.units.resolve_unit`);
+    ``units_out`` gets the units used, per quantity."""
     from ..io.bags import read_float_series
 
     if not Path(path).exists():
@@ -148,13 +146,26 @@ def read_log(path: str, name: str, args: argparse.Namespace, wob_kn: float | Non
     def cut(s: Any, unit: float) -> tuple[np.ndarray, np.ndarray]:
         return _t_seconds(s.t_ns, t0), s.values * unit
 
+    from ..io.units import resolve_unit, topic_units
+
+    recorded = topic_units(path)
+    used: dict[str, str] = {}
+    for q, flag, ser in (("bit speed", "--bit-speed-unit", bit), ("TOB", "--tob-unit", tob),
+                         ("WOB", "--wob-unit", wob)):
+        if ser is not None:
+            used[q], line = resolve_unit(q, getattr(args, flag[2:].replace("-", "_")), flag,
+                                         recorded.get("/" + ser.topic.lstrip("/")), ser.topic)
+            if line:
+                print(line if line.startswith("warning:") else f"note: {name} log: {line}")
+    if units_out is not None:
+        units_out.update(used)
     kw: dict[str, Any] = {}
     if wob is not None:
-        kw = dict(zip(("t_wob_s", "wob_series_n"), cut(wob, UNITS["WOB"][args.wob_unit])))
+        kw = dict(zip(("t_wob_s", "wob_series_n"), cut(wob, UNITS["WOB"][used["WOB"]])))
     else:
         kw = {"wob_n": float(wob_kn) * 1e3}  # type: ignore[arg-type]
-    return prepare_log(f"{name} log {path}", *cut(bit, UNITS["bit speed"][args.bit_speed_unit]),
-                       *cut(tob, UNITS["TOB"][args.tob_unit]), nan=args.nan, min_samples=args.min_samples,
+    return prepare_log(f"{name} log {path}", *cut(bit, UNITS["bit speed"][used["bit speed"]]),
+                       *cut(tob, UNITS["TOB"][used["TOB"]]), nan=args.nan, min_samples=args.min_samples,
                        rate_hz=args.sample_rate_hz, skip_s=args.skip_s, window_s=window, sign=args.sign,
                        tob_sign=float(args.tob_sign), **kw)
 
@@ -386,7 +397,8 @@ def run(args: argparse.Namespace) -> int:
 
     steady_path = args.steady if args.steady is not None else (args.stick_slip if w_st is not None else None)
     cache: dict[str, Any] = {}
-    ss = read_log(args.stick_slip, "stick-slip", args, wob_ss, w_ss, cache)
+    units: dict[str, str] = {}
+    ss = read_log(args.stick_slip, "stick-slip", args, wob_ss, w_ss, cache, units)
     st = read_log(steady_path, "steady", args, wob_st, w_st, cache) if steady_path is not None else None
     res = calibrate(ss, st, r_bit, omega_rad_s=None if args.rpm is None else args.rpm * math.pi / 30.0,
                     max_nfev=args.max_nfev, max_iterations=args.max_iterations, law=args.law,
@@ -451,8 +463,8 @@ def run(args: argparse.Namespace) -> int:
         meta = {"calibration.string_file": string_file or "(packaged config/drill_string.yaml)",
                 "calibration.stick_slip_log": str(args.stick_slip),
                 "calibration.steady_log": str(steady_path or ""),
-                "calibration.units.bit_speed": args.bit_speed_unit, "calibration.units.tob": args.tob_unit,
-                "calibration.units.wob": args.wob_unit, "calibration.sign": args.sign,
+                "calibration.units.bit_speed": units["bit speed"], "calibration.units.tob": units["TOB"],
+                "calibration.units.wob": units.get("WOB", args.wob_unit or "N"), "calibration.sign": args.sign,
                 "calibration.tob_sign": args.tob_sign}
         header = (f"# drill_twin calibration, written by drill-twin calibrate\n"
                   f"# stick-slip log: {args.stick_slip}"

@@ -102,14 +102,18 @@ def write_float_bag(out: str | os.PathLike[str], series: Mapping[str, tuple[Any,
 
 def write_float_mcap(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]],
                      msgtype: str = "std_msgs/msg/Float64", compression: str = "none",
-                     chunk_size: int = 256 * 1024) -> Path:
-    """Write a bare ROS 2 ``.mcap`` file (mcap library) of numeric topics; returns its path."""
+                     chunk_size: int = 256 * 1024, custom_data: Mapping[str, str] | None = None) -> Path:
+    """Write a bare ROS 2 ``.mcap`` file (mcap library) of numeric topics; returns its path.
+
+    Like rosbag2's MCAP writer, channels carry ``topic_type_hash`` and the file a ``rosbag2``
+    metadata record (with ``custom_data``, e.g. the topics' units, :mod:`.units`)."""
     out = Path(out)
     if out.exists():
         raise BagError(f"{out} exists already; not overwriting")
     prim, prepared = _prepare(series, msgtype)
     text, digest = msgdef_for(msgtype)
-    w = McapStreamWriter(out, chunk_size=chunk_size, compression=compression)
+    w = McapStreamWriter(out, chunk_size=chunk_size, compression=compression,
+                         custom_data={str(k): str(v) for k, v in (custom_data or {}).items()})
     try:
         ids = [w.add_channel(name, msgtype, schema_text=text, type_hash=digest) for name, _, _ in prepared]
         for i, t, raw in _interleaved(prepared, prim, cdr=True):

@@ -1,7 +1,10 @@
 """Streaming ROS 2 MCAP writing with bounded loss, and the rosbag2 bag directory around it.
 
 :class:`McapStreamWriter` wraps the ``mcap`` library's Writer (profile ``ros2``, schemas
-``ros2msg``, CDR channels, like rosbag2's MCAP plugin). :meth:`McapStreamWriter.flush`
+``ros2msg``, CDR channels, like rosbag2's MCAP plugin: each channel's metadata has
+``offered_qos_profiles`` and ``topic_type_hash``, and the file closes with a ``rosbag2``
+metadata record holding ``serialized_metadata`` and ``ROS_DISTRO``, so rosbag2 reading a
+bare ``.mcap`` keeps the type hashes). :meth:`McapStreamWriter.flush`
 closes the current chunk and flushes the file, so after ``kill -9`` everything up to the
 last flush is on disk as complete chunks. :class:`BagDirWriter` is a rosbag2 bag (one
 ``.mcap`` plus ``metadata.yaml`` written on close). No rclpy here.
@@ -26,9 +29,12 @@ from typing import Any
 from mcap.writer import CompressionType, Writer
 
 from ..errors import BagError
-from .rosbag2meta import TopicRecord, qos_to_text, write_metadata
+from .rosbag2meta import TopicRecord, metadata_info, qos_to_text, serialize_metadata, write_metadata
 
-__all__ = ["McapStreamWriter", "BagDirWriter", "msgdef_for"]
+__all__ = ["McapStreamWriter", "BagDirWriter", "msgdef_for", "ROS_DISTRO"]
+
+#: The distribution our bags say they were written with (rosbag2's ``ros_distro`` / ``ROS_DISTRO``).
+ROS_DISTRO = "kilted"
 
 
 def msgdef_for(msgtype: str) -> tuple[str, str]:
@@ -65,8 +71,9 @@ class McapStreamWriter:
     MAX_HELD = 1_000_000
 
     def __init__(self, path: Path, *, chunk_size: int = 256 * 1024, compression: str = "none",
-                 reorder: bool = False) -> None:
+                 reorder: bool = False, custom_data: dict[str, str] | None = None) -> None:
         self.path = Path(path)
+        self.custom_data = dict(custom_data or {})  # rosbag2's custom_data, in the closing rosbag2 record
         self.reorder = bool(reorder)
         self._held: list[tuple[int, int, int, bytes, int]] = []  # heap of (t, arrival, channel, data, publish t)
         self._arrival = 0
@@ -102,7 +109,8 @@ class McapStreamWriter:
             type_hash = digest if type_hash is None else type_hash
         if msgtype not in self._schemas:
             self._schemas[msgtype] = self._w.register_schema(msgtype, schema_encoding, schema_text.encode())
-        cid = self._w.register_channel(topic, "cdr", self._schemas[msgtype], {"offered_qos_profiles": qos_to_text(qos)})
+        cid = self._w.register_channel(topic, "cdr", self._schemas[msgtype],
+                                       {"offered_qos_profiles": qos_to_text(qos), "topic_type_hash": type_hash})
         self.stats[cid] = _Stat(topic, msgtype, type_hash, tuple(qos))
         return cid
 
@@ -158,6 +166,8 @@ class McapStreamWriter:
         self._closed = True
         try:
             self._release(None)
+            self._w.add_metadata("rosbag2", {"serialized_metadata": serialize_metadata(self.bag_metadata()),
+                                             "ROS_DISTRO": ROS_DISTRO})
             self._w.finish()
         finally:
             self._fh.close()
@@ -165,6 +175,17 @@ class McapStreamWriter:
     @property
     def message_count(self) -> int:
         return sum(s.count for s in self.stats.values())
+
+    def topic_records(self) -> list[TopicRecord]:
+        """The topics as metadata.yaml lists them."""
+        return [TopicRecord(s.topic, s.msgtype, s.count, s.type_hash, offered_qos_profiles=s.qos)
+                for s in self.stats.values()]
+
+    def bag_metadata(self) -> dict[str, Any]:
+        """This file's rosbag2 metadata (what ``metadata.yaml`` and the ``rosbag2`` record hold)."""
+        start, end = self.span()
+        return metadata_info([(self.path.name, start, end, self.message_count)], self.topic_records(),
+                             ros_distro=ROS_DISTRO, custom_data=self.custom_data or None)
 
     def span(self) -> tuple[int, int]:
         """(first, last) log time [ns] over all channels; (0, 0) when empty."""
@@ -234,9 +255,8 @@ class BagDirWriter:
         """Finish the MCAP file and write metadata.yaml; returns the bag directory."""
         self._mcap.close()
         start, end = self._mcap.span()
-        topics = [TopicRecord(s.topic, s.msgtype, s.count, s.type_hash, offered_qos_profiles=s.qos)
-                  for s in self._mcap.stats.values()]
-        write_metadata(self.out, [(self._mcap.path.name, start, end, self._mcap.message_count)], topics)
+        write_metadata(self.out, [(self._mcap.path.name, start, end, self._mcap.message_count)],
+                       self._mcap.topic_records(), ros_distro=ROS_DISTRO)
         try:
             fd = os.open(self.out, os.O_RDONLY)
             try:

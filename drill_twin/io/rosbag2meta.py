@@ -16,7 +16,8 @@ import yaml
 
 from ..errors import BagError
 
-__all__ = ["METADATA", "TopicRecord", "read_metadata", "write_metadata", "qos_to_text", "qos_from_text"]
+__all__ = ["METADATA", "TopicRecord", "read_metadata", "write_metadata", "metadata_info", "serialize_metadata",
+           "qos_to_text", "qos_from_text"]
 
 METADATA = "metadata.yaml"
 
@@ -62,16 +63,15 @@ def read_metadata(bag_dir: Path) -> dict[str, Any]:
     return info
 
 
-def write_metadata(
-    bag_dir: Path,
+def metadata_info(
     files: Sequence[tuple[str, int, int, int]],
     topics: Sequence[TopicRecord],
     *,
     storage: str = "mcap",
     ros_distro: str = "kilted",
     custom_data: dict[str, str] | None = None,
-) -> Path:
-    """Write ``bag_dir/metadata.yaml`` atomically (tmp file + rename).
+) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` mapping (version 9) of a bag.
 
     ``files``: (relative path, start [ns since epoch], end [ns], message count) per storage file.
     """
@@ -114,6 +114,26 @@ def write_metadata(
         "custom_data": dict(custom_data) if custom_data else None,
         "ros_distro": ros_distro,
     }
+    return info
+
+
+def serialize_metadata(info: dict[str, Any]) -> str:
+    """``info`` as rosbag2's MCAP plugin stores it in the file's ``rosbag2`` metadata record
+    (``serialized_metadata``: the mapping itself, not wrapped in ``rosbag2_bagfile_information``)."""
+    return yaml.safe_dump(info, sort_keys=False)
+
+
+def write_metadata(
+    bag_dir: Path,
+    files: Sequence[tuple[str, int, int, int]],
+    topics: Sequence[TopicRecord],
+    *,
+    storage: str = "mcap",
+    ros_distro: str = "kilted",
+    custom_data: dict[str, str] | None = None,
+) -> Path:
+    """Write ``bag_dir/metadata.yaml`` atomically (tmp file + rename); see :func:`metadata_info`."""
+    info = metadata_info(files, topics, storage=storage, ros_distro=ros_distro, custom_data=custom_data)
     path = Path(bag_dir) / METADATA
     tmp = path.with_suffix(".yaml.tmp")
     try:

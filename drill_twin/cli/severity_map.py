@@ -42,7 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--realizations", type=int, default=400, help="Monte Carlo realizations per point (default 400)")
     p.add_argument("--percentile", type=float, default=95.0, help="percentile of the stochastic severity (0, 100]")
     p.add_argument("--duration", type=float, default=150.0, help="simulated time per run [s] (default 150)")
-    p.add_argument("--window", type=float, default=60.0, help="severity window at the end of each run [s] (default 60)")
+    p.add_argument("--window", type=float, default=None,
+                   help="severity window at the end of each run [s] (default: 60, or half the duration if shorter)")
     p.add_argument("--config", default=None, help="twin params file (default config/twin.yaml)")
     p.add_argument("--seed", type=int, default=0, help="random seed (realization r at point g uses [seed, g, r])")
     p.add_argument("--control-rate-hz", type=float, default=None,
@@ -80,6 +81,10 @@ def _spec(args: argparse.Namespace):
     check_number("--realizations", args.realizations, 1, MAX_REALIZATIONS)
     check_number("--percentile", args.percentile, 0.0, 100.0, lo_open=True)
     check_number("--duration", args.duration, 0.0, MAX_DURATION_S, "s", lo_open=True)
+    if args.window is None:
+        from .simulate import default_window_s
+
+        args.window = default_window_s(args.duration)
     check_number("--window", args.window, 0.0, None, "s", lo_open=True)
     if args.window > args.duration:
         raise ConfigError(f"--window {args.window:g} s is longer than --duration {args.duration:g} s")

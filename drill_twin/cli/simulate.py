@@ -15,7 +15,13 @@ from ..errors import ConfigError
 from .common import (MAX_DURATION_S, PLOT_SUFFIXES, add_case_args, case_config, check_number, check_out_file,
                      check_param_flag)
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "default_window_s"]
+
+
+def default_window_s(duration_s: float) -> float:
+    """The severity window when none is given [s]: 60 s, or half the run when that is shorter
+    (``simulate`` and ``severity-map`` alike)."""
+    return min(60.0, duration_s / 2)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         args.duration = 150.0
     check_number("--duration", args.duration, 0.0, MAX_DURATION_S, "s", lo_open=True)
     if args.window is None:
-        args.window = min(60.0, args.duration / 2)
+        args.window = default_window_s(args.duration)
     check_number("--window", args.window, 0.0, None, "s", lo_open=True)
     if args.window > args.duration:
         raise ConfigError(f"--window {args.window:g} s is longer than --duration {args.duration:g} s")

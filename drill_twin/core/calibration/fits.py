@@ -392,7 +392,10 @@ class OUCheck:
     ``factors`` the decimations, ``nu1``/``nu2`` and ``nu1_std``/``nu2_std`` per factor,
     ``lags_s``/``acf_log``/``acf_model`` the autocorrelation (empirical and fitted),
     ``acf_max_dev`` the largest |difference|, ``acf_min`` the empirical minimum,
-    ``ou_like`` the verdict and ``warning`` the text when it is not.
+    ``ou_like`` the verdict and ``warning`` the text when it is not. ``inconclusive``: no
+    coarser rate could be refitted (too few samples there, or the correlation over one
+    coarse step lost in its noise), so the rate independence was not checked: then
+    ``ou_like`` is False and ``warning`` says why (never "consistent").
     """
 
     factors: tuple[int, ...]
@@ -407,6 +410,7 @@ class OUCheck:
     acf_min: float
     ou_like: bool
     warning: str = ""
+    inconclusive: bool = False
 
     @property
     def spread(self) -> tuple[float, float]:
@@ -478,14 +482,21 @@ def _nu_at(sq: FloatArray, t: FloatArray, dt: float, k: int, omega: float, rel_t
 def _ou_check(sq: FloatArray, t: FloatArray, dt: float, k0: int, omega: float, base: tuple[OUEstimate, float, float, float],
               rel_tol: float, max_iterations: int) -> OUCheck:
     ou0, nu1_0, nu2_0, h0 = base
+    dtk_0 = dt * k0
     factors, nu1s, nu2s, s1, s2 = [1], [nu1_0], [nu2_0], [ou0.kappa1_std / omega**2], [nu2_0 * ou0.kappa2_rel_std]
+    skipped: list[str] = []
     for f in (2, 4):
         try:
             ou, nu1, nu2, _h, _it, _hist = _nu_at(sq, t, dt, k0 * f, omega, rel_tol, max_iterations)
         except CalibrationError:
-            continue  # too few pairs, or not mean-reverting at that rate: judged by what remains
+            # too few pairs, or not mean-reverting at that rate: judged by what remains
+            skipped.append(f"{f}x: {sq[::k0 * f].size} samples at {1.0 / (dt * k0 * f):.4g} Hz are too few to refit")
+            continue
         if ou.beta1 < 4.0 * math.sqrt((1.0 - ou.beta1**2) / ou.n_pairs):
-            continue  # the correlation over one coarse step is lost in its noise: this rate cannot resolve kappa1
+            # the correlation over one coarse step is lost in its noise: this rate cannot resolve kappa1
+            skipped.append(f"{f}x: {ou.n_pairs} pairs at {1.0 / (dt * k0 * f):.4g} Hz are too few to resolve the "
+                           "correlation over one step")
+            continue
         factors.append(f)
         nu1s.append(nu1)
         nu2s.append(nu2)
@@ -518,9 +529,15 @@ def _ou_check(sq: FloatArray, t: FloatArray, dt: float, k0: int, omega: float, b
             d = abs(vals[i] - vals[0])
             if d > 3.0 * math.hypot(sds[i], sds[0]) and d > 0.10 * vals[0]:
                 moved.append(f"{nm} at {f}x")
-    ou_like = not moved and not acf_bad
+    inconclusive = len(factors) == 1 and not acf_bad
+    ou_like = not moved and not acf_bad and not inconclusive
     text = ""
-    if not ou_like:
+    if inconclusive:
+        text = (f"the OU check is inconclusive: it refits nu1, nu2 at 2x and 4x decimation, and here "
+                f"{'; '.join(skipped)} ({sq[::k0].size} samples at {1.0 / dtk_0:.4g} Hz in all), so whether they "
+                "depend on the logging rate is not known: the fluctuation may not be Ornstein-Uhlenbeck-like "
+                "(give a longer steady window or log faster)")
+    elif not ou_like:
         if len(factors) > 1:
             parts = [f"nu1 = {' / '.join(f'{v:.4g}' for v in nu1s)} s^2/rad^2 and nu2 = "
                      f"{' / '.join(f'{v:.4g}' for v in nu2s)} s/rad at {' / '.join(f'{f}x' for f in factors)} "
@@ -537,7 +554,7 @@ def _ou_check(sq: FloatArray, t: FloatArray, dt: float, k0: int, omega: float, b
                 "(choose the rate with --decimate-hz; see acf.png in --report)")
     return OUCheck(factors=tuple(factors), nu1=tuple(nu1s), nu2=tuple(nu2s), nu1_std=tuple(s1), nu2_std=tuple(s2),
                    lags_s=lags, acf_log=r, acf_model=model, acf_max_dev=dev, acf_min=rmin, ou_like=ou_like,
-                   warning=text)
+                   warning=text, inconclusive=inconclusive)
 
 
 def fit_stochastic(log: LogData, bitrock: BitRockParams, r_bit_m: float, omega_rad_s: float, *,

@@ -126,6 +126,7 @@ class CalibrationResult:
                 meta["steady_window_s"] = f"{self.steady.window_s[0]:g}:{self.steady.window_s[1]:g}"
             if st.ou_check is not None:
                 meta["ou_like"] = st.ou_check.ou_like
+                meta["ou_check.inconclusive"] = st.ou_check.inconclusive
                 meta["ou_check.factors"] = ",".join(map(str, st.ou_check.factors))
                 meta["ou_check.nu1"] = ",".join(f"{v:.6g}" for v in st.ou_check.nu1)
                 meta["ou_check.nu2"] = ",".join(f"{v:.6g}" for v in st.ou_check.nu2)
@@ -224,7 +225,7 @@ def calibrate(stick_slip: LogData, steady: LogData | None, r_bit_m: float, *, om
                          f"(asked {decimate_hz:g} Hz)")
         sto = fit_stochastic(steady, det.bitrock, r_bit_m, omega_rad_s, rel_tol=rel_tol,
                              max_iterations=max_iterations, decimate=k)
-        if sto.ou_check is not None and not sto.ou_check.ou_like:
+        if sto.ou_check is not None and sto.ou_check.warning:  # not OU-like, or inconclusive
             warnings.append(f"{steady.name}: {sto.ou_check.warning}")
         if det.law != "eq5" and abs(sto.level - 1.0) > 0.1:
             notes.append(f"{det.law}: the steady log's torque is {sto.level:.3f} x the stick-slip fit's (Eq. 31); "

@@ -100,6 +100,8 @@ def simulate_rig(seed: int = SEED, duration_s: float = DURATION_S, dt: float = 1
     out_w = np.empty(nl)
     out_tb = np.empty(nl)
     out_wob = np.empty(nl)
+    out_wm = np.empty(nl)
+    out_tm = np.empty(nl)
     w_tol = 1e-4
     for i in range(n):
         t = tt[i]
@@ -128,8 +130,10 @@ def simulate_rig(seed: int = SEED, duration_s: float = DURATION_S, dt: float = 1
         if i % log_every == 0:
             j = i // log_every
             out_w[j], out_tb[j], out_wob[j] = w_d, tb, wob[i]
+            out_wm[j], out_tm[j] = w_m, tm
     t_log = np.arange(nl) * dt * log_every
-    return {"t_s": t_log, "w_rad_s": out_w, "tob_nm": out_tb, "wob_n": out_wob, "rng": rng}  # type: ignore[dict-item]
+    return {"t_s": t_log, "w_rad_s": out_w, "tob_nm": out_tb, "wob_n": out_wob, "w_motor_rad_s": out_wm,
+            "t_motor_nm": out_tm, "rng": rng}  # type: ignore[dict-item]
 
 
 def daq(true: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -149,16 +153,44 @@ def daq(true: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.n
     }
 
 
+#: The surface channels (issue 17): the drive's encoder speed and its torque (from the motor current).
+SURFACE_HEADER = ("Top Speed [rpm]", "Top Torque [N m]")
+
+
+def daq_surface(true: dict[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The drive's own signals, as its DAQ logs them: encoder speed low-passed by a 1st-order 40 Hz
+    filter, torque (from the motor current) by a 2nd-order 60 Hz Butterworth, both noisy, and a 0.5 %
+    gain error on the speed against the bit's sensor; clockwise negative, rpm and N m. Drawn after
+    :func:`daq` from the same generator, so the downhole columns stay those of :func:`daq`."""
+    fs = 1.0 / float(true["t_s"][1] - true["t_s"][0])
+    n = true["t_s"].size
+    b1, a1 = butter(1, 40.0, fs=fs)
+    b2, a2 = butter(2, 60.0, fs=fs)
+    w = 1.005 * lfilter(b1, a1, true["w_motor_rad_s"]) + 0.01 * rng.standard_normal(n)
+    tm = lfilter(b2, a2, true["t_motor_nm"]) + 0.03 * rng.standard_normal(n)
+    return {"Top Speed [rpm]": np.round(-w * 30 / math.pi, 3), "Top Torque [N m]": np.round(-tm, 4)}
+
+
+def make_surface_log(seed: int = SEED, duration_s: float = DURATION_S) -> dict[str, np.ndarray]:
+    """:func:`make_rig_log`'s columns plus the drive's speed and torque (:data:`SURFACE_HEADER`)."""
+    true = simulate_rig(seed, duration_s)
+    rng = true.pop("rng")  # type: ignore[arg-type]
+    cols = daq(true, rng)  # type: ignore[arg-type]
+    cols.update(daq_surface(true, rng))  # type: ignore[arg-type]
+    return cols
+
+
 def make_rig_log(seed: int = SEED, duration_s: float = DURATION_S) -> dict[str, np.ndarray]:
     true = simulate_rig(seed, duration_s)
     return daq(true, true.pop("rng"))  # type: ignore[arg-type]
 
 
 def write_csv(cols: dict[str, np.ndarray], path: Path) -> Path:
+    header = HEADER + tuple(h for h in SURFACE_HEADER if h in cols)
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(HEADER)
-        for row in zip(*(cols[h] for h in HEADER)):
+        w.writerow(header)
+        for row in zip(*(cols[h] for h in header)):
             w.writerow([int(row[0]), *(f"{v:g}" for v in row[1:])])
     return path
 
@@ -168,8 +200,9 @@ def main() -> None:
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--seed", type=int, default=SEED)
     ap.add_argument("--duration-s", type=float, default=DURATION_S)
+    ap.add_argument("--surface", action="store_true", help="log the drive's speed and torque too")
     a = ap.parse_args()
-    p = write_csv(make_rig_log(a.seed, a.duration_s), Path(a.out))
+    p = write_csv((make_surface_log if a.surface else make_rig_log)(a.seed, a.duration_s), Path(a.out))
     print(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
 
 

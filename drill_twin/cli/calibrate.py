@@ -34,6 +34,8 @@ from .common import check_out_file
 __all__ = ["register", "run", "read_log", "resolve_rig", "write_params_file", "read_calibration", "UNITS", "RIG_KEYS",
            "META_NODE"]
 
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "calibrate", help="calibrate the bit-rock law and the stochastic process from rig or field logs",
@@ -103,6 +105,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--validate-runs", type=int, default=3, metavar="N",
                    help="stochastic realizations per validation point (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the law search and first seed of the validation runs")
+    g = p.add_argument_group("string identification (the rig's string from its logs, docs/calibration.md)")
+    g.add_argument("--identify-string", action="store_true",
+                   help="identify the shaft's stiffness, the bit-end inertia and the damping (and the top inertia with "
+                        "--top-torque-topic) from the stick-slip log's top and bit speeds and TOB; writes OUT.string.yaml")
+    g.add_argument("--top-speed-topic", default=None, metavar="T", help="the top drive's speed topic (needed)")
+    g.add_argument("--top-speed-unit", choices=("rad/s", "rpm"), default="rad/s", help="default rad/s")
+    g.add_argument("--top-torque-topic", default=None, metavar="T", help="the top drive's torque topic (optional)")
+    g.add_argument("--top-torque-unit", choices=("N.m", "kN.m", "ft.lbf", "kft.lbf"), default="N.m",
+                   help="default N.m")
+    g.add_argument("--identify-lowpass-hz", type=float, default=None, metavar="F",
+                   help="the zero-phase low-pass every column goes through (default: twice the bit speed's spectral "
+                        "peak, at most a tenth of the log's rate)")
     p.set_defaults(func=run)
 
 
@@ -392,7 +406,14 @@ def run(args: argparse.Namespace) -> int:
     base, rig_out, string_file, r_string = resolve_rig(args)
     r_bit = args.bit_radius_m if args.bit_radius_m is not None else r_string
     derived: Path | None = None
-    if args.bit_radius_m is not None and not math.isclose(args.bit_radius_m, r_string, rel_tol=1e-9):
+    if args.identify_string and not args.top_speed_topic:
+        raise ConfigError("--identify-string needs the top drive's logged speed: give --top-speed-topic T (and "
+                          "--top-speed-unit rpm|rad/s); the string is identified from the top and bit speeds and TOB")
+    if args.identify_lowpass_hz is not None and not (math.isfinite(args.identify_lowpass_hz)
+                                                     and args.identify_lowpass_hz > 0):
+        raise ConfigError(f"--identify-lowpass-hz must be a positive frequency [Hz], got {args.identify_lowpass_hz}")
+    if args.bit_radius_m is not None and not math.isclose(args.bit_radius_m, r_string, rel_tol=1e-9) \
+            and not args.identify_string:
         derived = out.with_name(out.stem + ".string.yaml")
 
     steady_path = args.steady if args.steady is not None else (args.stick_slip if w_st is not None else None)
@@ -405,6 +426,7 @@ def run(args: argparse.Namespace) -> int:
                     max_rms=args.max_rms / 100.0, accept=args.accept, decimate_hz=args.decimate_hz, seed=args.seed,
                     base=twin_config(base).bitrock)
     _print_result(res)
+    ident = _identify(args, ss, res, r_bit) if args.identify_string else None
 
     params = dict(res.to_params())
     extra_notes: list[str] = []
@@ -432,6 +454,9 @@ def run(args: argparse.Namespace) -> int:
             extra_notes.append(f"--bit-radius-m {args.bit_radius_m:g} differs from the string's {r_string:g} m: the "
                                f"twin's string is {derived} (a copy with bit_radius_m = {args.bit_radius_m:g})")
             twin_params["string_config_file"] = str(derived.resolve())
+        if ident is not None:  # the identified string replaces the rig's (and a --bit-radius-m copy)
+            derived = out.with_name(out.stem + ".string.yaml")
+            tmp_string = _write_identified(ident, r_bit, derived, base, twin_params, extra_notes)
         for n in extra_notes:
             print(f"note: {n}")
         run_params = {k: v for k, v in {**base, **twin_params}.items() if not k.startswith("calibration.")}
@@ -478,6 +503,8 @@ def run(args: argparse.Namespace) -> int:
         if tmp_string is not None and derived is not None:
             os.replace(tmp_string, derived)
             tmp_string = None
+        if ident is not None:
+            meta.update(ident.to_params())
         write_params_file(out, {**twin_params, **meta}, header)
     finally:
         if tmp_string is not None and tmp_string.exists():
@@ -485,3 +512,102 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {out}" + (f" and {derived}" if derived is not None else ""))
     sys.stdout.flush()
     return 0
+
+
+# --------------------------------------------------------------------------- --identify-string
+def _identify(args: argparse.Namespace, ss: LogData, res: CalibrationResult, r_bit: float) -> Any:
+    """Read the stick-slip log's top speed (and torque) onto its samples and identify the string."""
+    from ..core.calibration.identify import identify_string
+    from ..io.bags import read_float_series
+    from ..io.units import UNITS as SI
+
+    want = [args.bit_speed_topic, args.tob_topic, args.top_speed_topic]
+    if args.top_torque_topic:
+        want.append(args.top_torque_topic)
+    s = read_float_series(args.stick_slip, want)
+    firsts = [int(s[t].t_ns[0]) for t in (args.bit_speed_topic, args.tob_topic)]
+    if args.wob_kn is None:  # read_log's time origin: the first of bit speed, TOB and WOB
+        try:
+            firsts.append(int(read_float_series(args.stick_slip, [args.wob_topic or topics.WOB])[
+                args.wob_topic or topics.WOB].t_ns[0]))
+        except BagError:
+            pass
+    t0 = min(firsts)
+
+    def on_log(topic: str, factor: float) -> np.ndarray:
+        ser = s[topic]
+        t = _t_seconds(ser.t_ns, t0)
+        v = ser.values * factor
+        ok = np.isfinite(v)
+        if ss.t_s[0] < t[ok][0] - 1e-9 or ss.t_s[-1] > t[ok][-1] + 1e-9:
+            raise CalibrationError(f"{topic} does not cover the stick-slip window ({ss.t_s[0]:g}-{ss.t_s[-1]:g} s)")
+        return np.interp(ss.t_s, t[ok], v[ok]) * ss.sign
+
+    w_top = on_log(args.top_speed_topic, SI["bit speed"][args.top_speed_unit])
+    t_top = on_log(args.top_torque_topic, SI["TOB"][args.top_torque_unit]) if args.top_torque_topic else None
+    if float(np.mean(w_top)) <= 0:
+        raise CalibrationError(f"the top speed {args.top_speed_topic} turns the other way than the bit (mean "
+                               f"{float(np.mean(w_top)):.4g} rad/s after the log's sign): check its sign convention")
+    ident = identify_string(ss.t_s, w_top, ss.bit_speed_rad_s, ss.tob_nm, bitrock=res.deterministic.bitrock,
+                            wob_n=ss.wob_n, r_bit_m=r_bit, top_torque_nm=t_top, lowpass_hz=args.identify_lowpass_hz)
+    e, o = ident.ee, ident.oe
+    print(f"string identification on the stick-slip log ({e.n} samples, every column through a {e.lowpass_hz:.3g} Hz "
+          "zero-phase low-pass):")
+    print(f"  equation error: k = {e.k:.4g} +- {e.k_std:.2g} N m/rad  J = {e.J:.4g} +- {e.J_std:.2g} kg m^2  "
+          f"c = {e.c:.4g} +- {e.c_std:.2g} N m s/rad  R^2 {e.r2:.4f} (bit acceleration)")
+    if o is not None:
+        print(f"  output error:   k = {o.k:.4g} +- {o.k_std:.2g} N m/rad  J = {o.J:.4g} +- {o.J_std:.2g} kg m^2  "
+              f"c = {o.c:.4g} +- {o.c_std:.2g} N m s/rad  R^2 {o.r2:.4f} (bit speed; the twin replayed over "
+              f"{o.segments} segments of {o.segment_s:.3g} s)")
+    if ident.top is not None:
+        tp = ident.top
+        print(f"  top end:        Ir = {tp.ir:.4g} +- {tp.ir_std:.2g} kg m^2  R^2 {tp.r2:.4f} (top torque)")
+    print(f"  the twin gets ({ident.source}): k = {ident.k:.4g} N m/rad, J = {ident.J:.4g} kg m^2, c = {ident.c:.4g} "
+          f"N m s/rad (bit end against a fixed top: {math.sqrt(ident.k / ident.J) / (2 * math.pi):.3g} Hz)")
+    for w in ident.warnings:
+        print(f"warning: {w}")
+    return ident
+
+
+def _write_identified(ident: Any, r_bit: float, path: Path, base: dict[str, Any], twin_params: dict[str, Any],
+                      notes: list[str]) -> Path:
+    """Write the identified string to a temporary file beside ``path`` (renamed with the output) and
+    point ``twin_params`` at ``path``: one shaft element, the identified (or the rig's) top inertia, a
+    step that resolves the chain and the law's slope at rest."""
+    import yaml
+
+    from ..core.bitrock import rest_stiffness
+    from ..core.calibration.identify import string_yaml
+
+    data = string_yaml(ident.k, ident.J, ident.c, r_bit)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(f"# identified by drill-twin calibrate --identify-string ({ident.source}): k = {ident.k:.6g} N m/rad, "
+                 f"bit-end inertia J = {ident.J:.6g} kg m^2, damping c = {ident.c:.6g} N m s/rad\n"
+                 "# an equivalent steel shaft (one element, 1 % of J) and a disk holding the rest of J; C = beta K\n")
+        yaml.safe_dump(data, fh, sort_keys=False)
+    twin_params["string_config_file"] = str(path.resolve())
+    twin_params["n_pipe_elements"] = 1
+    ir = ident.ir
+    if ir is not None:
+        twin_params["ir_kg_m2"] = float(ir)
+    else:
+        ir = float(base.get("ir_kg_m2", twin_params.get("ir_kg_m2", 900.0)) or 900.0)
+        print(f"warning: the top inertia is not identified (no --top-torque-topic): the twin keeps ir_kg_m2 = {ir:g} "
+              "kg m^2 of your rig or config; a replay of the logged top speed (simulate --top-speed-from) does not "
+              "use it, a run with a controller does")
+    try:
+        cfg = twin_config({k: v for k, v in {**base, **twin_params, "string_config_file": name}.items()
+                           if not k.startswith("calibration.")})
+    except ConfigError as err:
+        os.unlink(name)
+        raise ConfigError(f"the identified string does not make a valid twin: {err}") from None
+    fastest = max(math.sqrt(ident.k * (1.0 / ir + 1.0 / ident.J)),
+                  rest_stiffness(cfg.bitrock, cfg.wob_n, r_bit) / ident.J)
+    if cfg.dt_s * fastest > 0.5:
+        period = 1.0 / float(twin_params.get("control_rate_hz", base.get("control_rate_hz", 100.0)) or 100.0)
+        twin_params["dt_s"] = period / math.ceil(period * fastest / 0.5)
+        notes.append(f"dt_s {cfg.dt_s:g} s does not resolve the identified rig (fastest rate {fastest:.4g} 1/s): "
+                     f"written as {twin_params['dt_s']:g} s (a whole fraction of the control period)")
+    notes.append(f"the twin's string is the identified one: {path} (k, J, c above; one element)")
+    return Path(name)

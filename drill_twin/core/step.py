@@ -21,7 +21,10 @@ Drive modes (``mode``):
 - :data:`SAMPLED`: the sampled PI (:func:`~drill_twin.core.controllers.pi_sample`) updated
   at the start of each chunk (a chunk is one control period);
 - :data:`CONTINUOUS`: the paper's continuous PI (:func:`~drill_twin.core.controllers.pi_law`),
-  its integral and ZTorque low-pass integrated with the plant.
+  its integral and ZTorque low-pass integrated with the plant;
+- :data:`PRESCRIBED`: no drive law: node 0 moves with the acceleration held over each chunk
+  [rad/s^2] (a kinematic constraint: replaying a logged top speed, piecewise linear per chunk,
+  :mod:`~drill_twin.core.replay`); the recorded top torque is the one that motion takes.
 
 ``A x`` uses the nonzero band of the string's system matrix (K is a tridiagonal chain and
 C = alpha M + beta K, so each velocity row has six nonzeros). A realization is flagged
@@ -51,6 +54,7 @@ __all__ = [
     "HELD",
     "SAMPLED",
     "CONTINUOUS",
+    "PRESCRIBED",
     "StepCoeffs",
     "CompiledModel",
     "compile_model",
@@ -59,12 +63,13 @@ __all__ = [
     "drift",
     "REC_COLUMNS",
     "held_runner",
+    "ctrl_rows",
     "to_blocks",
     "from_blocks",
 ]
 
-    "ctrl_rows",
 HELD, SAMPLED, CONTINUOUS = 0, 1, 2
+PRESCRIBED = 3  # node 0 follows a held acceleration (a logged top speed replayed)
 REC_COLUMNS = ("w_bit", "w_top", "torque_top", "tob", "H")  # what the step records at chunk ends
 SPEED_BOUND_FACTOR = 100.0  # a node speed beyond this many times the set speed is a blow-up
 
@@ -193,6 +198,8 @@ def _top(sc, cc, mode, row, w, held, z, lp):
         u, dz, dlp = _vpi_law(cc, w, -sc.ir * row, z, lp)
         return fma(u, sc.inv_top, row), dz, dlp
     zero = splat(0.0)
+    if mode == PRESCRIBED:  # a kinematic constraint: held is node 0's acceleration
+        return held, zero, zero
     return fma(held, sc.inv_top, row), zero, zero
 
 
@@ -301,6 +308,10 @@ def _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, row, n, nb, buf)
         top = _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2], splat(0.0), vload(x, 0), vload(x, L),
                    splat(0.0), wt, vload(x, it + L))
         u = _vpi_law(cc, wt, -sc.ir * top, vload(x, ih + L), vload(x, ih + 2 * L))[0]
+    elif mode == PRESCRIBED:  # the drive torque the prescribed motion takes: Ir (a - (A x)_top)
+        top = _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2], splat(0.0), vload(x, 0), vload(x, L),
+                   splat(0.0), wt, vload(x, it + L))
+        u = sc.ir * (vload(held, 0) - top)
     else:
         u = vload(held, 0)
     if sc.stochastic != 0.0:
@@ -332,6 +343,8 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
     """
     R = wmax_all.size
     S = x_all.shape[1] // L if blocked else x_all.shape[0]
+    C = ctrl_all.shape[1] // L if blocked else ctrl_all.shape[0]  # 4 + the delay line's length
+    nd = C - 4
     n = (S - 3) // 2
     it = n * L
     ib = (2 * n - 1) * L
@@ -343,8 +356,6 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
     nu2 = sc.nu2
     gen = streams.shape[0] > 0
     noisy = gen or z.shape[1] > 0
-    C = ctrl_all.shape[1] // L if blocked else ctrl_all.shape[0]  # 4 + the delay line's length
-    nd = C - 4
     recording = rec_all.shape[0] > 0
     lct = (lc[0], lc[1], lc[2], lc[3], lc[4])
     # the block's working arrays, allocated once here (separate allocations: LLVM knows they do not overlap)
@@ -400,6 +411,15 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
                                                 ctrl[2 * L + r] != 0.0, x[iz + r], x[ilp + r])
                     x[iz + r] = zn
                     x[ilp + r] = lpn
+                    if nd > 0:  # the delay line (rows 4..): sample k's command is applied over period k + nd
+                        if ctrl[2 * L + r] == 0.0:  # the first sample: the line starts full of its command
+                            for j in range(nd):
+                                ctrl[(4 + j) * L + r] = torque
+                        applied = ctrl[4 * L + r]
+                        for j in range(nd - 1):
+                            ctrl[(4 + j) * L + r] = ctrl[(5 + j) * L + r]
+                        ctrl[(3 + nd) * L + r] = torque
+                        torque = applied
                     ctrl[r] = x[it + r]
                     ctrl[L + r] = torque  # the torque applied over this period (ZTorque's estimate reads it)
                     ctrl[2 * L + r] = 1.0
@@ -411,15 +431,6 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
                 fill_lanes(uload(kw, 0), uload(kw, L), uload(kw, 2 * L), uload(kw, 3 * L),
                            uload(kw, 4 * L) + np.uint64(c * n_sub), n_sub, sqdt, seq, dwc)
             elif noisy:
-                    if nd > 0:  # the delay line (rows 4..): sample k's command is applied over period k + nd
-                        if ctrl[2 * L + r] == 0.0:  # the first sample: the line starts full of its command
-                            for j in range(nd):
-                                ctrl[(4 + j) * L + r] = torque
-                        applied = ctrl[4 * L + r]
-                        for j in range(nd - 1):
-                            ctrl[(4 + j) * L + r] = ctrl[(5 + j) * L + r]
-                        ctrl[(3 + nd) * L + r] = torque
-                        torque = applied
                 for r in range(L):
                     rr = b0 + min(r, nb - 1)
                     for s in range(n_sub):
@@ -606,11 +617,11 @@ def drift(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, *, torque: fl
                        wob_n * cm.model.bit_radius_m, xs, held)
 
 
-def controller_coeffs(cfg: TwinConfig, omega_set: float | None = None) -> CtrlCoeffs:
-    """The PI coefficients of ``cfg``'s controller (at ``omega_set`` [rad/s], default the set speed)."""
-    return ctrl_coeffs(cfg.controller, cfg.omega_set if omega_set is None else omega_set, cfg.string.pipe_impedance)
 def ctrl_rows(cfg: TwinConfig) -> int:
     """Rows of the drive memory ``ctrl`` that :func:`advance` needs for ``cfg``: 4 plus the command delay line."""
     return 4 + (cfg.controller.delay_periods if cfg.controller.sampled else 0)
 
 
+def controller_coeffs(cfg: TwinConfig, omega_set: float | None = None) -> CtrlCoeffs:
+    """The PI coefficients of ``cfg``'s controller (at ``omega_set`` [rad/s], default the set speed)."""
+    return ctrl_coeffs(cfg.controller, cfg.omega_set if omega_set is None else omega_set, cfg.string.pipe_impedance)

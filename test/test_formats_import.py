@@ -84,6 +84,13 @@ def test_las_written_by_lasio_imports_with_units_and_nulls(tmp_path: Path, capsy
     np.testing.assert_array_equal(got["dmm/bit_speed"].t_ns, np.rint(s["t"][keep] * 1e9).astype(np.int64))
     assert len(got["dmm/tob"].values) == len(rpm)
     assert topic_units(tmp_path / "b") == {"/dmm/bit_speed": "rpm", "/dmm/tob": "kft.lbf", "/WOBA": "klbf"}
+    assert re.search(r"/dmm/tob .* s  \[kft\.lbf\]$", out, re.M)  # bag info shows the recorded unit
+    assert main(["bag", "info", "--json", str(tmp_path / "b")]) == 0
+    import json
+
+    doc = json.loads(capsys.readouterr().out)
+    assert {t["name"]: t["unit"] for t in doc["topics"]} == {"/dmm/bit_speed": "rpm", "/dmm/tob": "kft.lbf",
+                                                             "/WOBA": "klbf"}
 
 
 def test_las_depth_index_and_contradicting_time_unit_are_refused(tmp_path: Path,

@@ -66,8 +66,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _info_dict(info: object) -> dict[str, object]:
     from ..io.bags import BagInfo
+    from ..io.units import topic_units
 
     assert isinstance(info, BagInfo)
+    units = topic_units(info.path)
     return {
         "path": str(info.path),
         "format": info.format,
@@ -79,7 +81,8 @@ def _info_dict(info: object) -> dict[str, object]:
         "damage": info.damage,
         "warnings": list(info.warnings),
         "topics": [{"name": t.name, "type": t.msgtype, "count": t.count, "rate_hz": t.rate_hz,
-                    "duration_s": t.duration_s, "numeric": t.numeric} for t in info.topics],
+                    "duration_s": t.duration_s, "numeric": t.numeric, "unit": units.get(t.name, "")}
+                   for t in info.topics],
     }
 
 

@@ -166,7 +166,11 @@ def format_info(info: BagInfo) -> str:
     lines.append(f"Topics ({len(info.topics)}):")
     width = max((len(t.name) for t in info.topics), default=0)
     twidth = max((len(t.msgtype) for t in info.topics), default=0)
+    from .units import topic_units
+
+    units = topic_units(info.path)  # what `bag import` recorded from the field log
     for t in info.topics:
+        unit = f"  [{units[t.name]}]" if t.name in units else ""
         lines.append(f"  {t.name:<{width}}  {t.msgtype:<{twidth}}  {t.count:>8} msgs  {t.rate_hz:9.3f} Hz  "
-                     f"{t.duration_s:10.3f} s")
+                     f"{t.duration_s:10.3f} s{unit}")
     return "\n".join(lines)

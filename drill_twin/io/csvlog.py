@@ -7,9 +7,13 @@ Field logs often come as spreadsheets; engineers want bags as spreadsheets too.
   where a topic has several messages at one time: the k-th on the k-th row, none dropped),
   and a cell stays empty where a topic has no sample at that time. Values are as logged (no
   unit conversion), written with ``repr`` precision, so a round trip is exact.
-* :func:`import_csv`: the inverse. It reads a time column (``--time-unit`` s, ms, us or ns)
-  and makes each other column a Float64 topic of a rosbag2 MCAP bag. Empty cells are
-  skipped, and any other cell that is not a number is an error naming its line and column.
+* :func:`read_csv_log` / :func:`import_csv`: the inverse, and CSVs as surface systems
+  export them. A time column (numbers in ``--time-unit`` s, ms, us or ns, or ISO-8601
+  date-times), a units row (detected or ``units_row``), any delimiter and ``,`` as the
+  decimal mark; each other column becomes a Float64 topic of a rosbag2 MCAP bag through
+  :func:`drill_twin.io.fieldlog.import_log` (nulls and empty cells dropped and counted,
+  units recorded, time going backwards refused). A cell that is not a number is an error
+  naming its line and column.
   Column names that are not ROS topic names (DAQ headers such as ``Bit Speed [rpm]``) are
   sanitised (:func:`sanitise_topic`: ``bit_speed_rpm``), or renamed with ``rename``
   (``{'Bit Speed [rpm]': 'dmm/bit_speed'}``); a name that appears twice, before or after
@@ -25,14 +29,17 @@ import os
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import BagError
 from .bags import read_float_series
-from .bagwrite import write_float_bag
 
-__all__ = ["export_csv", "import_csv", "sanitise_topic", "column_topics", "TIME_UNITS_NS"]
+if TYPE_CHECKING:
+    from .fieldlog import FieldLog
+
+__all__ = ["export_csv", "import_csv", "read_csv_log", "sanitise_topic", "column_topics", "TIME_UNITS_NS"]
 
 TIME_UNITS_NS = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
 _TOPIC = re.compile(r"^/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
@@ -186,7 +193,7 @@ def _is_number(text: str, decimal: str) -> bool:
 
 
 def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None, time_unit: str | None = None,
-                 delimiter: str | None = None, decimal: str = ".", units_row: bool | None = None):  # noqa: ANN201
+                 delimiter: str | None = None, decimal: str = ".", units_row: bool | None = None) -> FieldLog:
     """Read a wide CSV as a :class:`~drill_twin.io.fieldlog.FieldLog`.
 
     ``delimiter``: one character (default: ``;`` or a tab when the header has one and

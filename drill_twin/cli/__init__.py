@@ -15,7 +15,8 @@ from ..errors import DrillTwinError
 
 __all__ = ["main", "OneLineParser"]
 
-_MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate", "view", "tune", "warm")
+_MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate", "view", "tune", "warm",
+            "estimate")
 
 
 class OneLineParser(argparse.ArgumentParser):

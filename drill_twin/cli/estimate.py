@@ -1,0 +1,160 @@
+"""``drill-twin estimate``: the live twin run offline on a recorded log's surface data.
+
+Reads ``top_drive/speed`` [rad/s] and ``top_drive/torque`` [N m, applied over the period that
+ended] from a bag, runs :class:`~drill_twin.core.estimation.EnsembleEstimator` over them and
+writes ``DIR/estimate.csv`` (``t_s,bit_speed_rad_s,bit_speed_std_rad_s,tob_nm,severity``) and
+the same as a rosbag2 MCAP bag ``DIR/estimate_bag`` (topics ``estimate/*``), at the DMM rate.
+When the bag holds ``dmm/bit_speed`` too, the estimate is scored against it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .. import topics
+from ..config import check_params, config_dir, load_params, load_stochastic, twin_config
+from ..errors import BagError, ConfigError
+from .common import check_number, check_param_flag
+
+__all__ = ["register", "run", "ESTIMATE_TOPICS", "CSV_HEADER"]
+
+ESTIMATE_TOPICS = ("estimate/bit_speed", "estimate/bit_speed_std", "estimate/tob", "estimate/severity")
+CSV_HEADER = "t_s,bit_speed_rad_s,bit_speed_std_rad_s,tob_nm,severity"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("estimate", help="estimate the bit speed from a log's surface data (ensemble Kalman filter)",
+                       description="Run the live twin (an ensemble Kalman filter of stochastic twins) on a bag's "
+                                   "top-drive speed and torque; write DIR/estimate.csv and DIR/estimate_bag.")
+    p.add_argument("--from", dest="bag", required=True, metavar="BAG", help="bag with top_drive/speed and torque")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created; must not hold an estimate)")
+    p.add_argument("--config", default=None, help="params YAML of the model (default config/twin.yaml)")
+    p.add_argument("--stochastic", default=None, metavar="table3|table4|FILE",
+                   help="the coupled process (the filter's process noise); default: the config's, else table3")
+    p.add_argument("--start-s", type=float, default=0.0, metavar="S", help="join the log this far in [s] (default 0)")
+    p.add_argument("--members", type=int, default=64, help="ensemble members (default 64)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the members' noise and prior (default: the config's)")
+    p.add_argument("--rpm", type=float, default=None, help="set speed of the prior's model run [rpm] (default: config)")
+    p.add_argument("--wob-kn", type=float, default=None, help="weight on bit [kN] (default: the config's)")
+    p.add_argument("--top-speed-topic", default=topics.TOP_SPEED, metavar="T", help=f"default {topics.TOP_SPEED}")
+    p.add_argument("--top-torque-topic", default=topics.TOP_TORQUE, metavar="T", help=f"default {topics.TOP_TORQUE}")
+    p.add_argument("--open-loop", action="store_true",
+                   help="no update: the members only driven by the measured torque (to compare with the filter)")
+    p.set_defaults(func=run)
+
+
+def _pair(speed, torque, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:  # noqa: ANN001
+    """(t_ns, top speed, torque over the period ending there, period [s]) from the two series."""
+    if len(speed) < 3:
+        raise BagError(f"{speed.topic} has {len(speed)} messages; the estimator needs a log of many samples")
+    dts = np.diff(speed.t_ns) * 1e-9
+    period = float(np.median(dts))
+    if not period > 0:
+        raise BagError(f"{speed.topic}: the timestamps do not advance (median step {period:g} s)")
+    n_sub = max(1, int(round(period / dt_s)))
+    if abs(n_sub * dt_s - period) > 0.05 * period:
+        raise ConfigError(f"the log's sample period {period * 1e3:.4g} ms is not a whole multiple of the model's "
+                          f"dt_s = {dt_s:g} s; set dt_s in --config to divide it")
+    if len(torque) == len(speed) and np.all(np.abs(torque.t_ns - speed.t_ns) * 1e-9 < 0.5 * period):
+        return speed.t_ns, speed.values, torque.values, n_sub * dt_s
+    # otherwise the latest torque at or before each speed sample (within half a period)
+    idx = np.searchsorted(torque.t_ns, speed.t_ns + int(0.5 * period * 1e9), side="right") - 1
+    ok = idx >= 0
+    if ok.sum() < 3:
+        raise BagError(f"{torque.topic} and {speed.topic} do not overlap in time")
+    return speed.t_ns[ok], speed.values[ok], torque.values[idx[ok]], n_sub * dt_s
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..core.estimation import EnsembleEstimator, EstimatorConfig
+    from ..io.bags import read_float_series, write_float_bag
+
+    check_number("--start-s", args.start_s, 0.0, None, "s")
+    check_number("--members", args.members, 2, 4096)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a directory")
+    if (out / "estimate.csv").exists() or (out / "estimate_bag").exists():
+        raise ConfigError(f"--out {out} already holds an estimate; not overwriting (give a new directory)")
+    if not out.parent.is_dir():
+        raise ConfigError(f"cannot write --out {out}: directory {out.parent} does not exist")
+    path = args.config or config_dir() / "twin.yaml"
+    params = load_params(path)
+    check_params(params, where=str(path))
+    if args.rpm is not None:
+        params["set_speed_rpm"] = check_param_flag("--rpm", "set_speed_rpm", args.rpm, positive=True)
+    if args.wob_kn is not None:
+        params["wob_kn"] = check_param_flag("--wob-kn", "wob_kn", args.wob_kn)
+    if args.seed is not None:
+        params["seed"] = int(check_param_flag("--seed", "seed", args.seed))
+    cfg = twin_config(params)
+    if args.stochastic is not None:
+        cfg = replace(cfg, stochastic=load_stochastic(args.stochastic))
+    elif cfg.stochastic is None:
+        cfg = replace(cfg, stochastic=load_stochastic("table3"))
+    series = read_float_series(args.bag, [args.top_speed_topic, args.top_torque_topic])
+    t_ns, w_top, torque, period = _pair(series[args.top_speed_topic], series[args.top_torque_topic], cfg.dt_s)
+    t_s = (t_ns - t_ns[0]) * 1e-9
+    start = np.flatnonzero(t_s >= args.start_s - 1e-9)
+    if start.size < 2:
+        raise ConfigError(f"--start-s {args.start_s:g} s is beyond the log's end ({t_s[-1]:.3f} s)")
+    k0 = int(start[0])
+    ecfg = EstimatorConfig(members=int(args.members), seed=int(cfg.seed))
+    est = EnsembleEstimator(cfg, ecfg, period)
+    every = max(1, int(round(1.0 / (cfg.dmm_rate_hz * period))))
+    rows = []
+    tns = []
+    for k in range(k0 + 1, t_s.size):
+        if not (math.isfinite(torque[k]) and math.isfinite(w_top[k])):
+            e = est.step(torque[k] if math.isfinite(torque[k]) else est.ctrl[3, 0], None)  # a bad sample: forecast only
+        else:
+            e = est.step(torque[k], None if args.open_loop else w_top[k])
+        if (k - k0) % every == 0:
+            rows.append((t_s[k], e.bit_speed_rad_s, e.bit_speed_std_rad_s, e.tob_nm, e.severity))
+            tns.append(int(t_ns[k]))
+    if not rows:
+        raise ConfigError("the log after --start-s is shorter than one DMM period: nothing to write")
+    a = np.array(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        np.savetxt(out / "estimate.csv", a, delimiter=",", header=CSV_HEADER, comments="", fmt="%.9g")
+    except OSError as err:
+        raise ConfigError(f"cannot write {out / 'estimate.csv'}: {err.strerror}") from err
+    t_arr = np.array(tns, dtype=np.int64)
+    write_float_bag(out / "estimate_bag", {name: (t_arr, a[:, i + 1]) for i, name in enumerate(ESTIMATE_TOPICS)})
+    rf = est.estimate()
+    print(f"estimate: {a.shape[0]} samples from {a[0, 0]:.2f} s to {a[-1, 0]:.2f} s ({ecfg.members} members"
+          f"{', open loop' if args.open_loop else ''}); severity {a[-1, 4]:.3f} over the last "
+          f"{min(ecfg.severity_window_s, a[-1, 0] - a[0, 0]):.0f} s; rock strength x{rf.rock_factor:.3f} "
+          f"(+- {rf.rock_factor_std:.3f}) of the model's")
+    _score(args.bag, t_ns[0], tns, a)
+    print(f"wrote {out / 'estimate.csv'} and {out / 'estimate_bag'}")
+    if a[-1, 0] - a[0, 0] < ecfg.severity_window_s:
+        sys.stderr.write(f"warning: the estimate spans {a[-1, 0] - a[0, 0]:.1f} s, less than the severity window "
+                         f"({ecfg.severity_window_s:g} s): its severity covers a shorter time\n")
+    return 0
+
+
+def _score(bag: str, t0_ns: int, tns: list[int], a: np.ndarray) -> None:
+    """When the bag holds the downhole truth (dmm/bit_speed), print how the estimate compares."""
+    from ..io.bags import read_float_series
+
+    try:
+        dmm = read_float_series(bag, [topics.BIT_SPEED])[topics.BIT_SPEED]
+    except BagError:
+        return
+    t = np.array(tns, dtype=np.int64)
+    inside = (t >= dmm.t_ns[0]) & (t <= dmm.t_ns[-1])
+    if inside.sum() < 2:
+        return
+    truth = np.interp((t[inside] - t0_ns) * 1e-9, (dmm.t_ns - t0_ns) * 1e-9, dmm.values)
+    err = a[inside, 1] - truth
+    cover = float(np.mean(np.abs(err) <= 2.0 * a[inside, 2]))
+    print(f"against the bag's {topics.BIT_SPEED}: RMS error {math.sqrt(float(np.mean(err ** 2))):.3f} rad/s, "
+          f"within 2 std {100 * cover:.1f} % of the time")

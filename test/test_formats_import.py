@@ -335,3 +335,23 @@ def test_non_csv_options_are_refused_for_other_formats(tmp_path: Path, capsys: p
 def test_lbf_is_exact() -> None:
     assert LBF_N == 0.45359237 * 9.80665
     assert abs(LBF_N - 4.4482216152605) < 1e-15
+
+
+def test_csv_decimal_epoch_seconds_are_exact_to_the_ns(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "epoch.csv"
+    f.write_text("unix_s;rpm\n" + "".join(f"1796112000,{k:09d};120,5\n" for k in range(0, 50_000_000, 1_000_000)))
+    rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "b"), "--decimal", ",")
+    assert rc == 0, err
+    got = read_float_series(tmp_path / "b", ["rpm"])["rpm"]
+    np.testing.assert_array_equal(got.t_ns, 1796112000 * 10**9 + np.arange(0, 50_000_000, 1_000_000))
+    np.testing.assert_array_equal(got.values, 120.5)
+
+
+def test_a_header_time_unit_that_is_not_used_is_a_warning(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "h.csv"
+    f.write_text("Time [ms],rpm\n" + "".join(f"{k},30\n" for k in range(50)))
+    rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "b"))
+    assert rc == 0
+    assert "warning: the time column's header 'Time [ms]' says ms, the times are read in s" in out
+    rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "c"), "--time-unit", "ms")
+    assert rc == 0 and "the time column's header" not in out

@@ -27,6 +27,7 @@ import csv
 import math
 import os
 import re
+from decimal import Decimal
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -291,8 +292,8 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
                                + (" (a units row? give --units-row)" if line == 2 else "")) from err
             if not math.isfinite(tv):
                 raise BagError(f"{src}:{line}: time {cell!r} is not finite")
-            # integers exactly (ns times do not survive a float), decimals rounded to the ns
-            t = int(cell) * scale if re.fullmatch(r"[+-]?\d+", cell) else round(tv * scale)
+            # exactly, as decimal text (epoch times with a fraction do not survive a float), to the ns
+            t = round(Decimal(cell.replace(decimal, ".") if decimal != "." else cell) * scale)
             if t > _MAX_NS:
                 raise BagError(f"{src}:{line}: time {cell!r} {unit_name} (+ t0) is past 2262 (bag times are int64 ns);"
                                f" check --time-unit and --t0-ns")
@@ -311,6 +312,11 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
                 hint = " (decimal commas? give --decimal ,)" if decimal == "." and re.fullmatch(r"[+-]?\d+,\d+", c) \
                     else ""
                 raise BagError(f"{src}:{line}: column {h!r}: {c!r} is not a number{hint}") from err
+    said = time_unit_ns(_header_unit(header[ti])) if body_start == 1 else None
+    if not iso and said is not None and said != scale:
+        shown = next(k for k, v in TU.items() if v == said) if said in TU.values() else _header_unit(header[ti])
+        notes.append(f"warning: the time column's header {header[ti]!r} says {shown}, the times are read in "
+                     f"{unit_name} (give --time-unit {shown} if the header is right)")
     if naive:
         notes.append("note: the ISO-8601 times give no UTC offset; taken as UTC")
     channels = tuple(Channel(h, units[k], np.asarray(cols[k], dtype=np.float64))

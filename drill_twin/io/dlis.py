@@ -55,6 +55,9 @@ def read_dlis(path: str | os.PathLike[str], time_unit: str | None = None) -> Fie
                             raise BagError(f"{p}: --time-unit {time_unit} contradicts frame {fr.name}'s index "
                                            f"{idx.name} [{unit}]; leave --time-unit out to use the file's")
                         ns = TIME_UNITS_NS[time_unit]
+                    if not ns:
+                        notes.append(f"note: frame {fr.name}'s index {idx.name} states no unit: read in s "
+                                     "(give --time-unit)")
                     ns = ns or TIME_UNITS_NS["s"]
                     t = np.asarray(curves[idx.name], dtype=np.float64)
                     if not np.all(np.isfinite(t)):

@@ -55,8 +55,10 @@ def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> Fiel
             raise BagError(f"{p}: --time-unit {time_unit} contradicts the index curve {idx.mnemonic} [{unit}]; leave "
                            "--time-unit out to use the file's")
         ns = TIME_UNITS_NS[time_unit]
+    notes = []
     if ns is None:
         ns = TIME_UNITS_NS["s"]
+        notes.append(f"note: the index curve {idx.mnemonic} states no unit: read in s (give --time-unit)")
     null = las.well["NULL"].value if "NULL" in las.well else None
     try:
         nulls = (float(null),) if null not in (None, "") else ()
@@ -71,7 +73,6 @@ def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> Fiel
     t_ns = np.rint(t_raw * ns).astype(np.int64)
     channels = tuple(Channel(c.mnemonic, (c.unit or "").strip(), np.asarray(c.data, dtype=np.float64), nulls)
                      for c in curves[1:])
-    notes = []
     if any(c.mnemonic.endswith(":1") for c in curves):
         notes.append("note: duplicate curve mnemonics were numbered by lasio (NAME:1, NAME:2)")
     unit_name = canonical_unit(unit) if unit else time_unit or "s"

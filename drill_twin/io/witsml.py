@@ -126,6 +126,8 @@ def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None) -> F
                 raise BagError(f"{p}: --time-unit {time_unit} contradicts the index {index} [{iu}]; leave --time-unit "
                                "out to use the file's")
             ns = TIME_UNITS_NS[time_unit]
+        if not ns:
+            notes.append(f"note: the index {index} states no unit: read in s (give --time-unit)")
         ns = ns or TIME_UNITS_NS["s"]
         unit_name = next(k for k, v in TIME_UNITS_NS.items() if v == ns)
     naive = False

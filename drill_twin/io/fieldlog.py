@@ -32,6 +32,7 @@ DEFAULT_NULLS: tuple[float, ...] = (-999.25, -9999.0)
 #: The formats :func:`import_log` reads.
 FORMATS = ("las", "witsml", "dlis", "csv")
 MAX_NS = 2**63 - 1
+_NO_UNIT = {"unitless", "none", "-", "n/a", "na", "dimensionless"}
 
 
 @dataclass(frozen=True)
@@ -171,6 +172,7 @@ def import_log(src: str | os.PathLike[str], out: str | os.PathLike[str], *, fmt:
     A time that goes backwards is an error naming the first row where it does.
     """
     from .bagwrite import write_float_bag
+    from .csvlog import TIME_UNITS_NS as CSV_TIME_UNITS
     from .csvlog import _time_check, column_topics
     from .units import canonical_unit, units_custom_data
 
@@ -217,7 +219,7 @@ def import_log(src: str | os.PathLike[str], out: str | os.PathLike[str], *, fmt:
         keep = ~bad
         if keep.any():
             series[topic] = (t[keep], ch.values[keep])
-            if ch.unit:
+            if ch.unit and ch.unit.strip().lower() not in _NO_UNIT:
                 units[topic] = canonical_unit(ch.unit) or ch.unit
         else:
             lines.append(f"warning: column {h!r} has no sample (every cell null or empty); no topic {topic}")
@@ -232,8 +234,6 @@ def import_log(src: str | os.PathLike[str], out: str | os.PathLike[str], *, fmt:
     if unknown:
         lines.append(f"note: unit(s) {', '.join(map(repr, unknown))} are recorded as written; calibrate knows "
                      f"rad/s, rpm, N.m, kN.m, ft.lbf, kft.lbf, N, kN, lbf, klbf")
-    from .csvlog import TIME_UNITS_NS as CSV_TIME_UNITS
-
     # --time-unit hints only where that flag decides the unit (a CSV); a LAS/WITSML/DLIS index states its own
     lines.extend(_time_check(series, log.index_unit if log.format == "csv" and log.index_unit in CSV_TIME_UNITS
                              else None))

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .jit import njit
 from numpy.typing import ArrayLike, NDArray
 
 from ..config import LAWS, BitRockParams, StochasticParams

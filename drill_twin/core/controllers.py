@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from .jit import njit
 from scipy.optimize import brentq
 
 from ..config import ControllerConfig, StringConfig

@@ -20,7 +20,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from numba import njit
+from .jit import njit
 from numpy.typing import NDArray
 
 from .simd import (LANES, bits, fma, from_bits, select_gt, splat, to_f64, uload, usplat, vfloor, vload, vsqrt,

@@ -68,6 +68,29 @@ def _splat_ir(context, builder, value, ty):  # noqa: ANN001
                                   ir.Constant(ir.VectorType(_I32, LANES), [0] * LANES))
 
 
+# --------------------------------------------------------------------------- numba internals
+# The extension's only uses of numba's and llvmlite's internal APIs (typed pointers,
+# ``context.make_array``, ``cgutils.get_item_pointer``, ``cgutils.get_or_insert_function``) are
+# the two helpers below; test/test_simd.py checks every intrinsic against numpy, so a numba
+# upgrade that changes them fails there first. jit.py names the versions this is tested with.
+def _lane_ptr(context, builder, arrty, arr, idx_vals, idx_tys, vecty):  # noqa: ANN001
+    """A ``<vecty>*`` to ``arr[idx...]`` (1-D: one in-bounds GEP on the data; n-D: numba's item pointer)."""
+    ary = context.make_array(arrty)(context, builder, arr)
+    idx = [context.cast(builder, v, t, types.intp) for v, t in zip(idx_vals, idx_tys)]
+    if arrty.ndim == 1:
+        ptr = builder.gep(ary.data, idx, inbounds=True)
+    else:
+        ptr = cgutils.get_item_pointer(context, builder, arrty, ary, idx)
+    return builder.bitcast(ptr, vecty.as_pointer())
+
+
+def _intrinsic_call(builder, name: str, args):  # noqa: ANN001
+    """A call of LLVM's ``llvm.<name>.v<LANES>f64`` on double vectors."""
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(_LL, [_LL] * len(args)),
+                                        f"llvm.{name}.v{LANES}f64")
+    return builder.call(fn, args)
+
+
 def _c_array_1d(arr) -> bool:  # noqa: ANN001
     return isinstance(arr, types.Array) and arr.ndim == 1 and arr.layout == "C" and arr.dtype == types.float64
 
@@ -79,9 +102,7 @@ def vload(typingctx, arr, i):  # noqa: ANN001
         return None
 
     def codegen(context, builder, sig, args):  # noqa: ANN001
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        idx = context.cast(builder, args[1], sig.args[1], types.intp)
-        ptr = builder.bitcast(builder.gep(ary.data, [idx], inbounds=True), _LL.as_pointer())
+        ptr = _lane_ptr(context, builder, sig.args[0], args[0], args[1:2], sig.args[1:2], _LL)
         return builder.load(ptr, align=8)
 
     return VEC(arr, i), codegen
@@ -94,9 +115,7 @@ def vstore(typingctx, arr, i, v):  # noqa: ANN001
         return None
 
     def codegen(context, builder, sig, args):  # noqa: ANN001
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        idx = context.cast(builder, args[1], sig.args[1], types.intp)
-        ptr = builder.bitcast(builder.gep(ary.data, [idx], inbounds=True), _LL.as_pointer())
+        ptr = _lane_ptr(context, builder, sig.args[0], args[0], args[1:2], sig.args[1:2], _LL)
         builder.store(args[2], ptr, align=8)
         return context.get_dummy_value()
 
@@ -175,12 +194,6 @@ def _ov_neg(a):  # noqa: ANN001
     if _is_vec(a):
         return lambda a: _vneg(a)
     return None
-
-
-def _intrinsic_call(builder, name: str, args):  # noqa: ANN001
-    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(_LL, [_LL] * len(args)),
-                                        f"llvm.{name}.v{LANES}f64")
-    return builder.call(fn, args)
 
 
 @intrinsic
@@ -327,9 +340,7 @@ def uload(typingctx, arr, i):  # noqa: ANN001
         return None
 
     def codegen(context, builder, sig, args):  # noqa: ANN001
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        idx = context.cast(builder, args[1], sig.args[1], types.intp)
-        ptr = builder.bitcast(builder.gep(ary.data, [idx], inbounds=True), _I64V.as_pointer())
+        ptr = _lane_ptr(context, builder, sig.args[0], args[0], args[1:2], sig.args[1:2], _I64V)
         return builder.load(ptr, align=8)
 
     return UVEC(arr, i), codegen
@@ -426,10 +437,8 @@ def vload2(typingctx, arr, i, j):  # noqa: ANN001
         return None
 
     def codegen(context, builder, sig, args):  # noqa: ANN001
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        idx = [context.cast(builder, a, t, types.intp) for a, t in zip(args[1:], sig.args[1:])]
-        ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, idx)
-        return builder.load(builder.bitcast(ptr, _LL.as_pointer()), align=8)
+        ptr = _lane_ptr(context, builder, sig.args[0], args[0], args[1:3], sig.args[1:3], _LL)
+        return builder.load(ptr, align=8)
 
     return VEC(arr, i, j), codegen
 
@@ -441,10 +450,8 @@ def vstore2(typingctx, arr, i, j, v):  # noqa: ANN001
         return None
 
     def codegen(context, builder, sig, args):  # noqa: ANN001
-        ary = context.make_array(sig.args[0])(context, builder, args[0])
-        idx = [context.cast(builder, a, t, types.intp) for a, t in zip(args[1:3], sig.args[1:3])]
-        ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, idx)
-        builder.store(args[3], builder.bitcast(ptr, _LL.as_pointer()), align=8)
+        ptr = _lane_ptr(context, builder, sig.args[0], args[0], args[1:3], sig.args[1:3], _LL)
+        builder.store(args[3], ptr, align=8)
         return context.get_dummy_value()
 
     return types.none(arr, i, j, v), codegen

@@ -355,3 +355,30 @@ def test_a_header_time_unit_that_is_not_used_is_a_warning(tmp_path: Path, capsys
     assert "warning: the time column's header 'Time [ms]' says ms, the times are read in s" in out
     rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "c"), "--time-unit", "ms")
     assert rc == 0 and "the time column's header" not in out
+
+
+def test_witsml_data_delimiter_and_131_column_index(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    doc = _witsml([f"{k}|{100 + k}|{5 + k / 10}|30" for k in range(10)], "elapsed time")
+    f = tmp_path / "pipe.xml"
+    f.write_text(doc.replace("<nullValue>-999.25</nullValue>\n    <logCurveInfo",
+                             "<nullValue>-999.25</nullValue>\n    <dataDelimiter>|</dataDelimiter>\n    <logCurveInfo", 1))
+    rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "b"))
+    assert rc == 0, err
+    assert read_float_series(tmp_path / "b", ["TQA"])["TQA"].values[3] == pytest.approx(5.3)
+    # 1.3.1: no mnemonicList; the columns are numbered by columnIndex, here not in document order
+    old = """<?xml version="1.0"?>
+<logs xmlns="http://www.witsml.org/schemas/131" version="1.3.1.1"><log uid="x">
+  <indexType>elapsed time</indexType><indexCurve columnIndex="1">TIME</indexCurve>
+  <logCurveInfo uid="b"><mnemonic>RPM</mnemonic><unit>rpm</unit><columnIndex>3</columnIndex></logCurveInfo>
+  <logCurveInfo uid="a"><mnemonic>TIME</mnemonic><unit>s</unit><columnIndex>1</columnIndex></logCurveInfo>
+  <logCurveInfo uid="c"><mnemonic>TQ</mnemonic><unit>kN.m</unit><columnIndex>2</columnIndex></logCurveInfo>
+  <logData><data>0,5.5,120</data><data>1,5.6,121</data></logData>
+</log></logs>
+"""
+    g = tmp_path / "old.xml"
+    g.write_text(old)
+    rc, out, err = _cli(capsys, "bag", "import", str(g), "--out", str(tmp_path / "c"))
+    assert rc == 0, err
+    got = read_float_series(tmp_path / "c", ["RPM", "TQ"])
+    assert got["RPM"].values.tolist() == [120.0, 121.0] and got["TQ"].values.tolist() == [5.5, 5.6]
+    assert topic_units(tmp_path / "c") == {"/RPM": "rpm", "/TQ": "kN.m"}

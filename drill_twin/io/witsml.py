@@ -78,12 +78,16 @@ def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None) -> F
         raise BagError(f"{p}: the log is indexed by {index_type!r}: bag import needs a time log (indexType "
                        "'date time' or 'elapsed time')")
     log_null = _text(_child(log, "nullValue"))
+    delim = _text(_child(log, "dataDelimiter")) or ","  # 1.4.1: one character, ',' by default
     infos = {}
-    for ci in _children(log, "logCurveInfo"):
+    order: list[tuple[float, int, str]] = []
+    for k, ci in enumerate(_children(log, "logCurveInfo")):
         mn = _text(_child(ci, "mnemonic"))
         if mn:
             infos[mn] = (_text(_child(ci, "unit")), _text(_child(ci, "nullValue")) or log_null,
                          _text(_child(ci, "typeLogData")).lower())
+            col = _float_or_none(_text(_child(ci, "columnIndex")))  # 1.3.1 numbers the columns
+            order.append((col if col is not None else float(k), k, mn))
     blocks = _children(log, "logData")
     if not blocks:
         raise BagError(f"{p}: the log has no <logData>")
@@ -92,14 +96,14 @@ def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None) -> F
     rows: list[list[str]] = []
     for b in blocks:
         ml = [m.strip() for m in _text(_child(b, "mnemonicList")).split(",")] if _child(b, "mnemonicList") is not None \
-            else list(infos)
+            else [mn for _c, _k, mn in sorted(order)]
         ul = [u.strip() for u in _text(_child(b, "unitList")).split(",")] if _child(b, "unitList") is not None else []
         if not mnemonics:
             mnemonics, units = ml, ul
         elif ml != mnemonics:
             raise BagError(f"{p}: the log's <logData> blocks list different mnemonics ({','.join(mnemonics)} and "
                            f"{','.join(ml)}); import them one by one")
-        rows.extend([c.strip() for c in (d.text or "").split(",")] for d in _children(b, "data"))
+        rows.extend([c.strip() for c in (d.text or "").split(delim)] for d in _children(b, "data"))
     if len(mnemonics) < 2 or not all(mnemonics):
         raise BagError(f"{p}: <mnemonicList> needs the index and at least one curve, got {','.join(mnemonics)!r}")
     index = _text(_child(log, "indexCurve")) or mnemonics[0]

@@ -22,6 +22,20 @@ __all__ = ["read_las"]
 _DEPTH_UNITS = {"m", "ft", "f", "0.1in", ".1in", "in", "cm", "mm"}
 
 
+def _numbers(p: Path, mnemonic: str, data: object) -> np.ndarray:
+    """A curve as float64; a cell that is not a number is an error naming its data row."""
+    try:
+        return np.asarray(data, dtype=np.float64)
+    except (TypeError, ValueError):
+        cells = list(np.asarray(data, dtype=object))
+        for i, c in enumerate(cells):
+            try:
+                float(c)
+            except (TypeError, ValueError):
+                raise BagError(f"{p}: data row {i + 1}: curve {mnemonic}: {str(c)!r} is not a number") from None
+        raise BagError(f"{p}: curve {mnemonic} is not numeric") from None
+
+
 def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> FieldLog:
     """Read a LAS 2.0 file whose index is time; ``time_unit`` (s, ms, us, ns) for an index
     that states no unit, and must agree with one it states."""
@@ -64,14 +78,14 @@ def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> Fiel
         nulls = (float(null),) if null not in (None, "") else ()
     except (TypeError, ValueError):
         nulls = ()
-    t_raw = np.asarray(idx.data, dtype=np.float64)
+    t_raw = _numbers(p, idx.mnemonic, idx.data)
     bad = ~np.isfinite(t_raw) | np.isin(t_raw, nulls)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise BagError(f"{p}: data row {i + 1}: the index {idx.mnemonic} is null or not a number; a time log needs "
                        "a time on every row")
     t_ns = np.rint(t_raw * ns).astype(np.int64)
-    channels = tuple(Channel(c.mnemonic, (c.unit or "").strip(), np.asarray(c.data, dtype=np.float64), nulls)
+    channels = tuple(Channel(c.mnemonic, (c.unit or "").strip(), _numbers(p, c.mnemonic, c.data), nulls)
                      for c in curves[1:])
     if any(c.mnemonic.endswith(":1") for c in curves):
         notes.append("note: duplicate curve mnemonics were numbered by lasio (NAME:1, NAME:2)")

@@ -474,7 +474,7 @@ def run(args: argparse.Namespace) -> int:
             runs = validation_runs(res, run_params, which=which, duration_s=dur, seed=args.seed,
                                    realizations=args.validate_runs)
         if args.validate:
-            print(_validation_text(runs, string_file))
+            print(_validation_text(runs, str(derived) if ident is not None else string_file))
             for r in runs:
                 if not r.verdict:
                     print(f"warning: the twin does not reproduce the {r.name.split(' log ')[0]} log within tolerance: "

@@ -174,10 +174,10 @@ def run_replay(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         print(f"replay of {bag} ({args.top_speed_topic}, {res.t[-1]:.4g} s, mean {omega * 30 / math.pi:.4g} rpm, WOB "
-              f"{out['wob']}): severity {res.severity:.3f} over the last {window:g} s "
+              f"{out['wob']}): severity {res.severity:.3f} over the last {window:.4g} s "
               f"({'stick-slip' if res.severity > SEVERE else 'no severe stick-slip'})")
         if rows:
-            print(f"validation over the last {window:g} s: log {args.bit_speed_topic} against the replayed twin")
+            print(f"validation over the last {window:.4g} s: log {args.bit_speed_topic} against the replayed twin")
             print(f"  {'':40s}{'log':>10s}{'twin':>10s}{'tolerance':>22s}")
             for _key, label, a, b, tol, ok in rows:
                 mark = "n/a" if ok is None else ("ok" if ok else "DIFFERS")

@@ -382,3 +382,21 @@ def test_witsml_data_delimiter_and_131_column_index(tmp_path: Path, capsys: pyte
     got = read_float_series(tmp_path / "c", ["RPM", "TQ"])
     assert got["RPM"].values.tolist() == [120.0, 121.0] and got["TQ"].values.tolist() == [5.5, 5.6]
     assert topic_units(tmp_path / "c") == {"/RPM": "rpm", "/TQ": "kN.m"}
+
+
+def test_export_writes_the_units_row_and_import_reads_it_back(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    s = _surface(30)
+    las = _write_las(tmp_path / "w.las", s["t"], {"RPM": ("RPM", s["rpm"]), "TQA": ("KFT.LBF", s["tq"])})
+    assert main(["bag", "import", str(las), "--out", str(tmp_path / "a"), "--t0-ns", str(T0)]) == 0
+    assert main(["bag", "export", str(tmp_path / "a"), "--out", str(tmp_path / "a.csv")]) == 0
+    head = (tmp_path / "a.csv").read_text().splitlines()[:2]
+    assert head == ["t_ns,/RPM,/TQA", "ns,rpm,kft.lbf"]
+    capsys.readouterr()
+    rc, out, err = _cli(capsys, "bag", "import", str(tmp_path / "a.csv"), "--out", str(tmp_path / "b"))
+    assert rc == 0, err
+    a, b = read_float_series(tmp_path / "a", ["RPM", "TQA"]), read_float_series(tmp_path / "b", ["RPM", "TQA"])
+    for k in a:
+        np.testing.assert_array_equal(a[k].t_ns, b[k].t_ns)
+        np.testing.assert_array_equal(a[k].values, b[k].values)
+    assert topic_units(tmp_path / "b") == topic_units(tmp_path / "a") == {"/RPM": "rpm", "/TQA": "kft.lbf"}

@@ -6,7 +6,9 @@ Field logs often come as spreadsheets; engineers want bags as spreadsheets too.
   (int log time [ns]), then one column per topic. There is one row per distinct time (more
   where a topic has several messages at one time: the k-th on the k-th row, none dropped),
   and a cell stays empty where a topic has no sample at that time. Values are as logged (no
-  unit conversion), written with ``repr`` precision, so a round trip is exact.
+  unit conversion), written with ``repr`` precision, so a round trip is exact. A bag that
+  records units (a field-log import) gets a units row (``ns``, then each topic's unit),
+  which the import reads back.
 * :func:`read_csv_log` / :func:`import_csv`: the inverse, and CSVs as surface systems
   export them. A time column (numbers in ``--time-unit`` s, ms, us or ns, or ISO-8601
   date-times), a units row (detected or ``units_row``), any delimiter and ``,`` as the
@@ -51,8 +53,11 @@ def export_csv(bag: str | os.PathLike[str], out: str | os.PathLike[str], topics:
     out = Path(out)
     if out.exists():
         raise BagError(f"{out} exists already; not overwriting")
+    from .units import topic_units
+
     series = read_float_series(bag, topics)
     names = list(series)
+    units = topic_units(bag)
     # one row per distinct time, and as many rows as a topic has messages at one time (a topic
     # faster than /clock): its k-th message at that time goes on the k-th row, none is dropped
     uniq = np.unique(np.concatenate([s.t_ns for s in series.values()]))
@@ -78,6 +83,8 @@ def export_csv(bag: str | os.PathLike[str], out: str | os.PathLike[str], topics:
         with open(tmp, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["t_ns", *[series[n].topic for n in names]])
+            if units:  # a units row, as surface systems write it: import reads it back
+                w.writerow(["ns", *[units.get("/" + series[n].topic.lstrip("/"), "") for n in names]])
             for i, t in enumerate(times):
                 w.writerow([int(t), *[c[i] for c in cols]])
         os.replace(tmp, out)

@@ -137,3 +137,34 @@ def test_a_flag_that_contradicts_the_file_is_an_error(las_bag: Path, tmp_path: P
     rc, _o, err = _calibrate(capsys, las_bag, out, "--tob-unit", "ft.lbf", "--bit-speed-unit", "rpm",
                              "--wob-unit", "lbf", "--max-nfev", "50")  # agreeing flags are fine
     assert "contradicts" not in err
+
+
+def test_two_logs_in_different_recorded_units(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The paper's sample logs, the stick-slip one recorded in rpm / kft.lbf / klbf, the steady
+    one in SI: no unit flag, the fit of the SI pair, and the file says which unit each log had."""
+    from drill_twin.io.bags import read_float_series, write_float_bag
+    from drill_twin.io.units import units_custom_data
+
+    names = ("dmm/bit_speed", "dmm/tob", "dmm/wob")
+    ss_src, st_src = ROOT / "bags" / "sample_stick_slip_245kn", ROOT / "bags" / "sample_steady_191kn"
+    f = (UNITS["bit speed"]["rpm"], UNITS["TOB"]["kft.lbf"], UNITS["WOB"]["klbf"])
+    s = read_float_series(ss_src, list(names))
+    ss = write_float_bag(tmp_path / "ss", {n: (s[n].t_ns, s[n].values / k) for n, k in zip(names, f)},
+                         custom_data=units_custom_data(dict(zip(names, ("rpm", "kft.lbf", "klbf")))))
+    s = read_float_series(st_src, list(names))
+    st = write_float_bag(tmp_path / "st", {n: (s[n].t_ns, s[n].values) for n in names},
+                         custom_data=units_custom_data(dict(zip(names, ("rad/s", "N.m", "N")))))
+    assert main(["calibrate", "--stick-slip", str(ss_src), "--steady", str(st_src), "--out", str(tmp_path / "a.yaml")]) == 0
+    assert main(["calibrate", "--stick-slip", str(ss), "--steady", str(st), "--out", str(tmp_path / "b.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "stick-slip log: TOB /dmm/tob in kft.lbf (the unit the log records)" in out
+    a, b = read_calibration(tmp_path / "a.yaml"), read_calibration(tmp_path / "b.yaml")
+    for k in ("a0", "a1", "a2", "a3", "nu1", "nu2", "a0m"):
+        assert b[k] == pytest.approx(a[k], rel=1e-6), k
+    assert (b["calibration.units.tob"], b["calibration.units_steady.tob"]) == ("kft.lbf", "N.m")
+    assert (b["calibration.units.wob"], b["calibration.units_steady.wob"]) == ("klbf", "N")
+    assert "calibration.units_steady.tob" not in a  # one set of units: written once
+    rc = main(["calibrate", "--stick-slip", str(ss), "--steady", str(st), "--tob-unit", "kft.lbf",
+               "--out", str(tmp_path / "c.yaml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--tob-unit kft.lbf contradicts the log, which records /dmm/tob in N.m" in err

@@ -420,7 +420,8 @@ def run(args: argparse.Namespace) -> int:
     cache: dict[str, Any] = {}
     units: dict[str, str] = {}
     ss = read_log(args.stick_slip, "stick-slip", args, wob_ss, w_ss, cache, units)
-    st = read_log(steady_path, "steady", args, wob_st, w_st, cache) if steady_path is not None else None
+    units_st: dict[str, str] = {}
+    st = read_log(steady_path, "steady", args, wob_st, w_st, cache, units_st) if steady_path is not None else None
     res = calibrate(ss, st, r_bit, omega_rad_s=None if args.rpm is None else args.rpm * math.pi / 30.0,
                     max_nfev=args.max_nfev, max_iterations=args.max_iterations, law=args.law,
                     max_rms=args.max_rms / 100.0, accept=args.accept, decimate_hz=args.decimate_hz, seed=args.seed,
@@ -491,6 +492,9 @@ def run(args: argparse.Namespace) -> int:
                 "calibration.units.bit_speed": units["bit speed"], "calibration.units.tob": units["TOB"],
                 "calibration.units.wob": units.get("WOB", args.wob_unit or "N"), "calibration.sign": args.sign,
                 "calibration.tob_sign": args.tob_sign}
+        if units_st and units_st != units:  # the steady log was read in other units
+            meta.update({f"calibration.units_steady.{k.replace('bit speed', 'bit_speed').lower()}": v
+                         for k, v in units_st.items()})
         header = (f"# drill_twin calibration, written by drill-twin calibrate\n"
                   f"# stick-slip log: {args.stick_slip}"
                   + (f" [{args.stick_slip_window} s]" if args.stick_slip_window else "") + "\n"

@@ -32,6 +32,7 @@ setup(
             "recorder_node = drill_twin.ros.recorder_node:main",
             "player_node = drill_twin.ros.player_node:main",
             "view_node = drill_twin.ros.view_node:main",
+            "estimator_node = drill_twin.ros.estimator_node:main",
         ],
     },
 )

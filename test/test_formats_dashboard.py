@@ -91,3 +91,16 @@ def test_a_client_gone_before_the_answer_is_not_an_error() -> None:
     h.client_address = ("127.0.0.1", 1)
     h._send(200, b"x" * 100_000, "text/plain")  # must not raise
     assert h.close_connection is True
+
+
+def test_the_server_does_not_print_a_client_reset(capsys: pytest.CaptureFixture[str]) -> None:
+    from drill_twin.view.dashboard import _Server
+
+    srv = _Server.__new__(_Server)
+    for err, printed in ((ConnectionResetError(104, "reset"), False), (BrokenPipeError(32, "pipe"), False),
+                         (RuntimeError("a real bug"), True)):
+        try:
+            raise err
+        except Exception:  # noqa: BLE001 - handle_error reads sys.exc_info() like socketserver does
+            srv.handle_error(None, ("127.0.0.1", 1))
+        assert ("Traceback" in capsys.readouterr().err) is printed, err

@@ -234,6 +234,12 @@ def equation_error_fit(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, to
     dt = _check(t_s, w_top, w_bit, tob_nm)
     t = np.asarray(t_s, float) - float(t_s[0])
     fs = 1.0 / dt
+    mt, mb = float(np.mean(w_top)), float(np.mean(w_bit))
+    if not (mb > 0 and 0.9 < mt / mb < 1.1):
+        raise CalibrationError(
+            f"the top speed averages {mt * 30 / math.pi:.4g} rpm where the bit averages {mb * 30 / math.pi:.4g} rpm: "
+            "over a log the two agree (the twist stays bounded), so the top speed's unit (--top-speed-unit rpm or "
+            "rad/s) or sign is wrong, or it is not the same string's")
     fc = default_lowpass_hz(w_bit, dt) if lowpass_hz is None else float(lowpass_hz)
     if not (0 < fc < 0.5 * fs):
         raise CalibrationError(f"identification low-pass {fc:.4g} Hz must be between 0 and half the log's rate "
@@ -282,6 +288,12 @@ def top_inertia_fit(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, top_t
     dt = _check(t_s, w_top, w_bit, top_torque_nm)
     fs = 1.0 / dt
     fc = ee.lowpass_hz
+    mT, ms = float(np.mean(top_torque_nm)), float(np.mean(k * twist_estimate(t_s, w_top, w_bit, ee)))
+    if not (ms > 0 and 0.5 < mT / ms < 5.0):
+        raise CalibrationError(
+            f"top inertia identification: the top torque averages {mT:.4g} N m where the string carries {ms:.4g} N m "
+            "on average (the drive's mean torque is the string's plus the drive's own losses): wrong --top-torque-unit, "
+            "sign or topic")
     tw = twist_estimate(t_s, w_top, w_bit, ee)
     raw = np.column_stack([np.asarray(w_top, float), tw, np.asarray(w_top, float) - np.asarray(w_bit, float),
                            np.asarray(top_torque_nm, float)])

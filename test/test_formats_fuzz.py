@@ -5,6 +5,7 @@ give one ``BagError`` line: never another exception (a CLI traceback). Derandomi
 from __future__ import annotations
 
 import shutil
+import warnings
 from pathlib import Path
 
 import pytest
@@ -47,11 +48,15 @@ def test_fuzz_import(tmp_path: Path, seeds: dict[str, bytes], which: str, data: 
     f = tmp_path / f"f_{which}"
     f.write_bytes(bytes(raw))
     out = tmp_path / f"b_{which}"
-    try:
-        import_log(f, out, decimal="," if which == "csv" else ".")
-    except BagError as err:
-        assert str(err) and "\n" not in str(err)
-        assert not out.exists()
-    else:
-        assert (out / "metadata.yaml").is_file()
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        try:
+            import_log(f, out, decimal="," if which == "csv" else ".")
+        except BagError as err:
+            assert str(err) and "\n" not in str(err)
+            assert not out.exists()
+        else:
+            assert (out / "metadata.yaml").is_file()
+    # a library's warning would be a line on the CLI's stderr besides its one error line
+    assert not [w for w in seen if "site-packages" in w.filename], [str(w.message) for w in seen]
     shutil.rmtree(out, ignore_errors=True)

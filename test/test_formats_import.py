@@ -400,3 +400,16 @@ def test_export_writes_the_units_row_and_import_reads_it_back(tmp_path: Path,
         np.testing.assert_array_equal(a[k].t_ns, b[k].t_ns)
         np.testing.assert_array_equal(a[k].values, b[k].values)
     assert topic_units(tmp_path / "b") == topic_units(tmp_path / "a") == {"/RPM": "rpm", "/TQA": "kft.lbf"}
+
+
+def test_dlisio_warnings_become_a_note_not_stderr(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    s = _surface(20)
+    path = _write_dlis(tmp_path / "w.dlis", "MAIN", "NON-STANDARD",
+                       [("TIME", "s", s["t"]), ("SRPM", "rpm", s["rpm"])])
+    raw = path.read_bytes()
+    assert raw.count(b"MAIN") >= 2
+    path.write_bytes(raw.replace(b"MAIN", b"MAI\x99"))  # a frame name that is not UTF-8, everywhere it stands
+    rc, out, err = _cli(capsys, "bag", "import", str(path), "--out", str(tmp_path / "b"))
+    assert rc == 0 and err == "", err
+    assert "note: dlisio warned" in out
+    np.testing.assert_allclose(read_float_series(tmp_path / "b", ["SRPM"])["SRPM"].values, s["rpm"], rtol=1e-12)

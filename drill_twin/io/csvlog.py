@@ -208,9 +208,10 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
     no ``,``, else ``,``; with ``decimal=','`` the default is ``;``). ``decimal``: ``.``
     or ``,``. ``units_row``: the second row holds units (None: detected when none of
     its cells is a number or a time). Times: numbers in ``time_unit`` (s, ms, us, ns;
-    default the units row's or the header's ``[ms]``, else s; an integer exactly, a
-    decimal rounded to the ns), or ISO-8601 date-times (absolute, UTC when no offset is
-    given). Units: the units row's, else a header's bracketed suffix (``Bit Speed [rpm]``).
+    default the units row's, else s; a header's ``[ms]`` that is not used is a
+    ``warning:``), parsed as decimal text, so exact to the ns; or ISO-8601 date-times
+    (absolute, UTC when no offset is given). Units: the units row's, else a header's
+    bracketed suffix (``Bit Speed [rpm]``).
     """
     from .fieldlog import Channel, FieldLog, parse_iso8601_ns
     from .units import TIME_UNITS_NS as TU

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import logging
 import os
+import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,65 +25,82 @@ __all__ = ["read_dlis"]
 
 def read_dlis(path: str | os.PathLike[str], time_unit: str | None = None) -> FieldLog:
     """Read the first time-indexed frame of a DLIS file; ``time_unit`` (s, ms, us, ns) for
-    an index that states no unit, and must agree with one it states."""
-    from dlisio import dlis
-
-    from .units import TIME_UNITS_NS, time_unit_ns
-
+    an index that states no unit, and must agree with one it states. dlisio's warnings (odd
+    strings, non-standard units) become one note instead of lines on stderr."""
     p = Path(path)
     if not p.is_file():
         raise BagError(f"no such DLIS file: {p}")
     logging.getLogger("dlisio").setLevel(logging.ERROR)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        try:
+            log = _read(p, time_unit)
+        except BagError:
+            raise
+        except Exception as err:  # noqa: BLE001 - dlisio raises several types for a damaged file
+            why = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise BagError(f"{p}: cannot read as DLIS: {why}") from err
+    if seen:
+        first = str(seen[0].message).splitlines()[0][:120] if str(seen[0].message) else seen[0].category.__name__
+        log = replace(log, notes=(*log.notes, f"note: dlisio warned {len(seen)} time(s) while reading (first: "
+                                              f"{first})"))
+    return log
+
+
+def _s(v: object) -> str:
+    """A DLIS string attribute as text (dlisio hands back bytes it cannot decode)."""
+    return (v.decode("latin-1") if isinstance(v, bytes) else str(v or "")).strip()
+
+
+def _read(p: Path, time_unit: str | None) -> FieldLog:
+    from dlisio import dlis
+
+    from .units import TIME_UNITS_NS, time_unit_ns
+
     notes: list[str] = []
-    try:
-        with dlis.load(str(p)) as files:
-            found = []
-            for lf in files:
-                for fr in lf.frames:
-                    if not fr.channels:
+    found = []
+    with dlis.load(str(p)) as files:
+        for lf in files:
+            for fr in lf.frames:
+                if not fr.channels:
+                    continue
+                idx = fr.channels[0]
+                unit = _s(idx.units)
+                is_time = time_unit_ns(unit) is not None or str(fr.index_type or "").upper() == "TIME"
+                found.append((fr.name, fr.index_type, idx.name, unit))
+                if not is_time:
+                    continue
+                curves = fr.curves()
+                ns = time_unit_ns(unit) if unit else None
+                if time_unit is not None:
+                    if time_unit not in TIME_UNITS_NS:
+                        raise BagError(f"unknown time unit {time_unit!r} (use s, ms, us or ns)")
+                    if ns is not None and ns != TIME_UNITS_NS[time_unit]:
+                        raise BagError(f"{p}: --time-unit {time_unit} contradicts frame {fr.name}'s index "
+                                       f"{idx.name} [{unit}]; leave --time-unit out to use the file's")
+                    ns = TIME_UNITS_NS[time_unit]
+                if not ns:
+                    notes.append(f"note: frame {fr.name}'s index {idx.name} states no unit: read in s "
+                                 "(give --time-unit)")
+                ns = ns or TIME_UNITS_NS["s"]
+                t = np.asarray(curves[idx.name], dtype=np.float64)
+                if not np.all(np.isfinite(t)):
+                    raise BagError(f"{p}: frame {fr.name}: the index {idx.name} has non-finite values")
+                t_ns = np.rint(t * ns).astype(np.int64)
+                chans = []
+                for ch in fr.channels[1:]:
+                    col = curves[ch.name]
+                    if col.ndim != 1:
+                        notes.append(f"note: channel {ch.name} of frame {fr.name} is an array "
+                                     f"{list(col.shape[1:])} per sample: left out")
                         continue
-                    idx = fr.channels[0]
-                    unit = str(idx.units or "").strip()
-                    is_time = time_unit_ns(unit) is not None or str(fr.index_type or "").upper() == "TIME"
-                    found.append((fr.name, fr.index_type, idx.name, unit))
-                    if not is_time:
-                        continue
-                    curves = fr.curves()
-                    ns = time_unit_ns(unit) if unit else None
-                    if time_unit is not None:
-                        if time_unit not in TIME_UNITS_NS:
-                            raise BagError(f"unknown time unit {time_unit!r} (use s, ms, us or ns)")
-                        if ns is not None and ns != TIME_UNITS_NS[time_unit]:
-                            raise BagError(f"{p}: --time-unit {time_unit} contradicts frame {fr.name}'s index "
-                                           f"{idx.name} [{unit}]; leave --time-unit out to use the file's")
-                        ns = TIME_UNITS_NS[time_unit]
-                    if not ns:
-                        notes.append(f"note: frame {fr.name}'s index {idx.name} states no unit: read in s "
-                                     "(give --time-unit)")
-                    ns = ns or TIME_UNITS_NS["s"]
-                    t = np.asarray(curves[idx.name], dtype=np.float64)
-                    if not np.all(np.isfinite(t)):
-                        raise BagError(f"{p}: frame {fr.name}: the index {idx.name} has non-finite values")
-                    t_ns = np.rint(t * ns).astype(np.int64)
-                    chans = []
-                    for ch in fr.channels[1:]:
-                        col = curves[ch.name]
-                        if col.ndim != 1:
-                            notes.append(f"note: channel {ch.name} of frame {fr.name} is an array "
-                                         f"{list(col.shape[1:])} per sample: left out")
-                            continue
-                        chans.append(Channel(ch.name, str(ch.units or "").strip(), np.asarray(col, dtype=np.float64)))
-                    n_frames = sum(len(f.frames) for f in files)
-                    if n_frames > 1:
-                        notes.append(f"note: {n_frames} frames in the file: read frame {fr.name} (index {idx.name})")
-                    unit_name = next(k for k, v in TIME_UNITS_NS.items() if v == ns)
-                    return FieldLog(str(p), "dlis", idx.name, unit_name, t_ns, tuple(chans),
-                                    np.zeros(len(t_ns), dtype=np.int64), tuple(notes))
-    except BagError:
-        raise
-    except Exception as err:  # noqa: BLE001 - dlisio raises several types for a damaged file
-        raise BagError(f"{p}: cannot read as DLIS: {str(err).splitlines()[0] if str(err) else type(err).__name__}"
-                       ) from err
+                    chans.append(Channel(ch.name, _s(ch.units), np.asarray(col, dtype=np.float64)))
+                n_frames = sum(len(f.frames) for f in files)
+                if n_frames > 1:
+                    notes.append(f"note: {n_frames} frames in the file: read frame {fr.name} (index {idx.name})")
+                unit_name = next(k for k, v in TIME_UNITS_NS.items() if v == ns)
+                return FieldLog(str(p), "dlis", idx.name, unit_name, t_ns, tuple(chans),
+                                np.zeros(len(t_ns), dtype=np.int64), tuple(notes))
     if not found:
         raise BagError(f"{p}: the DLIS file has no frame with channels")
     listing = "; ".join(f"{n} (index {i} [{u or 'no unit'}], type {ty or '-'})" for n, ty, i, u in found)

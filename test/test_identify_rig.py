@@ -210,3 +210,15 @@ def test_equation_error_holds_with_five_times_the_noise(daq_columns: tuple[np.nd
     assert ee.k == pytest.approx(gen.RIG["k_shaft_nm_rad"], rel=0.05)
     assert ee.J == pytest.approx(gen.RIG["j_disk_kg_m2"], rel=0.05)
     assert ee.r2 > 0.99 and raw.r2 < 0.3
+
+
+def test_calibrate_validate_replays_the_identified_rig(surface_bag: Path, tmp_path: Path) -> None:
+    """With --validate, the identified twin is run both ways beside the log: under its controller
+    and driven by the logged top speed; both reproduce the stick-slip window."""
+    out = tmp_path / "v.yaml"
+    rc, text, err = run_cli("calibrate", "--stick-slip", str(surface_bag), *TOPICS, "--identify-string", *SURFACE,
+                            "--out", str(out), "--validate", "--validate-runs", "1")
+    assert rc == 0, text + err
+    assert f"validation: the calibrated twin of {out.with_name('v.string.yaml')}" in text
+    assert "against the twin replayed along the logged top speed" in text
+    assert text.count("verdict: the twin reproduces this log") == 2, text

@@ -427,7 +427,7 @@ def run(args: argparse.Namespace) -> int:
                     max_rms=args.max_rms / 100.0, accept=args.accept, decimate_hz=args.decimate_hz, seed=args.seed,
                     base=twin_config(base).bitrock)
     _print_result(res)
-    ident = _identify(args, ss, res, r_bit) if args.identify_string else None
+    ident, w_top_log = _identify(args, ss, res, r_bit) if args.identify_string else (None, None)
 
     params = dict(res.to_params())
     extra_notes: list[str] = []
@@ -480,6 +480,15 @@ def run(args: argparse.Namespace) -> int:
                 if not r.verdict:
                     print(f"warning: the twin does not reproduce the {r.name.split(' log ')[0]} log within tolerance: "
                           f"{', '.join(r.failed)} (wrong rig parameters, law or string file?)")
+        if args.validate and ident is not None:  # the identified twin driven by the logged top speed, beside the log
+            from ..core.replay import validate_replay, validation_text
+
+            rv = validate_replay(twin_config(run_params, continuous=True), ss.t_s, w_top_log, ss.t_s,
+                                 ss.bit_speed_rad_s, tob0_nm=float(ss.tob_nm[0]), wob_n=ss.wob_n)
+            print(validation_text(rv, f"stick-slip log {args.stick_slip}"))
+            if not rv.verdict:
+                print("warning: the identified twin, driven by the logged top speed, does not reproduce the stick-slip "
+                      f"log within tolerance: {', '.join(rv.failed)} (the law, the damping, several modes?)")
         if args.report:
             from ..calibration_report import write_report
 
@@ -519,8 +528,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- --identify-string
-def _identify(args: argparse.Namespace, ss: LogData, res: CalibrationResult, r_bit: float) -> Any:
-    """Read the stick-slip log's top speed (and torque) onto its samples and identify the string."""
+def _identify(args: argparse.Namespace, ss: LogData, res: CalibrationResult, r_bit: float) -> tuple[Any, np.ndarray]:
+    """Read the stick-slip log's top speed (and torque) onto its samples and identify the string;
+    returns the identification and the top speed [rad/s] on the log's samples."""
     from ..core.calibration.identify import identify_string
     from ..io.bags import read_float_series
     from ..io.units import UNITS as SI
@@ -570,7 +580,7 @@ def _identify(args: argparse.Namespace, ss: LogData, res: CalibrationResult, r_b
           f"N m s/rad (bit end against a fixed top: {math.sqrt(ident.k / ident.J) / (2 * math.pi):.3g} Hz)")
     for w in ident.warnings:
         print(f"warning: {w}")
-    return ident
+    return ident, w_top
 
 
 def _write_identified(ident: Any, r_bit: float, path: Path, base: dict[str, Any], twin_params: dict[str, Any],

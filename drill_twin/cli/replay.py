@@ -17,8 +17,7 @@ from typing import Any
 import numpy as np
 
 from .. import topics
-from ..core.calibration import compare_stats, parse_window, sticks
-from ..core.calibration.conditioning import bit_speed_stats
+from ..core.calibration import parse_window
 from ..core.severity import SEVERE
 from ..errors import BagError, ConfigError
 from ..io.units import UNITS
@@ -67,7 +66,9 @@ def _read(path: str, topic: str, required: bool) -> Any:
 def run_replay(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ..core.replay import replay_top_speed
+    from dataclasses import replace
+
+    from ..core.replay import replay_top_speed, validate_replay, validation_text
 
     bag = args.top_speed_from
     if not Path(bag).exists():
@@ -132,8 +133,15 @@ def run_replay(args: argparse.Namespace) -> int:
                                                                                lo_open=True))
     w_bit0 = float(np.interp(0.0, *bit)) if bit is not None else None
     tob0 = float(np.interp(0.0, *tob)) if tob is not None else None
-    res = replay_top_speed(cfg, t_rel, w, w_bit0_rad_s=w_bit0, tob0_nm=tob0, wob_n=wob, duration_s=dur,
-                           window_s=window, seed=cfg.seed)
+    val = None
+    if args.validate:
+        assert bit is not None
+        val = validate_replay(cfg, t_rel, w, *bit, tob0_nm=tob0, wob_n=wob, duration_s=dur, window_s=window,
+                              seed=cfg.seed)
+        res = replace(val.result, window_s=window)
+    else:
+        res = replay_top_speed(cfg, t_rel, w, w_bit0_rad_s=w_bit0, tob0_nm=tob0, wob_n=wob, duration_s=dur,
+                               window_s=window, seed=cfg.seed)
     omega = res.omega_set
     out: dict[str, Any] = {
         "replay": str(bag), "top_speed_topic": args.top_speed_topic, "duration_s": float(res.t[-1]),
@@ -141,23 +149,10 @@ def run_replay(args: argparse.Namespace) -> int:
         "wob": "logged" if wob is not None else f"{cfg.wob_kn:g} kN",
         "stochastic": cfg.stochastic is not None, "seed": cfg.seed, **res.summary(),
     }
-    rows: list[tuple[str, str, float, float, str, bool | None]] = []
-    if args.validate:
-        assert bit is not None
-        dt = float(res.t[1] - res.t[0])
-        m_twin = res.t >= res.t[-1] - window - 1e-9
-        tb, vb = bit
-        m_log = (tb >= res.t[-1] - window - 1e-9) & (tb <= res.t[-1] + 1e-9)
-        if m_log.sum() < 16:
-            raise ConfigError(f"the log's {args.bit_speed_topic} has {int(m_log.sum())} samples in the last "
-                              f"{window:g} s: too few to compare")
-        dt_log = float(np.median(np.diff(tb[m_log])))
-        log_stats = bit_speed_stats(vb[m_log], omega, dt_log)
-        twin_stats = bit_speed_stats(res.w_bit[m_twin], omega, dt)
-        rows = compare_stats(log_stats, twin_stats, omega * 30 / math.pi, stick_slip=sticks(vb[m_log], omega))
-        verdict = all(r[5] is not False for r in rows)
+    rows = list(val.rows) if val is not None else []
+    if val is not None:
         out["validation"] = {"rows": {r[0]: {"log": r[2], "twin": r[3], "tolerance": r[4], "ok": r[5]} for r in rows},
-                             "verdict": verdict}
+                             "verdict": val.verdict}
     if args.csv:
         hdr = "t_s,bit_speed_rad_s,top_speed_rad_s,top_torque_nm,tob_nm,H"
         try:
@@ -176,14 +171,8 @@ def run_replay(args: argparse.Namespace) -> int:
         print(f"replay of {bag} ({args.top_speed_topic}, {res.t[-1]:.4g} s, mean {omega * 30 / math.pi:.4g} rpm, WOB "
               f"{out['wob']}): severity {res.severity:.3f} over the last {window:.4g} s "
               f"({'stick-slip' if res.severity > SEVERE else 'no severe stick-slip'})")
-        if rows:
-            print(f"validation over the last {window:.4g} s: log {args.bit_speed_topic} against the replayed twin")
-            print(f"  {'':40s}{'log':>10s}{'twin':>10s}{'tolerance':>22s}")
-            for _key, label, a, b, tol, ok in rows:
-                mark = "n/a" if ok is None else ("ok" if ok else "DIFFERS")
-                print(f"  {label:40s}{a:10.3f}{b:10.3f}{tol:>22s}  {mark}")
-            failed = [r[1] for r in rows if r[5] is False]
-            print(f"  verdict: {'the twin reproduces this log' if not failed else 'the twin DIFFERS from this log'}")
+        if val is not None:
+            print(validation_text(val, f"log {args.bit_speed_topic}"))
     if rows and any(r[5] is False for r in rows):
         sys.stderr.write("warning: the replayed twin differs from the log in: "
                          f"{', '.join(r[1] for r in rows if r[5] is False)} (string, law or damping?)\n")

@@ -34,7 +34,8 @@ from .simulate import SimResult
 from .step import PRESCRIBED, REC_COLUMNS, CompiledModel, advance, compile_twin, speed_bound, substeps
 from .string import StringModel
 
-__all__ = ["TopSpeedGrid", "top_speed_grid", "replay_start_state", "replay_lanes", "replay_top_speed"]
+__all__ = ["TopSpeedGrid", "ReplayValidation", "top_speed_grid", "replay_start_state", "replay_lanes", "replay_top_speed",
+           "validate_replay", "validation_text"]
 
 FloatArray = NDArray[np.float64]
 
@@ -189,3 +190,64 @@ def replay_top_speed(cfg: TwinConfig, t_s: FloatArray, w_top_rad_s: FloatArray, 
     return SimResult(t=grid.t_s.copy(), w_bit=r[:, 0].copy(), w_top=r[:, 1].copy(), torque_top=r[:, 2].copy(),
                      tob=r[:, 3].copy(), H=r[:, 4].copy(), x_final=x[:, 0].copy(), omega_set=omega,
                      window_s=min(float(window_s), float(grid.t_s[-1])))
+
+
+@dataclass(frozen=True)
+class ReplayValidation:
+    """A log next to the twin replayed along its top speed, over the last ``window_s`` seconds:
+    ``rows`` as :func:`~drill_twin.core.calibration.compare_stats` gives them, ``verdict`` True when
+    every row that applies is within its tolerance; ``result`` the replay."""
+
+    result: SimResult
+    window_s: float
+    log_stats: dict[str, float]
+    twin_stats: dict[str, float]
+    rows: tuple[tuple[str, str, float, float, str, bool | None], ...]
+
+    @property
+    def verdict(self) -> bool:
+        return all(r[5] is not False for r in self.rows)
+
+    @property
+    def failed(self) -> tuple[str, ...]:
+        return tuple(r[1] for r in self.rows if r[5] is False)
+
+
+def validate_replay(cfg: TwinConfig, t_s: FloatArray, w_top_rad_s: FloatArray, t_bit_s: FloatArray,
+                    w_bit_rad_s: FloatArray, *, tob0_nm: float | None = None,
+                    wob_n: float | tuple[FloatArray, FloatArray] | None = None, duration_s: float | None = None,
+                    window_s: float | None = None, seed: int | None = None) -> ReplayValidation:
+    """Replay the logged top speed (``t_s``, ``w_top_rad_s``; time from the log's start [s]) and compare
+    the logged bit speed (``t_bit_s``, ``w_bit_rad_s``, same time base) with the twin's over the last
+    ``window_s`` (default half the replay, at most 60 s): severity, stick-slip period (spectral peak),
+    bit-speed mean and std, time stuck, on the tolerances of ``calibrate --validate``."""
+    from .calibration import bit_speed_stats, compare_stats, sticks
+
+    tb, wb = np.asarray(t_bit_s, float), np.asarray(w_bit_rad_s, float)
+    w_bit0 = float(np.interp(float(np.asarray(t_s, float)[0]), tb, wb))
+    res = replay_top_speed(cfg, t_s, w_top_rad_s, w_bit0_rad_s=w_bit0, tob0_nm=tob0_nm, wob_n=wob_n,
+                           duration_s=duration_s, window_s=60.0, seed=seed)
+    end = float(res.t[-1])
+    window = min(60.0, end / 2) if window_s is None else float(window_s)
+    rel = tb - float(np.asarray(t_s, float)[0])
+    m_log = (rel >= end - window - 1e-9) & (rel <= end + 1e-9)
+    if m_log.sum() < 16:
+        raise ConfigError(f"the log's bit speed has {int(m_log.sum())} samples in the last {window:g} s of the replay: "
+                          "too few to compare")
+    m_twin = res.t >= end - window - 1e-9
+    omega = res.omega_set
+    log_stats = bit_speed_stats(wb[m_log], omega, float(np.median(np.diff(rel[m_log]))))
+    twin_stats = bit_speed_stats(res.w_bit[m_twin], omega, float(res.t[1] - res.t[0]))
+    rows = tuple(compare_stats(log_stats, twin_stats, omega * 30 / math.pi, stick_slip=sticks(wb[m_log], omega)))
+    return ReplayValidation(result=res, window_s=window, log_stats=log_stats, twin_stats=twin_stats, rows=rows)
+
+
+def validation_text(v: ReplayValidation, what: str) -> str:
+    """The comparison as a table (log, twin, tolerance, mark per row) and a verdict line."""
+    lines = [f"validation over the last {v.window_s:.4g} s: {what} against the twin replayed along the logged top speed",
+             f"  {'':40s}{'log':>10s}{'twin':>10s}{'tolerance':>22s}"]
+    for _key, label, a, b, tol, ok in v.rows:
+        mark = "n/a" if ok is None else ("ok" if ok else "DIFFERS")
+        lines.append(f"  {label:40s}{a:10.3f}{b:10.3f}{tol:>22s}  {mark}")
+    lines.append(f"  verdict: {'the twin reproduces this log' if v.verdict else 'the twin DIFFERS from this log'}")
+    return "\n".join(lines)

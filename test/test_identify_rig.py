@@ -222,3 +222,22 @@ def test_calibrate_validate_replays_the_identified_rig(surface_bag: Path, tmp_pa
     assert f"validation: the calibrated twin of {out.with_name('v.string.yaml')}" in text
     assert "against the twin replayed along the logged top speed" in text
     assert text.count("verdict: the twin reproduces this log") == 2, text
+
+
+def test_a_long_string_is_identified_as_its_first_mode() -> None:
+    """The packaged 5.2 km string (18 nodes, many modes), its stick-slip logged at 50 Hz: the one-mode
+    fit's sqrt(k / J) is the string's first fixed-top mode within 2 % (k is then the mode's modal
+    stiffness, above the static 1 / sum(1 / k_e), and J its modal inertia)."""
+    from drill_twin.config import load_twin_config
+    from drill_twin.core.calibration.identify import equation_error_fit
+    from drill_twin.core.simulate import simulate
+    from drill_twin.core.string import build_model, modal_analysis
+
+    cfg = load_twin_config(continuous=True, overrides={"wob_kn": 245.0})
+    res = simulate(cfg, 150.0, record_period_s=0.02)
+    sel = res.t >= 50.0
+    ee = equation_error_fit(res.t[sel], res.w_top[sel], res.w_bit[sel], res.tob[sel])
+    model = build_model(cfg.string)
+    w1 = modal_analysis(model, top_fixed=True)[0][0]
+    assert math.sqrt(ee.k / ee.J) == pytest.approx(w1, rel=0.02)
+    assert ee.k > 1.0 / np.sum(1.0 / model.stiffness) and ee.r2 > 0.99

@@ -413,3 +413,18 @@ def test_dlisio_warnings_become_a_note_not_stderr(tmp_path: Path, capsys: pytest
     assert rc == 0 and err == "", err
     assert "note: dlisio warned" in out
     np.testing.assert_allclose(read_float_series(tmp_path / "b", ["SRPM"])["SRPM"].values, s["rpm"], rtol=1e-12)
+
+
+def test_windows_1252_export_and_binary_junk(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "de.csv"
+    f.write_bytes("Zeit [s];Drehzahl [U/min];Temp [°C]\n0;120,5;20\n1;121,5;21\n".encode("cp1252"))
+    rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "b"), "--decimal", ",",
+                        "--rename", "Drehzahl [U/min]=dmm/bit_speed")
+    assert rc == 0, err
+    assert "read as Windows-1252" in out and "'Temp [°C]' -> topic temp_c" in out
+    assert topic_units(tmp_path / "b") == {"/dmm/bit_speed": "rpm", "/temp_c": "°C"}
+    assert read_float_series(tmp_path / "b", ["dmm/bit_speed"])["dmm/bit_speed"].values.tolist() == [120.5, 121.5]
+    junk = tmp_path / "junk.bin"
+    junk.write_bytes(bytes(range(256)) * 4)
+    _one_error(*_cli(capsys, "bag", "import", str(junk), "--out", str(tmp_path / "c"))[::2],
+               r"not a LAS, WITSML or DLIS file, and not text for a CSV")

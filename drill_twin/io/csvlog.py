@@ -223,13 +223,25 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
     if delimiter is not None and (len(delimiter) != 1 or delimiter in "\r\n\"" or (delimiter == decimal)):
         raise BagError(f"--delimiter {delimiter!r}: give one character other than the decimal mark, a quote or a "
                        "newline (e.g. ';' or tab)")
+    encoding_note = ""
     try:
-        with open(src, newline="", encoding="utf-8-sig") as fh:
-            text = fh.read()
+        raw = src.read_bytes()
     except FileNotFoundError as err:
         raise BagError(f"no such CSV file: {src}") from err
-    except (OSError, UnicodeDecodeError) as err:
+    except OSError as err:
         raise BagError(f"cannot read {src} as CSV: {err}") from err
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        try:  # Windows exports (a degree sign or a micro in a header): the numbers are ASCII either way
+            text = raw.decode("cp1252")
+            encoding_note = (f"note: not UTF-8 (byte 0x{raw[err.start]:02x} at offset {err.start}): read as Windows-1252; "
+                             "check the column names")
+        except UnicodeDecodeError as err2:
+            raise BagError(f"{src}: not a LAS, WITSML or DLIS file, and not text for a CSV (byte "
+                           f"0x{raw[err2.start]:02x} at offset {err2.start} is neither UTF-8 nor Windows-1252)") from err
+    if "\x00" in text:
+        raise BagError(f"{src}: binary data (NUL bytes): not a LAS, WITSML, DLIS or CSV file")
     first = text.split("\n", 1)[0]
     if delimiter is None:
         if decimal == ",":
@@ -250,7 +262,7 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
     ti = 0 if time_column is None else (header.index(time_column) if time_column in header else -1)
     if ti < 0:
         raise BagError(f"{src}: no time column {time_column!r}; the header is {', '.join(header)}")
-    notes: list[str] = []
+    notes: list[str] = [encoding_note] if encoding_note else []
     body_start = 1
     units = [_header_unit(h) for h in header]
     if len(rows) > 1:

@@ -178,7 +178,8 @@ def import_log(src: str | os.PathLike[str], out: str | os.PathLike[str], *, fmt:
 
     log = read_field_log(src, fmt, **csv_options)
     lines: list[str] = [f"format: {log.format} ({len(log.t_ns)} rows, index {log.index_name}"
-                        + (f" [{log.index_unit}]" if log.index_unit else "") + ")"]
+                        + (f" [{log.index_unit}]" if log.index_unit and f"[{log.index_unit}]" not in log.index_name
+                           else "") + ")"]
     lines.extend(log.notes)
     if len(log.t_ns) == 0 or not log.channels:
         raise BagError(f"{src}: no samples (only a header?)")

@@ -41,7 +41,7 @@ TIME_UNITS_NS: dict[str, int] = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_00
 # spellings (lower case, spaces and '-', '*', '_' and '.' taken out) -> unit name
 _ALIASES: dict[str, str] = {
     "rad/s": "rad/s", "rad/sec": "rad/s", "rads": "rad/s", "rads1": "rad/s", "rad/s1": "rad/s",
-    "rpm": "rpm", "rev/min": "rpm", "r/min": "rpm", "c/min": "rpm", "revmin": "rpm", "1/min": "rpm",
+    "rpm": "rpm", "rev/min": "rpm", "r/min": "rpm", "c/min": "rpm", "revmin": "rpm", "1/min": "rpm", "u/min": "rpm",
     "nm": "N.m", "newtonmeter": "N.m", "newtonmetre": "N.m", "knm": "kN.m",
     "ftlbf": "ft.lbf", "ftlb": "ft.lbf", "ftlbs": "ft.lbf", "lbfft": "ft.lbf", "lbft": "ft.lbf", "ftlbsf": "ft.lbf",
     "kftlbf": "kft.lbf", "kftlb": "kft.lbf", "kftlbs": "kft.lbf", "klbfft": "kft.lbf", "kipft": "kft.lbf",

@@ -6,7 +6,8 @@ the calibrator's defaults and the docs.
 """
 
 __all__ = ["BIT_SPEED", "TOB", "WOB", "TOP_SPEED", "TOP_TORQUE", "TORQUE_CMD", "CLOCK", "DIAGNOSTICS",
-           "MONITOR", "MONITOR_COLUMNS", "MONITOR_TYPE", "PLANT_TOPICS", "CONTROLLER_TOPICS", "FLOAT64"]
+           "MONITOR", "MONITOR_COLUMNS", "MONITOR_TYPE", "PLANT_TOPICS", "CONTROLLER_TOPICS", "FLOAT64",
+           "ESTIMATE_BIT_SPEED", "ESTIMATE_BIT_SPEED_STD", "ESTIMATE_TOB", "ESTIMATE_SEVERITY", "ESTIMATE_TOPICS"]
 
 BIT_SPEED = "dmm/bit_speed"  # [rad/s], dmm_rate_hz, plant -> out
 TOB = "dmm/tob"  # torque on bit [N m], dmm_rate_hz, plant -> out
@@ -22,6 +23,13 @@ DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
 MONITOR = "twin/monitor"
 MONITOR_TYPE = "std_msgs/msg/Float64MultiArray"
 MONITOR_COLUMNS = ("t_s", "wall_s", "top_speed", "top_torque", "bit_speed", "tob", "wob")  # DMM cols NaN off-sample
+
+# the live twin (estimator_node): its estimate of the downhole state from the surface topics, at the DMM rate
+ESTIMATE_BIT_SPEED = "estimate/bit_speed"  # [rad/s], ensemble mean
+ESTIMATE_BIT_SPEED_STD = "estimate/bit_speed_std"  # [rad/s], ensemble spread
+ESTIMATE_TOB = "estimate/tob"  # [N m]
+ESTIMATE_SEVERITY = "estimate/severity"  # [-], Eq. 33 over the last severity_window_s
+ESTIMATE_TOPICS = (ESTIMATE_BIT_SPEED, ESTIMATE_BIT_SPEED_STD, ESTIMATE_TOB, ESTIMATE_SEVERITY)
 
 FLOAT64 = "std_msgs/msg/Float64"
 PLANT_TOPICS = (BIT_SPEED, TOB, WOB, TOP_SPEED, TOP_TORQUE)

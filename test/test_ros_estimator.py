@@ -104,3 +104,27 @@ def test_bad_messages_are_rejected_and_the_node_keeps_going(ros_env):
     assert int(v["rejected_inputs"]) == 10 and int(v["forecasts_only"]) == 10
     assert int(v["updates"]) == len(samples) - 10
     assert len(bit) == len(samples) and all(math.isfinite(x) for x in bit.data)
+
+
+def test_up_estimator_records_its_topics(tmp_path, ros_env):
+    """``drill-twin up --estimator --record DIR``: the estimate joins after the spin-up and is in the bag."""
+    import subprocess
+    import sys
+
+    from drill_twin.cli.up import ESTIMATOR_JOIN_S
+    from drill_twin.io.bags import read_float_series
+
+    duration = ESTIMATOR_JOIN_S + 6.0
+    bag = tmp_path / "bag"
+    r = subprocess.run([sys.executable, "-m", "drill_twin", "up", "--estimator", "--duration", str(duration),
+                        "--record", str(bag), "-p", "stochastic:=true"],
+                       env=ros_env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = read_float_series(bag, ["dmm/bit_speed", *ESTIMATE])
+    n = int(round((duration - ESTIMATOR_JOIN_S) / 0.02))  # samples k = 2000..2599, published at even k
+    assert all(len(s[t]) == n for t in ESTIMATE), {t: len(s[t]) for t in ESTIMATE}
+    # estimate i is sample k = 2000 + 2 i, the DMM's sample k / 2 (the model is the plant's: it must follow)
+    truth = s["dmm/bit_speed"].values[int(ESTIMATOR_JOIN_S / 0.02):][:n]
+    err = np.asarray(s["estimate/bit_speed"].values) - truth
+    assert np.all(np.isfinite(err)) and np.all(np.asarray(s["estimate/bit_speed_std"].values) > 0)
+    assert float(np.sqrt(np.mean(err[n // 2:] ** 2))) < 3.0

@@ -24,7 +24,7 @@ from .common import check_number, check_param_flag
 
 __all__ = ["register", "run", "ESTIMATE_TOPICS", "CSV_HEADER"]
 
-ESTIMATE_TOPICS = ("estimate/bit_speed", "estimate/bit_speed_std", "estimate/tob", "estimate/severity")
+ESTIMATE_TOPICS = topics.ESTIMATE_TOPICS
 CSV_HEADER = "t_s,bit_speed_rad_s,bit_speed_std_rad_s,tob_nm,severity"
 
 
@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the coupled process (the filter's process noise); default: the config's, else table3")
     p.add_argument("--start-s", type=float, default=0.0, metavar="S", help="join the log this far in [s] (default 0)")
     p.add_argument("--members", type=int, default=64, help="ensemble members (default 64)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the members' noise and prior (default: the config's)")
+    p.add_argument("--seed", type=int, default=None, help="members' noise and prior seed (default: the config's)")
     p.add_argument("--rpm", type=float, default=None, help="set speed of the prior's model run [rpm] (default: config)")
     p.add_argument("--wob-kn", type=float, default=None, help="weight on bit [kN] (default: the config's)")
     p.add_argument("--top-speed-topic", default=topics.TOP_SPEED, metavar="T", help=f"default {topics.TOP_SPEED}")

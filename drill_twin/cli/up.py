@@ -48,6 +48,8 @@ from ..runtime.graph import CONTROLLERS, MODES, recorder_params, twin_node_param
 from ..topics import CONTROLLER_TOPICS, PLANT_TOPICS
 
 RECORDED = PLANT_TOPICS + CONTROLLER_TOPICS  # the recorder's default topics that up waits on
+# the estimator's prior is snapshots of a running twin: it joins a run started from rest after the spin-up
+ESTIMATOR_JOIN_S = 20.0
 
 __all__ = ["register", "run", "run_closed_loop", "closed_loop", "ClosedLoopResult", "CONTROLLERS", "MODES",
            "ros_value"]
@@ -221,12 +223,75 @@ def _wait_for_recorder(ns: str, topic_names: Sequence[str], proc: _Proc, env: di
         rclpy.try_shutdown(context=ctx)
 
 
+def _wait_for_estimator(ns: str, proc: _Proc, env: dict[str, str], timeout_s: float) -> None:
+    """Poll the graph until estimator_node reads top_drive/speed (it subscribes once its kernels are ready)."""
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    node = Node("drill_twin_up_estimator", context=ctx, start_parameter_services=False, enable_rosout=False)
+    try:
+        topic = f"{ns}/top_drive/speed"
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if not proc.alive():
+                raise DrillTwinError(f"the estimator exited with code {proc.p.returncode} before it was ready")
+            if any(i.node_name == "estimator_node" for i in node.get_subscriptions_info_by_topic(topic)):
+                return
+            time.sleep(0.05)
+        raise DrillTwinError(f"the estimator did not subscribe to {topic} within {timeout_s:g} s")
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float = 1.0, timeout_s: float = 60.0) -> None:
+    """At the end of a bounded run: wait until estimator_node has published nothing for ``quiet_s``
+    (it may still be working through the plant's last samples on a loaded machine), at most ``timeout_s``."""
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from ..ros.common import DMM_QOS
+    from ..topics import ESTIMATE_BIT_SPEED
+
+    ctx = Context()
+    rclpy.init(context=ctx, args=[])
+    node = Node("drill_twin_up_drain", context=ctx, start_parameter_services=False, enable_rosout=False)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    last = [time.monotonic()]
+    sub = node.create_subscription(Float64, f"{ns}/{ESTIMATE_BIT_SPEED}",
+                                   lambda m: last.__setitem__(0, time.monotonic()), DMM_QOS)
+    try:
+        deadline = time.monotonic() + timeout_s
+        match_by = time.monotonic() + 5.0
+        while time.monotonic() < deadline and proc.alive():
+            ex.spin_once(timeout_sec=0.05)
+            matched = sub.get_publisher_count() > 0
+            if not matched and time.monotonic() > match_by:
+                return
+            if matched and time.monotonic() - last[0] > quiet_s:
+                return
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: float | None = None,
                 params_file: str | None = None, overrides: Mapping[str, Any] | None = None,
                 record_dir: str | None = None, namespace: str | None = None,
                 record_topics: Sequence[str] | None = None, env: Mapping[str, str] | None = None,
                 stdout: IO[Any] | None = None, stderr: IO[Any] | None = None,
-                startup_timeout_s: float = 60.0, view_args: Sequence[str] | None = None) -> ClosedLoopResult:
+                startup_timeout_s: float = 60.0, view_args: Sequence[str] | None = None,
+                estimator: bool = False) -> ClosedLoopResult:
     """Start plant (and controller, and recorder) processes, wait for the end, stop them in order.
 
     ``duration_s`` is sim time (lock-step) or about wall time (real time); None runs until
@@ -234,6 +299,8 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
     after ``params_file``. ``controller='none'`` leaves the slot to an external controller.
     ``stdout``/``stderr`` receive the children's logs (default: inherited).
     ``view_args`` (a list, even empty) also starts the live view (``drill-twin view`` with them) first.
+    ``estimator`` also starts ``estimator_node`` (the live twin on the surface topics, the same params),
+    waited on until it reads them, before the plant; ``record_dir`` then records its topics too.
     """
     if controller not in CONTROLLERS:
         raise ConfigError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
@@ -280,6 +347,10 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                 from .view import view_command
 
                 procs["view"] = _Proc("view", view_command(ns or None, view_args), child_env, stdout, stderr)
+            if estimator and record_dir is not None and not record_topics:
+                from ..topics import CLOCK, DIAGNOSTICS, ESTIMATE_TOPICS
+
+                record_topics = [*RECORDED, CLOCK, DIAGNOSTICS, *ESTIMATE_TOPICS]  # the recorder's own, and these
             if record_dir is not None:
                 rcmd = [py, "-m", "drill_twin.ros.recorder_node", "--out", str(record_dir)]
                 if record_topics:
@@ -294,6 +365,12 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                     t.lstrip("/") == "dmm/bit_speed" for t in record_topics) else []
                 ctrl_args += wait_rec if not record_topics or any(
                     t.lstrip("/") == "top_drive/torque_cmd" for t in record_topics) else []
+            if estimator:  # before the plant, so that it follows the run from its first sample
+                # it joins after the spin-up from rest (a run's first ESTIMATOR_JOIN_S), as on a running rig
+                procs["estimator"] = _Proc("estimator", [py, "-m", "drill_twin.ros.estimator_node", "--ros-args",
+                                                         *common, "-p", f"join_after_s:={ESTIMATOR_JOIN_S!r}",
+                                                         *remap], child_env, stdout, stderr)
+                _wait_for_estimator(ns, procs["estimator"], child_env, 120.0)
             if controller != "none":
                 procs["controller"] = _Proc("controller", [py, "-m", "drill_twin.ros.controller_node", "--ros-args",
                                                            *common, *ctrl_args, *remap], child_env, stdout, stderr)
@@ -326,7 +403,10 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             stopping.set()
             old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
             rcs: dict[str, int | None] = {}
-            for name, wait in (("plant", 30.0), ("controller", 30.0), ("recorder", 60.0), ("view", 5.0)):
+            if "estimator" in procs and not interrupted and not procs["plant"].alive():
+                _drain_estimator(ns, procs["estimator"], child_env)  # its last samples, before it is stopped
+            for name, wait in (("plant", 30.0), ("controller", 30.0), ("estimator", 30.0), ("recorder", 60.0),
+                               ("view", 5.0)):
                 if name in procs:
                     rcs[name] = procs[name].stop(wait)
             if old_int is not None:
@@ -433,6 +513,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--namespace", default=None, help="run the twin under this namespace, e.g. /rig1")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="parameter for both nodes, e.g. -p wob_kn:=191.0 (repeatable)")
+    p.add_argument("--estimator", action="store_true",
+                   help="also run estimator_node: the live twin's estimate of the bit from the surface topics "
+                        f"(estimate/*, from {ESTIMATOR_JOIN_S:g} s sim time on, after the spin-up; recorded with "
+                        "--record)")
     p.add_argument("--view", action="store_true",
                    help="also start the live view (Foxglove ws://127.0.0.1:8765, dashboard http://127.0.0.1:8080/)")
     p.set_defaults(func=run)
@@ -451,4 +535,5 @@ def run(args: argparse.Namespace) -> int:
     return run_closed_loop(controller=args.controller, mode=args.mode, duration_s=args.duration,
                            params_file=args.params_file, overrides=parse_ros_style(args.params),
                            record_dir=args.record, namespace=args.namespace, record_topics=args.topics,
-                           view_args=[] if getattr(args, "view", False) else None)
+                           view_args=[] if getattr(args, "view", False) else None,
+                           estimator=bool(getattr(args, "estimator", False)))

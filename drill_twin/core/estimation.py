@@ -81,7 +81,8 @@ class EstimatorConfig:
         if not (isinstance(self.members, int) and 2 <= self.members <= 4096):
             raise ConfigError(f"estimator.members must be an integer in [2, 4096], got {self.members!r}")
         for name, unit in (("speed_noise_rad_s", "rad/s"), ("rock_walk_per_sqrt_s", "1/sqrt(s)"),
-                           ("rock_prior_factor", "-"), ("rock_prior_std", "-"), ("rock_bound", "-"), ("severity_window_s", "s"),
+                           ("rock_prior_factor", "-"), ("rock_prior_std", "-"), ("rock_bound", "-"),
+                           ("severity_window_s", "s"),
                            ("prior_spinup_s", "s"), ("prior_spacing_s", "s")):
             _pos(name, getattr(self, name), unit)
         if not (math.isfinite(self.inflation) and 1.0 <= self.inflation <= 2.0):

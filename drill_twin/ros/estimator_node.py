@@ -40,11 +40,7 @@ from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, OK, WARN, NodeParam,
 
 __all__ = ["EstimatorNode", "ESTIMATOR_SCHEMA_PARAMS", "ESTIMATOR_NODE_PARAMS", "ESTIMATE_TOPICS", "main"]
 
-ESTIMATE_BIT_SPEED = "estimate/bit_speed"
-ESTIMATE_BIT_SPEED_STD = "estimate/bit_speed_std"
-ESTIMATE_TOB = "estimate/tob"
-ESTIMATE_SEVERITY = "estimate/severity"
-ESTIMATE_TOPICS = (ESTIMATE_BIT_SPEED, ESTIMATE_BIT_SPEED_STD, ESTIMATE_TOB, ESTIMATE_SEVERITY)
+ESTIMATE_TOPICS = topics.ESTIMATE_TOPICS
 
 # the model: string, law, coupled process, operating point, rates (all read-only)
 ESTIMATOR_SCHEMA_PARAMS: tuple[str, ...] = (
@@ -198,8 +194,9 @@ class EstimatorNode(Node):
         msg = ("slower than the surface rate" if slow else
                f"{self.rejected_inputs} inputs rejected" if self.rejected_inputs else
                "waiting for top_drive/torque and top_drive/speed" if e is None else "following")
+        hw = f"drill_twin{self.get_namespace().rstrip('/')}"
         self.pub_diag.publish(diag_array(self, [diag_status(f"{self.get_name()}: estimator", level, msg, values,
-                                                            hardware_id=f"drill_twin{self.get_namespace().rstrip('/')}")]))
+                                                            hardware_id=hw)]))
 
 
 def _spin(node: EstimatorNode, ex: Any) -> None:

@@ -57,7 +57,7 @@ __all__ = ["RecorderNode", "DEFAULT_TOPICS", "KNOWN_TYPES", "main", "build_arg_p
 
 DEFAULT_TOPICS: tuple[str, ...] = (*T.PLANT_TOPICS, *T.CONTROLLER_TOPICS, T.CLOCK, T.DIAGNOSTICS)
 KNOWN_TYPES: dict[str, str] = {
-    **{t: T.FLOAT64 for t in (*T.PLANT_TOPICS, *T.CONTROLLER_TOPICS)},
+    **{t: T.FLOAT64 for t in (*T.PLANT_TOPICS, *T.CONTROLLER_TOPICS, *T.ESTIMATE_TOPICS)},
     T.CLOCK: "rosgraph_msgs/msg/Clock",
     T.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }

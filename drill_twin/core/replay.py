@@ -31,7 +31,8 @@ from .bitrock import burn_in_h
 from .integrator import blowup_error
 from .normals import NormalStream, stream_for
 from .simulate import SimResult
-from .step import PRESCRIBED, REC_COLUMNS, CompiledModel, advance, compile_twin, speed_bound, substeps
+from .step import _NO_CTRL, _NO_REC, _NO_STREAMS, PRESCRIBED, REC_COLUMNS, CompiledModel, _advance, compile_twin, \
+    speed_bound, substeps
 from .string import StringModel
 
 __all__ = ["TopSpeedGrid", "ReplayValidation", "top_speed_grid", "replay_start_state", "replay_lanes", "replay_top_speed",
@@ -128,10 +129,25 @@ def replay_lanes(cm: CompiledModel, x: FloatArray, w_grid: FloatArray, wob_n: fl
     wmin = np.full(R, np.inf)
     blow = np.full(R, -1, dtype=np.int64)
     rec = np.zeros((n + 1, len(REC_COLUMNS), R)) if record else None
+    if not x.flags.c_contiguous:
+        raise ValueError("replay_lanes needs a C-contiguous x (S, R) (it updates it in place)")
+    # one chunk per log sample: what :func:`~drill_twin.core.step.advance` calls, its overload resolved once
+    # (numba's type dispatch would otherwise be most of a chunk's cost)
+    st = _NO_STREAMS if streams is None else streams
+    head = (cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL, PRESCRIBED, cm.cphi, cm.cw)
+    wr = np.asarray(wob, float) * cm.model.bit_radius_m
+    mid = (float(w_bound), x, np.zeros((R, 0)), st, math.sqrt(cm.coeffs.dt), 1, cm.n_sub)
+    tail = (ctrl, wmax, wmin, blow)
+    call = None
     for k in range(n):
         ctrl[3] = acc[k]
-        advance(cm, x, float(wob[k]), 1, mode=PRESCRIBED, ctrl=ctrl, streams=streams, w_bound=w_bound, rec0=k,
-                wmax=wmax, wmin=wmin, blow=blow, rec=None if rec is None else rec[k:k + 2])
+        r = _NO_REC if rec is None else rec[k:k + 2]
+        full = (*head, float(wr[k]), *mid, k, 0, *tail, r, False)
+        if call is None:
+            _advance(*full)
+            call = _advance.get_overload(tuple(_advance.typeof_pyval(a) for a in full))
+        else:
+            call(*full)
     if rec is not None:  # the step records Ir (a - (A x)_top) with the chunk's mean a; take the speed's slope at the
         # record instant instead (central differences: second order in the chunk, where the mean is first order)
         used = np.concatenate([acc[:1], acc], axis=0)

@@ -176,3 +176,20 @@ def test_cli_bad_replay_input_is_one_error_line(twin_log: tuple[Path, object], a
     lines = [ln for ln in err.strip().splitlines() if not ln.startswith("note:")]
     assert len(lines) == 1 and lines[0].startswith("error: "), err
     assert all(w in lines[0] for w in words), lines[0]
+
+
+def test_a_stochastic_replay_is_seeded() -> None:
+    """The stochastic twin replayed: the same seed gives the same numbers, another seed others, and the
+    coupled process moves (H is not frozen at its burn-in)."""
+    from dataclasses import replace
+
+    from drill_twin.config import TABLE3
+
+    cfg = replace(load_twin_config(overrides={"wob_kn": 245.0}, continuous=True), stochastic=TABLE3)
+    t = np.arange(1001) * 0.01
+    w = 12.57 + 0.5 * np.sin(2 * np.pi * 0.12 * t)
+    a, b = (replay_top_speed(cfg, t, w, seed=3) for _ in range(2))
+    c = replay_top_speed(cfg, t, w, seed=4)
+    assert np.array_equal(a.w_bit, b.w_bit) and np.array_equal(a.H, b.H)
+    assert not np.array_equal(a.H, c.H)
+    assert np.ptp(a.H) > 0

@@ -31,11 +31,20 @@ browser:
 	      || echo "warning: could not install chromium with apt-get: the dashboard browser test will fail"; \
 	  else echo "warning: chromium is missing and apt-get is not available: the dashboard browser test will fail"; fi; }
 
+# The numerics that must not depend on the CPU run again with the kernels compiled for other
+# CPUs (docs/testing.md, "Portability"): generic x86-64 (SSE2, no FMA unit: llvm.fma becomes a
+# library call) and Haswell's AVX2 with every AVX-512 feature off, whatever this machine has.
+PORTABLE_TESTS := test/test_simd.py test/test_normals.py test/test_step.py test/test_calibration_core.py
+HASWELL_FEATURES := +64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+cx8,+f16c,+fma,+fxsr,+lzcnt,+mmx,+movbe,+pclmul,+popcnt,+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,+xsave,-avx512f
+
 test: venv browser
 	$(PY) -m pytest -q -p no:cacheprovider test
+	NUMBA_CPU_NAME=generic $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
+	NUMBA_CPU_NAME=haswell NUMBA_CPU_FEATURES=$(HASWELL_FEATURES) $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
 
+# unit and numerics tests that are not marked slow: no DDS, no browser (about 2 minutes)
 test-fast: venv
-	$(PY) -m pytest -q -p no:cacheprovider -m "not slow" test
+	$(PY) -m pytest -q -p no:cacheprovider -m "(unit or numerics) and not slow" test
 
 bench: venv
 	$(PY) benchmarks/bench_core.py

@@ -17,7 +17,9 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
-    install_requires=["setuptools"],
+    # the compiled kernels' SIMD extension uses numba internals: the ranges it is tested with
+    # (drill_twin/core/jit.py checks them at import); the rest is pinned in requirements.txt
+    install_requires=["setuptools", "numpy>=2.0", "numba>=0.68,<0.69", "llvmlite>=0.50,<0.51"],
     zip_safe=True,
     maintainer="drill_twin maintainers",
     maintainer_email="maintainers@drill-twin.invalid",

@@ -33,7 +33,7 @@ import numpy as np
 from drill_twin.io import read_float_series, write_float_bag, write_float_mcap
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from timing import best_of  # noqa: E402
+from timing import best_of, cpu_description  # noqa: E402
 
 TOPICS = ("dmm/bit_speed", "dmm/tob", "dmm/wob")
 
@@ -113,6 +113,7 @@ def main() -> None:
             rows.append((name, secs))
         size_mb = bare.stat().st_size / 1e6
     ref = dict(rows)["mcap iter_decoded_messages (.mcap)"]
+    print(f"# cpu: {cpu_description()}")
     print(f"bench_bags: {n_msgs} Float64 messages ({ns.minutes:g} min x {len(TOPICS)} topics x {ns.rate_hz:g} Hz), "
           f".mcap {size_mb:.1f} MB, best of {ns.repeat}; python {platform.python_version()}, {platform.machine()}")
     print(f"| reader | time [s] | messages/s | vs mcap decoded |")

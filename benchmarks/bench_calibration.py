@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from timing import best_of  # noqa: E402
+from timing import best_of, cpu_description  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -62,6 +62,7 @@ def scatter(gen, n: int, minutes: float) -> None:
         rows["curve_mean"].append(100 * float(np.mean(err)))
         rows["nu1_std"].append(100 * r.stochastic.nu1_std / sp.nu1)
         rows["nu2_std"].append(100 * r.stochastic.nu2_std / sp.nu2)
+    print(f"# cpu: {cpu_description()}")
     print(f"recovery over {n} seeded log pairs of {minutes:g} min (error vs truth, %: min / mean / max)")
     for k, v in rows.items():
         print(f"  {k:11s} {min(v):7.2f} {np.mean(v):7.2f} {max(v):7.2f}")

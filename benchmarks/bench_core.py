@@ -25,7 +25,7 @@ from drill_twin.core.plant import make_plant
 from drill_twin.core.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from timing import best_of  # noqa: E402
+from timing import best_of, cpu_description  # noqa: E402
 
 
 def main() -> None:
@@ -63,6 +63,7 @@ def main() -> None:
     m = t_o >= T - 60
     rows.append(("plain-numpy oracle (test/oracle.py), best of 1", el, float(np.abs(wb_o - ref.w_bit).max()),
                  (wb_o[m].max() - wb_o[m].min()) / (2 * cfg.omega_set)))
+    print(f"# cpu: {cpu_description()}")
     print(f"one deterministic {T:g} s trajectory, stiff, 120 rpm, 245 kN (best of {a.repeat})")
     print(f"{'path':50s} {'wall [s]':>9s} {'sim-s/wall-s':>13s} {'vs LSODA':>9s} {'max |dw_b| [rad/s]':>19s} {'SSS':>6s}")
     lsoda = rows[1][1]

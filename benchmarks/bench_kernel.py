@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timing import cpu_description  # noqa: E402
 
 import baseline_kernel as old  # noqa: E402
 
@@ -178,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     R, T = a.realizations, a.seconds
     lw, lc = bench_lsoda(T)
+    print(f"# cpu: {cpu_description()}")
     print(f"# one step vs baseline kernel vs LSODA (R = {R}, {T:g} s per trajectory, best of {a.repeat}, interleaved)")
     print(f"{'path':34s} {'traj-s/wall-s':>14s} {'traj-s/cpu-s':>13s} {'vs baseline (cpu)':>18s} {'vs LSODA (cpu)':>15s}")
     print(f"{'LSODA (deterministic, 1 traj)':34s} {lw:14.0f} {lc:13.0f} {'':>18s} {1.0:15.1f}")

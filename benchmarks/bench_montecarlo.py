@@ -34,6 +34,9 @@ from drill_twin.core.batch import deterministic_run, realization_rng, run_batch
 from drill_twin.core.simulate import simulate
 from drill_twin.core.plant import make_plant
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from timing import cpu_description  # noqa: E402
+
 
 def _cfg():
     return load_twin_config(overrides={"strategy": "stiff", "set_speed_rpm": 120.0, "wob_kn": 245.0}, continuous=True)
@@ -155,7 +158,7 @@ def main() -> int:
         accuracy()
         return 0
     cores = len(os.sched_getaffinity(0))
-    print(f"machine: {cores} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+    print(f"machine: {cpu_description()}, load average {os.getloadavg()[0]:.2f} at start")
     print("                                              traj-s per wall-s   per CPU-s")
     lsoda = bench_lsoda(args.seconds)
     print(f"(a) LSODA (deterministic), one trajectory  : {lsoda[0]:12.1f} {lsoda[1]:14.1f}")

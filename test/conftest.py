@@ -48,7 +48,9 @@ def require_loopback_env() -> dict[str, str]:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "slow: long-running test (still run by make test)")
-    config.addinivalue_line("markers", "ros: starts real ROS 2 nodes over DDS on loopback")
+    config.addinivalue_line("markers", "ros: starts real ROS 2 nodes over DDS on loopback (the same as dds)")
+    for name, text in _KINDS.items():
+        config.addinivalue_line("markers", f"{name}: {text}")
 
 
 # Tests of real node processes over real DDS (marked ``ros``). No reruns: a test that passes
@@ -59,10 +61,41 @@ _DDS_MODULES = {"test_ros_health", "test_ros_lockstep", "test_ros_params", "test
                 "test_record", "test_play", "test_calibration_recovery"}
 
 
+# Every test has one kind (docs/testing.md): `make test-fast` runs `unit` and `numerics` that are
+# not `slow`; `make test` runs them all. A module's kind is set here or by its own pytestmark.
+_KINDS = {
+    "unit": "pure Python: config, I/O, CLIs, the view's state (no DDS, no long kernels)",
+    "numerics": "the compiled kernels against oracles and laws (also run under NUMBA_CPU_NAME=generic/haswell)",
+    "dds": "real ROS 2 nodes in real processes over DDS on loopback",
+    "browser": "headless Chromium against the dashboard",
+    "packaging": "colcon, the ament index, console scripts, launch files",
+}
+_MODULE_KIND = {
+    "test_view_browser": "browser",
+    "test_packaging": "packaging",
+    "test_step": "numerics", "test_normals": "numerics", "test_simd": "numerics", "test_kernel_cache": "numerics",
+    "test_kernel_speedups": "numerics", "test_core_dynamics": "numerics", "test_core_paper": "numerics",
+    "test_core_string": "numerics", "test_maps_faithfulness": "numerics", "test_calibration_core": "numerics",
+    "test_calibration_ou": "numerics", "test_plugin": "numerics",
+}
+
+
+def _kind(item: pytest.Item) -> str:
+    own = [m.name for m in item.iter_markers() if m.name in _KINDS]
+    if own:
+        return own[0]
+    module = getattr(item, "module", None)
+    name = module.__name__ if module is not None else ""
+    if name in _DDS_MODULES or "ros_env" in getattr(item, "fixturenames", ()) or item.get_closest_marker("ros"):
+        return "dds"
+    return _MODULE_KIND.get(name, "unit")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
-        module = getattr(item, "module", None)
-        if (module is not None and module.__name__ in _DDS_MODULES) or "ros_env" in getattr(item, "fixturenames", ()):
+        kind = _kind(item)
+        item.add_marker(getattr(pytest.mark, kind))
+        if kind == "dds":
             item.add_marker(pytest.mark.ros)
 
 

@@ -151,7 +151,7 @@ def test_clockwise_negative_log_gives_the_same_calibration(lab: dict, tmp_path: 
     assert "clockwise-negative" in text and "flipped" in text
     a, b = read_calibration(tmp_path / "a.yaml"), read_calibration(tmp_path / "b.yaml")
     for k in ("mu_s", "mu_c", "v_s_rad_s", "viscous_s_rad"):
-        assert b[k] == pytest.approx(a[k], rel=1e-9), k
+        assert b[k] == pytest.approx(a[k], rel=1e-6), k  # the optimiser's precision, not the CPU's last digits
     assert b["calibration.sign_stick_slip"] == -1.0
     # an explicit --sign +1 on the clockwise log refuses, naming the sign
     rc, _o, err = run(capsys, tmp_path / "c.yaml", "--stick-slip", str(lab["cw"]), *argv, "--sign", "+1")

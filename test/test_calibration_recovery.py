@@ -92,14 +92,19 @@ def test_fresh_logs_from_simulate_recover(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_shipped_bags_are_what_the_generator_makes(tmp_path: Path) -> None:
-    """bags/README.md says how the sample logs were made; regenerate one and compare."""
+    """bags/README.md says how the sample logs were made; regenerate one and compare.
+
+    The generator is the step (IEEE operations only, counter-based normals) and numpy's seeded
+    normals, so any CPU makes the same bits (docs/testing.md, "Portability"); 1e-6 is far above
+    that and far below what a changed model, seed or noise level gives (a stick-slip log is
+    chaotic: any change moves the samples by O(1) within seconds)."""
     gen = _load_generator()
     name, wob, seed = gen.LOGS[1]
     fresh = gen.make_log(wob, seed, duration_s=180.0)
     shipped = read_float_series(BAGS / name, list(fresh))
     for topic, (t_ns, values) in fresh.items():
         np.testing.assert_array_equal(shipped[topic].t_ns, t_ns)
-        np.testing.assert_allclose(shipped[topic].values, values, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(shipped[topic].values, values, rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.slow

@@ -28,8 +28,10 @@ def test_bit_torque_table2_values():
     p = BitRockParams()
     w = 4 * math.pi  # 120 rpm
     expected = 245e3 * 0.108 * 0.2290 * (math.tanh(0.4687 * w) + 8.0031 * w / (1 + 4.2250 * w * w))
-    assert bit_torque(w, 245e3, 0.108, p) == pytest.approx(expected, rel=1e-14)
-    assert bit_torque(-w, 245e3, 0.108, p) == pytest.approx(-expected, rel=1e-14)
+    # the step's tanh is within 3 ulp of libm's, and libm's own differs by platform: 1e-12 is far
+    # above both and far below any wrong coefficient (the table's values have 4-5 digits)
+    assert bit_torque(w, 245e3, 0.108, p) == pytest.approx(expected, rel=1e-12)
+    assert bit_torque(-w, 245e3, 0.108, p) == pytest.approx(-expected, rel=1e-12)
     # steep slope at rest (~5e4 N m s/rad at 245 kN): why explicit steps are ~1 ms
     slope = (bit_torque(1e-6, 245e3, 0.108, p) - bit_torque(-1e-6, 245e3, 0.108, p)) / 2e-6
     assert slope == pytest.approx(245e3 * 0.108 * 0.229 * (0.4687 + 8.0031), rel=1e-6)

@@ -18,8 +18,6 @@ from drill_twin.errors import ConfigError
 from drill_twin.maps import read_map
 from drill_twin.maps import MapSpec, compute_point, parse_range, prepare_out_dir, reference_point, run_map
 
-RTOL = 1e-9  # fast vs plain: rounding only (see test_batch.py)
-
 
 def _spec(**kw) -> MapSpec:
     base = dict(controller="stiff", rpm=(80.0, 120.0), wob_kn=(191.0, 245.0), stochastic=TABLE3,
@@ -54,8 +52,9 @@ def test_fast_path_matches_plain_path_per_grid_point():
     for g in range(spec.n_points):
         fast = compute_point(spec, g)
         plain = reference_point(spec, g)
-        assert fast.det_severity == pytest.approx(plain.det_severity, rel=RTOL, abs=1e-12), g
-        assert fast.severities == pytest.approx(plain.severities, rel=RTOL), g
+        # the same compiled step, in a batch and alone (simulate): the same bits
+        assert fast.det_severity == plain.det_severity, g
+        assert list(fast.severities) == list(plain.severities), g
         assert not fast.blowups and not plain.blowups
 
 

@@ -138,7 +138,8 @@ def test_existing_callers_keep_their_imports():
 
     assert MapResult is R and callable(run_map) and callable(compute_point) and callable(reference_point)
     assert POINTS_FILE == "points.jsonl" and SETTINGS_FILE == "settings.json" and len(FIELD_POINTS) == 2
-    assert {MapSpec, PointResult, Progress, assemble, parse_range, prepare_out_dir, stochastic_from_arg}
+    for obj in (MapSpec, PointResult, Progress, assemble, parse_range, prepare_out_dir, stochastic_from_arg):
+        assert obj.__module__.startswith("drill_twin.maps."), obj  # defined in the package, not a stand-in
 
 
 def test_cli_start_modes_match_the_spec():

@@ -82,7 +82,8 @@ def test_sigint_closes_a_readable_bag_and_discovers_user_types(tmp_path: Path) -
         # the recorder knows top_drive/speed's type; custom/count's type it must find in the graph
         probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
         probe.wait_for_subscribers(f"{ns}/custom/count", timeout=30)
-        probe.spin_for(1.5)  # let the stream flow
+        start = state["i"]  # let 150 messages flow (counted, not timed)
+        probe.spin_until(lambda: state["i"] >= start + 150, 60, "150 messages published", procs=[rec])
         _stop_and_await_acks(probe, state)
         assert rec.stop(signal.SIGINT) == 0, rec.output()
         log = rec.output()
@@ -116,7 +117,8 @@ def test_kill_9_loses_at_most_the_last_second_and_repair_restores_metadata(tmp_p
     ) as rec:
         state = _publishers(probe)
         probe.wait_for_subscribers(f"{ns}/top_drive/speed", timeout=30)
-        probe.spin_for(2.5)
+        start = state["i"]  # 250 messages (~2.5 s at 100 Hz): several flushes of 0.5 s, counted, not timed
+        probe.spin_until(lambda: state["i"] >= start + 250, 60, "250 messages published", procs=[rec])
         rec.kill()
         t_kill = state["last"]  # the last value published before the kill
     assert not (out / "metadata.yaml").exists()

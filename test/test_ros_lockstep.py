@@ -199,7 +199,9 @@ def test_a_reader_of_top_drive_speed_is_not_taken_for_the_controller(tmp_path, r
             # the plant's writer has matched the decoy (it is the only reader of top_drive/speed)
             probe.spin_until(lambda: probe.node.count_publishers("top_drive/speed") == 1, 60, "the plant's writer",
                              procs=[plant])
-            probe.spin_for(1.0)
+            # the plant is in its wait for a controller (it says so after 2 s of waiting) and has sent nothing
+            probe.spin_until(lambda: "waiting for a controller" in plant.output(), 60, "the plant's wait",
+                             procs=[plant])
             assert len(top) == 0, "the plant started without a controller"
             with start_controller() as ctrl:
                 probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish its duration", procs=[plant])

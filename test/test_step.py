@@ -1,10 +1,12 @@
 """The one compiled step against the plain-numpy oracle (test/oracle.py), and its guarantees.
 
-Tolerances: the step adds the six nonzeros of each row of the system matrix and uses a
-vectorised tanh within 3 ulp of libm's; the oracle multiplies densely with BLAS and calls
-libm. They differ by rounding only: severity and final state agree to 1e-9 relative after
-tens of thousands of steps (measured ~1e-12..1e-10); with the same normal draws the
-stochastic runs agree to the same tolerance.
+Tolerances (docs/testing.md): the step adds the six nonzeros of each row of the system matrix
+and uses a vectorised tanh within 3 ulp of libm's; the oracle multiplies densely with BLAS and
+calls libm. They differ by rounding only. Largest relative difference of severity, final state
+and bit speed over every case here after 12 s (12,000 steps): 1.05e-12 on an AMD EPYC (AVX2),
+up to 1e-10 measured earlier on an AVX-512 machine; RTOL = 1e-8 keeps a margin of 100x over the
+larger, and a wrong coefficient or law moves them by 1e-6 or more. With the same normal draws
+the stochastic runs agree to the same tolerance (measured 2.8e-13 here).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from drill_twin.core.state import StateLayout
 from drill_twin.errors import BlowUpError
 from oracle import law_torque, oracle_simulate
 
-RTOL = 1e-9
+RTOL = 1e-8
 STRIBECK = BitRockParams(law="stribeck", mu_s=0.5, mu_c=0.25, v_s_rad_s=5.0, viscous_s_rad=0.002)
 LINEAR = BitRockParams(law="linear", mu_s=0.5, gamma_s_rad=0.02, mu_min=0.2)
 

@@ -10,6 +10,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -193,9 +194,14 @@ def test_events_stream_and_read_only(dashboard):
                 events.append(json.loads(line[6:]))
                 if len(events) == 3:
                     break
+        assert srv.clients == 1  # this stream, counted while it is open
     assert events[0]["reset"] and len(events[0]["rows"]) >= 19
     assert all(not e["reset"] for e in events[1:]) and sum(len(e["rows"]) for e in events[1:]) <= 1
-    assert srv.clients == 1 or srv.clients == 0
+    # a closed stream is noticed at the server's next event (one a second at the least)
+    bound = time.monotonic() + 30
+    while srv.clients != 0:
+        assert time.monotonic() < bound, f"{srv.clients} client(s) still counted after the close"
+        time.sleep(0.02)
     for method in ("POST", "PUT", "DELETE"):
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(urllib.request.Request(srv.url, method=method, data=b"x"), timeout=10)

@@ -155,6 +155,7 @@ def test_without_top_torque_the_rig_inertia_is_kept_with_a_warning(surface_bag: 
     (("--identify-string", "--top-speed-topic", "top_drive/speed", "--top-speed-unit", "rad/s"),
      ("--top-speed-unit", "rpm")),  # the log is in rpm: a top speed 9.5x the bit's
     (("--identify-string", *SURFACE, "--top-torque-topic", "dmm/wob"), ("top inertia",)),  # not a torque
+    (("--identify-string", *SURFACE, "--sample-rate-hz", "1000"), ("--sample-rate-hz",)),
 ])
 def test_bad_identification_input_is_one_error_line(surface_bag: Path, tmp_path: Path, argv: tuple[str, ...],
                                                      words: tuple[str, ...]) -> None:

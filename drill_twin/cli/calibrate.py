@@ -406,6 +406,9 @@ def run(args: argparse.Namespace) -> int:
     base, rig_out, string_file, r_string = resolve_rig(args)
     r_bit = args.bit_radius_m if args.bit_radius_m is not None else r_string
     derived: Path | None = None
+    if args.identify_string and args.sample_rate_hz is not None:
+        raise ConfigError("--identify-string pairs the top speed with the bit speed by their time stamps; drop "
+                          "--sample-rate-hz (or re-stamp the log with 'drill-twin bag import')")
     if args.identify_string and not args.top_speed_topic:
         raise ConfigError("--identify-string needs the top drive's logged speed: give --top-speed-topic T (and "
                           "--top-speed-unit rpm|rad/s); the string is identified from the top and bit speeds and TOB")

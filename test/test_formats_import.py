@@ -191,30 +191,37 @@ def test_witsml_elapsed_time_and_depth_logs(tmp_path: Path, capsys: pytest.Captu
 
 # --------------------------------------------------------------------------- DLIS (dliswriter)
 _DLIS_SCRIPT = """
-import sys, numpy as np
+import json, sys, numpy as np
 from dliswriter import DLISFile
-d = np.load(sys.argv[2])
+spec = json.load(open(sys.argv[2]))
+d = np.load(sys.argv[3])
 f = DLISFile()
 lf = f.add_logical_file()
 lf.add_origin("ORIGIN")
-chans = [lf.add_channel(n, data=d[n], units=u) for n, u in zip(sys.argv[5::2], sys.argv[6::2])]
-lf.add_frame(sys.argv[3], channels=tuple(chans), index_type=sys.argv[4])
+for frame, index_type, chans in spec:
+    objs = [lf.add_channel(n, data=d[frame + "/" + n], units=u, dataset_name=frame + "/" + n) for n, u in chans]
+    lf.add_frame(frame, channels=tuple(objs), index_type=index_type)
 f.write(sys.argv[1], output_chunk_size=2**20)  # its default allocates a 4 GiB buffer
 """
 
 
-def _write_dlis(path: Path, frame: str, index_type: str, channels: list[tuple[str, str, np.ndarray]]) -> Path:
-    """A DLIS file written by dliswriter (in a child process: its progress bar keeps the
-    stderr it first saw, which pytest's capture closes between tests)."""
+def _write_dlis(path: Path, frame: str, index_type: str, channels: list[tuple[str, str, np.ndarray]],
+                more: tuple[tuple[str, str, list[tuple[str, str, np.ndarray]]], ...] = ()) -> Path:
+    """A DLIS file written by dliswriter, one frame per (name, index type, channels) (in a child
+    process: its progress bar keeps the stderr it first saw, which pytest's capture closes)."""
+    import json
     import subprocess
     import sys
 
+    frames = ((frame, index_type, channels), *more)
     data = path.with_suffix(".npz")
-    np.savez(data, **{n: v for n, _u, v in channels})
-    args = [a for n, u, _v in channels for a in (n, u)]
-    subprocess.run([sys.executable, "-c", _DLIS_SCRIPT, str(path), str(data), frame, index_type, *args], check=True,
+    np.savez(data, **{f"{fr}/{n}": v for fr, _t, ch in frames for n, _u, v in ch})
+    spec = path.with_suffix(".json")
+    spec.write_text(json.dumps([[fr, t, [[n, u] for n, u, _v in ch]] for fr, t, ch in frames]))
+    subprocess.run([sys.executable, "-c", _DLIS_SCRIPT, str(path), str(spec), str(data)], check=True,
                    capture_output=True)
     return path
+
 
 def test_dlis_written_by_dliswriter_imports_by_content(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     s = _surface(150)
@@ -428,3 +435,34 @@ def test_windows_1252_export_and_binary_junk(tmp_path: Path, capsys: pytest.Capt
     junk.write_bytes(bytes(range(256)) * 4)
     _one_error(*_cli(capsys, "bag", "import", str(junk), "--out", str(tmp_path / "c"))[::2],
                r"not a LAS, WITSML or DLIS file, and not text for a CSV")
+
+
+def test_dlis_frame_and_witsml_log_are_chosen_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    s = _surface(40)
+    path = _write_dlis(tmp_path / "two.dlis", "SLOW", "NON-STANDARD", [("TIME", "s", s["t"]), ("SRPM", "rpm", s["rpm"])],
+                       more=(("FAST", "NON-STANDARD", [("TIME", "ms", s["t"] * 100), ("STOR", "kN.m", s["tq"])]),))
+    rc, out, err = _cli(capsys, "bag", "import", str(path), "--out", str(tmp_path / "a"))
+    assert rc == 0, err
+    assert "2 frames in the file: read frame SLOW" in out and "give --frame NAME for another (FAST)" in out
+    rc, out, err = _cli(capsys, "bag", "import", str(path), "--out", str(tmp_path / "b"), "--frame", "FAST")
+    assert rc == 0, err
+    got = read_float_series(tmp_path / "b", ["STOR"])["STOR"]
+    assert int(np.diff(got.t_ns)[0]) == 10_000_000 and topic_units(tmp_path / "b") == {"/STOR": "kN.m"}
+    _one_error(*_cli(capsys, "bag", "import", str(path), "--out", str(tmp_path / "c"), "--frame", "NOPE")[::2],
+               r"no frame 'NOPE'; the frames are: SLOW, FAST")
+    _one_error(*_cli(capsys, "bag", "import", str(path), "--out", str(tmp_path / "c"), "--log", "x")[::2],
+               r"--log: only for WITSML files; .* is DLIS")
+    doc = _witsml([f"{k * 0.5},{100 + k},{5},{30}" for k in range(4)], "elapsed time")
+    two = doc.replace("</log>\n</logs>", "</log>\n" + doc[doc.index("  <log "):doc.index("</logs>")]
+                      .replace('uid="L-0001"', 'uid="L-0002"').replace("Surface 1 s data", "Second log")
+                      .replace(">100<", ">7<").replace(",100,", ",7,") + "</logs>")
+    f = tmp_path / "two.xml"
+    f.write_text(two)
+    rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "w1"))
+    assert rc == 0 and "2 logs in the file ('Surface 1 s data', 'Second log'): importing the first" in out
+    rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "w2"), "--log", "L-0002")
+    assert rc == 0, err
+    assert read_float_series(tmp_path / "w2", ["RPM"])["RPM"].values[0] == 7.0
+    assert read_float_series(tmp_path / "w1", ["RPM"])["RPM"].values[0] == 100.0
+    _one_error(*_cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "w3"), "--log", "nope")[::2],
+               r"no log named 'nope' \(name or uid\); the logs are 'Surface 1 s data', 'Second log'")

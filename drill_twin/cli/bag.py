@@ -61,6 +61,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     pm.add_argument("--decimal", choices=(".", ","), default=".", help="CSV: decimal mark (default .)")
     pm.add_argument("--units-row", action="store_true", default=None,
                     help="CSV: the second row holds units (default: detected when none of its cells is a number)")
+    pm.add_argument("--log", default=None, metavar="NAME",
+                    help="WITSML: the log to import, by name or uid (default: the first)")
+    pm.add_argument("--frame", default=None, metavar="NAME",
+                    help="DLIS: the frame to import (default: the first time-indexed one)")
     pm.set_defaults(func=run_import)
 
 
@@ -148,6 +152,10 @@ def run_import(args: argparse.Namespace) -> int:
         if given:
             raise BagError(f"{', '.join(given)}: only for CSV files; {args.csv} is {kind.upper()}")
         csv_opts = {}
+    for flag, value, fmt in (("--log", args.log, "witsml"), ("--frame", args.frame, "dlis")):
+        if value is not None and kind != fmt:
+            raise BagError(f"{flag}: only for {fmt.upper()} files; {args.csv} is {kind.upper()}")
+    csv_opts.update({k: v for k, v in (("log", args.log), ("frame", args.frame)) if v is not None})
     report: list[str] = []
     bag = import_log(args.csv, args.out, fmt=args.format, rename=rename, nulls=args.null, t0_ns=args.t0_ns,
                      report=report, time_unit=args.time_unit, **csv_opts)

@@ -23,10 +23,11 @@ from .fieldlog import Channel, FieldLog
 __all__ = ["read_dlis"]
 
 
-def read_dlis(path: str | os.PathLike[str], time_unit: str | None = None) -> FieldLog:
-    """Read the first time-indexed frame of a DLIS file; ``time_unit`` (s, ms, us, ns) for
-    an index that states no unit, and must agree with one it states. dlisio's warnings (odd
-    strings, non-standard units) become one note instead of lines on stderr."""
+def read_dlis(path: str | os.PathLike[str], time_unit: str | None = None, frame: str | None = None) -> FieldLog:
+    """Read the frame named ``frame`` of a DLIS file, else its first time-indexed frame;
+    ``time_unit`` (s, ms, us, ns) for an index that states no unit, and must agree with one
+    it states. dlisio's warnings (odd strings, non-standard units) become one note instead
+    of lines on stderr."""
     p = Path(path)
     if not p.is_file():
         raise BagError(f"no such DLIS file: {p}")
@@ -34,7 +35,7 @@ def read_dlis(path: str | os.PathLike[str], time_unit: str | None = None) -> Fie
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         try:
-            log = _read(p, time_unit)
+            log = _read(p, time_unit, frame)
         except BagError:
             raise
         except Exception as err:  # noqa: BLE001 - dlisio raises several types for a damaged file
@@ -52,7 +53,7 @@ def _s(v: object) -> str:
     return (v.decode("latin-1") if isinstance(v, bytes) else str(v or "")).strip()
 
 
-def _read(p: Path, time_unit: str | None) -> FieldLog:
+def _read(p: Path, time_unit: str | None, want: str | None) -> FieldLog:
     from dlisio import dlis
 
     from .units import TIME_UNITS_NS, time_unit_ns
@@ -68,7 +69,12 @@ def _read(p: Path, time_unit: str | None) -> FieldLog:
                 unit = _s(idx.units)
                 is_time = time_unit_ns(unit) is not None or str(fr.index_type or "").upper() == "TIME"
                 found.append((fr.name, fr.index_type, idx.name, unit))
+                if want is not None and fr.name != want:
+                    continue
                 if not is_time:
+                    if want is not None:
+                        raise BagError(f"{p}: frame {want} is indexed by {idx.name} [{unit or 'no unit'}], type "
+                                       f"{fr.index_type or '-'}: bag import needs a time-indexed frame")
                     continue
                 curves = fr.curves()
                 ns = time_unit_ns(unit) if unit else None
@@ -96,12 +102,16 @@ def _read(p: Path, time_unit: str | None) -> FieldLog:
                         continue
                     chans.append(Channel(ch.name, _s(ch.units), np.asarray(col, dtype=np.float64)))
                 n_frames = sum(len(f.frames) for f in files)
-                if n_frames > 1:
-                    notes.append(f"note: {n_frames} frames in the file: read frame {fr.name} (index {idx.name})")
+                if n_frames > 1 and want is None:
+                    others = ", ".join(str(f.name) for lf2 in files for f in lf2.frames if f.name != fr.name)
+                    notes.append(f"note: {n_frames} frames in the file: read frame {fr.name} (index {idx.name}); "
+                                 f"give --frame NAME for another ({others})")
                 unit_name = next(k for k, v in TIME_UNITS_NS.items() if v == ns)
                 return FieldLog(str(p), "dlis", idx.name, unit_name, t_ns, tuple(chans),
                                 np.zeros(len(t_ns), dtype=np.int64), tuple(notes))
     if not found:
         raise BagError(f"{p}: the DLIS file has no frame with channels")
+    if want is not None:
+        raise BagError(f"{p}: no frame {want!r}; the frames are: {', '.join(str(n) for n, *_ in found)}")
     listing = "; ".join(f"{n} (index {i} [{u or 'no unit'}], type {ty or '-'})" for n, ty, i, u in found)
     raise BagError(f"{p}: no time-indexed frame (bag import needs time series); the frames are: {listing}")

@@ -102,7 +102,9 @@ def sniff_format(path: str | os.PathLike[str]) -> str:
 
 
 def read_field_log(path: str | os.PathLike[str], fmt: str = "auto", **csv_options: object) -> FieldLog:
-    """Read ``path`` with the reader of ``fmt`` (``auto``: :func:`sniff_format`)."""
+    """Read ``path`` with the reader of ``fmt`` (``auto``: :func:`sniff_format`); ``csv_options``
+    are the CSV reader's, besides ``time_unit`` (every format), ``log`` (WITSML: the log's name
+    or uid) and ``frame`` (DLIS: the frame's name)."""
     kind = sniff_format(path) if fmt == "auto" else fmt
     if kind not in FORMATS:
         raise BagError(f"unknown log format {fmt!r} (use auto, {', '.join(FORMATS)})")
@@ -113,14 +115,16 @@ def read_field_log(path: str | os.PathLike[str], fmt: str = "auto", **csv_option
     if kind == "witsml":
         from .witsml import read_witsml
 
-        return read_witsml(path, time_unit=csv_options.get("time_unit"))  # type: ignore[arg-type]
+        return read_witsml(path, time_unit=csv_options.get("time_unit"),  # type: ignore[arg-type]
+                           log_name=csv_options.get("log"))  # type: ignore[arg-type]
     if kind == "dlis":
         from .dlis import read_dlis
 
-        return read_dlis(path, time_unit=csv_options.get("time_unit"))  # type: ignore[arg-type]
+        return read_dlis(path, time_unit=csv_options.get("time_unit"),  # type: ignore[arg-type]
+                         frame=csv_options.get("frame"))  # type: ignore[arg-type]
     from .csvlog import read_csv_log
 
-    return read_csv_log(path, **csv_options)  # type: ignore[arg-type]
+    return read_csv_log(path, **{k: v for k, v in csv_options.items() if k not in ("log", "frame")})  # type: ignore
 
 
 _ISO = re.compile(r"^(\d{4})-(\d{2})-(\d{2})(?:[T ](\d{2}):(\d{2})(?::(\d{2})(?:[.,](\d+))?)?)?"

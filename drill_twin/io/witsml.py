@@ -48,9 +48,10 @@ def _float_or_none(text: str) -> float | None:
         return None
 
 
-def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None) -> FieldLog:
-    """Read the first ``<log>`` of a WITSML 1.4.1.1 ``<logs>`` document (time-indexed);
-    ``time_unit`` (s, ms, us, ns) for an ``elapsed time`` index that states no unit."""
+def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None, log_name: str | None = None) -> FieldLog:
+    """Read a ``<log>`` of a WITSML 1.4.1.1 ``<logs>`` document (time-indexed): the one whose
+    ``name`` or ``uid`` is ``log_name``, else the first; ``time_unit`` (s, ms, us, ns) for an
+    ``elapsed time`` index that states no unit."""
     from .units import TIME_UNITS_NS, time_unit_ns
 
     p = Path(path)
@@ -68,11 +69,18 @@ def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None) -> F
     logs = [root] if _local(root.tag) == "log" else _children(root, "log")
     if not logs:
         raise BagError(f"{p}: a WITSML <{_local(root.tag)}> document with no <log>")
-    log = logs[0]
+    names = ", ".join(repr(_text(_child(lg, "name")) or lg.get("uid", "?")) for lg in logs)
     notes = []
-    if len(logs) > 1:
-        names = ", ".join(repr(_text(_child(lg, "name")) or lg.get("uid", "?")) for lg in logs)
-        notes.append(f"warning: {len(logs)} logs in the file ({names}): importing the first only")
+    if log_name is not None:
+        chosen = [lg for lg in logs if log_name in (_text(_child(lg, "name")), lg.get("uid"))]
+        if not chosen:
+            raise BagError(f"{p}: no log named {log_name!r} (name or uid); the logs are {names}")
+        log = chosen[0]
+    else:
+        log = logs[0]
+        if len(logs) > 1:
+            notes.append(f"warning: {len(logs)} logs in the file ({names}): importing the first only (give --log NAME "
+                         "for another)")
     index_type = _text(_child(log, "indexType")).lower()
     if index_type and index_type not in ("date time", "elapsed time"):
         raise BagError(f"{p}: the log is indexed by {index_type!r}: bag import needs a time log (indexType "

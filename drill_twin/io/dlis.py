@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BagError
-from .fieldlog import Channel, FieldLog
+from .fieldlog import Channel, FieldLog, index_time_unit
 
 __all__ = ["read_dlis"]
 
@@ -56,7 +56,7 @@ def _s(v: object) -> str:
 def _read(p: Path, time_unit: str | None, want: str | None) -> FieldLog:
     from dlisio import dlis
 
-    from .units import TIME_UNITS_NS, time_unit_ns
+    from .units import time_unit_ns
 
     notes: list[str] = []
     found = []
@@ -77,18 +77,9 @@ def _read(p: Path, time_unit: str | None, want: str | None) -> FieldLog:
                                        f"{fr.index_type or '-'}: bag import needs a time-indexed frame")
                     continue
                 curves = fr.curves()
-                ns = time_unit_ns(unit) if unit else None
-                if time_unit is not None:
-                    if time_unit not in TIME_UNITS_NS:
-                        raise BagError(f"unknown time unit {time_unit!r} (use s, ms, us or ns)")
-                    if ns is not None and ns != TIME_UNITS_NS[time_unit]:
-                        raise BagError(f"{p}: --time-unit {time_unit} contradicts frame {fr.name}'s index "
-                                       f"{idx.name} [{unit}]; leave --time-unit out to use the file's")
-                    ns = TIME_UNITS_NS[time_unit]
-                if not ns:
-                    notes.append(f"note: frame {fr.name}'s index {idx.name} states no unit: read in s "
-                                 "(give --time-unit)")
-                ns = ns or TIME_UNITS_NS["s"]
+                ns, unit_name, note = index_time_unit(unit, time_unit, f"frame {fr.name}'s index {idx.name}", p)
+                if note:
+                    notes.append(note)
                 t = np.asarray(curves[idx.name], dtype=np.float64)
                 if not np.all(np.isfinite(t)):
                     raise BagError(f"{p}: frame {fr.name}: the index {idx.name} has non-finite values")
@@ -106,7 +97,6 @@ def _read(p: Path, time_unit: str | None, want: str | None) -> FieldLog:
                     others = ", ".join(str(f.name) for lf2 in files for f in lf2.frames if f.name != fr.name)
                     notes.append(f"note: {n_frames} frames in the file: read frame {fr.name} (index {idx.name}); "
                                  f"give --frame NAME for another ({others})")
-                unit_name = next(k for k, v in TIME_UNITS_NS.items() if v == ns)
                 return FieldLog(str(p), "dlis", idx.name, unit_name, t_ns, tuple(chans),
                                 np.zeros(len(t_ns), dtype=np.int64), tuple(notes))
     if not found:

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from ..errors import BagError
 
 __all__ = ["Channel", "FieldLog", "FORMATS", "DEFAULT_NULLS", "sniff_format", "read_field_log", "import_log",
-           "parse_iso8601_ns", "MAX_NS"]
+           "parse_iso8601_ns", "index_time_unit", "MAX_NS"]
 
 #: Values taken as "no sample" unless ``nulls`` says otherwise (LAS's customary NULL, and -9999).
 DEFAULT_NULLS: tuple[float, ...] = (-999.25, -9999.0)
@@ -152,6 +152,27 @@ def parse_iso8601_ns(text: str) -> tuple[int, bool] | None:
         off_min = int(digits[:2]) * 60 + (int(digits[2:4]) if len(digits) > 2 else 0)
         ns -= sign * off_min * 60_000_000_000
     return ns, tz is not None
+
+
+def index_time_unit(stated: str, given: str | None, what: str, src: object) -> tuple[int, str, str]:
+    """(ns per unit, the unit's name, a note or '') of a numeric time index whose file states
+    ``stated`` ('' when none) and for which the CLI gave ``given`` (``--time-unit``; None when
+    left out). A flag that contradicts the file is an error; with neither, seconds and a note.
+    ``what`` names the index in messages (``the index curve TIME``)."""
+    from .units import TIME_UNITS_NS, time_unit_ns
+
+    ns = time_unit_ns(stated) if stated else None
+    if given is not None:
+        if given not in TIME_UNITS_NS:
+            raise BagError(f"unknown time unit {given!r} (use s, ms, us or ns)")
+        if ns is not None and ns != TIME_UNITS_NS[given]:
+            raise BagError(f"{src}: --time-unit {given} contradicts {what} [{stated}]; leave --time-unit out to use "
+                           "the file's")
+        ns = TIME_UNITS_NS[given]
+    note = ""
+    if ns is None:
+        ns, note = TIME_UNITS_NS["s"], f"note: {what} states no unit: read in s (give --time-unit)"
+    return ns, next(k for k, v in TIME_UNITS_NS.items() if v == ns), note
 
 
 def _null_mask(values: NDArray[np.float64], nulls: Sequence[float]) -> NDArray[np.bool_]:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BagError
-from .fieldlog import Channel, FieldLog
+from .fieldlog import Channel, FieldLog, index_time_unit
 
 __all__ = ["read_las"]
 
@@ -41,7 +41,7 @@ def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> Fiel
     that states no unit, and must agree with one it states."""
     import lasio
 
-    from .units import TIME_UNITS_NS, canonical_unit, time_unit_ns
+    from .units import time_unit_ns
 
     p = Path(path)
     logging.getLogger("lasio").setLevel(logging.ERROR)  # its "engine" chatter is not the user's business
@@ -62,17 +62,8 @@ def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> Fiel
         kind = "depth" if unit.lower() in _DEPTH_UNITS or idx.mnemonic.upper().startswith("DEP") else "not time"
         raise BagError(f"{p}: the index curve {idx.mnemonic} is in {unit!r} ({kind}): bag import needs a "
                        f"time-indexed log (index unit s, ms, min ...)")
-    if time_unit is not None:
-        if time_unit not in TIME_UNITS_NS:
-            raise BagError(f"unknown time unit {time_unit!r} (use s, ms, us or ns)")
-        if ns is not None and ns != TIME_UNITS_NS[time_unit]:
-            raise BagError(f"{p}: --time-unit {time_unit} contradicts the index curve {idx.mnemonic} [{unit}]; leave "
-                           "--time-unit out to use the file's")
-        ns = TIME_UNITS_NS[time_unit]
-    notes = []
-    if ns is None:
-        ns = TIME_UNITS_NS["s"]
-        notes.append(f"note: the index curve {idx.mnemonic} states no unit: read in s (give --time-unit)")
+    ns, unit_name, note = index_time_unit(unit, time_unit, f"the index curve {idx.mnemonic}", p)
+    notes = [note] if note else []
     null = las.well["NULL"].value if "NULL" in las.well else None
     try:
         nulls = (float(null),) if null not in (None, "") else ()
@@ -89,6 +80,5 @@ def read_las(path: str | os.PathLike[str], time_unit: str | None = None) -> Fiel
                      for c in curves[1:])
     if any(c.mnemonic.endswith(":1") for c in curves):
         notes.append("note: duplicate curve mnemonics were numbered by lasio (NAME:1, NAME:2)")
-    unit_name = canonical_unit(unit) if unit else time_unit or "s"
-    return FieldLog(str(p), "las", idx.mnemonic, unit_name or "s", t_ns, channels,
+    return FieldLog(str(p), "las", idx.mnemonic, unit_name, t_ns, channels,
                     np.zeros(len(t_ns), dtype=np.int64), tuple(notes))

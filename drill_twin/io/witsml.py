@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BagError
-from .fieldlog import Channel, FieldLog, parse_iso8601_ns
+from .fieldlog import Channel, FieldLog, index_time_unit, parse_iso8601_ns
 
 __all__ = ["read_witsml"]
 
@@ -52,7 +52,7 @@ def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None, log_
     """Read a ``<log>`` of a WITSML 1.4.1.1 ``<logs>`` document (time-indexed): the one whose
     ``name`` or ``uid`` is ``log_name``, else the first; ``time_unit`` (s, ms, us, ns) for an
     ``elapsed time`` index that states no unit."""
-    from .units import TIME_UNITS_NS, time_unit_ns
+    from .units import time_unit_ns
 
     p = Path(path)
     try:
@@ -128,20 +128,11 @@ def read_witsml(path: str | os.PathLike[str], time_unit: str | None = None, log_
     unit_name = ""
     if not date_time:
         iu = unit_of[ti]
-        ns = time_unit_ns(iu) if iu else None  # type: ignore[assignment]
-        if iu and ns is None:
+        if iu and time_unit_ns(iu) is None:
             raise BagError(f"{p}: the index {index} is in {iu!r}, not a time unit")
-        if time_unit is not None:
-            if time_unit not in TIME_UNITS_NS:
-                raise BagError(f"unknown time unit {time_unit!r} (use s, ms, us or ns)")
-            if ns and ns != TIME_UNITS_NS[time_unit]:
-                raise BagError(f"{p}: --time-unit {time_unit} contradicts the index {index} [{iu}]; leave --time-unit "
-                               "out to use the file's")
-            ns = TIME_UNITS_NS[time_unit]
-        if not ns:
-            notes.append(f"note: the index {index} states no unit: read in s (give --time-unit)")
-        ns = ns or TIME_UNITS_NS["s"]
-        unit_name = next(k for k, v in TIME_UNITS_NS.items() if v == ns)
+        ns, unit_name, note = index_time_unit(iu, time_unit, f"the index {index}", p)
+        if note:
+            notes.append(note)
     naive = False
     values = np.full((len(mnemonics), n), np.nan)
     for r, cells in enumerate(rows):

@@ -1,5 +1,7 @@
 """The live twin offline: the ensemble Kalman filter must earn its keep (issue 17, part 4).
 
+Figures (the same cases): ``.venv/bin/python benchmarks/bench_estimator.py --accuracy``.
+
 The truth is the plant (the sampled stiff loop at 100 Hz that ``plant_node`` + ``controller_node``
 run, stochastic Table 3, seed 3, 120 rpm, 245 kN, from rest) with its rock 20 % stronger or weaker
 than the estimator's nominal model, or with another law. The estimator joins 20 s in, knowing
@@ -27,6 +29,8 @@ from drill_twin.core.severity import severity
 from drill_twin.core.simulate import simulate
 from drill_twin.errors import ConfigError
 
+pytestmark = pytest.mark.numerics  # the compiled step over 90 s of 64 members per case
+
 TRUTH_S = 110.0  # the severity window (60 s) after the judged start
 JOIN_S = 20.0
 JUDGE_FROM_S = JOIN_S + 30.0
@@ -51,14 +55,17 @@ def truth(rock: float, law: str = "eq5"):
     return simulate(cfg, TRUTH_S, start="spinup", seed=3)
 
 
-def follow(tr, *, open_loop: bool = False, **settings) -> dict[str, float]:
-    """Run the estimator on the truth's surface samples from JOIN_S on and judge it from JUDGE_FROM_S."""
+def follow(tr, *, open_loop: bool = False, torque=None, speed=None, **settings) -> dict[str, float]:
+    """Run the estimator on the truth's surface samples (or the ``torque``/``speed`` sensors' readings of
+    them) from JOIN_S on and judge it from JUDGE_FROM_S."""
+    torque = tr.torque_top if torque is None else torque
+    speed = tr.w_top if speed is None else speed
     cfg = model_config()
     est = EnsembleEstimator(cfg, EstimatorConfig(**settings), PERIOD_S)
     k0 = int(round(JOIN_S / PERIOD_S))
     rows = []
     for k in range(k0 + 1, tr.t.size):  # torque_top[k]: applied over (k-1, k]; w_top[k]: measured at k
-        e = est.step(float(tr.torque_top[k]), None if open_loop else float(tr.w_top[k]))
+        e = est.step(float(torque[k]), None if open_loop else float(speed[k]))
         rows.append((tr.t[k], e.bit_speed_rad_s, e.bit_speed_std_rad_s, e.severity, tr.w_bit[k]))
     a = np.array(rows)
     m = a[:, 0] >= JUDGE_FROM_S - 1e-9
@@ -103,6 +110,26 @@ def test_stronger_rock_the_filter_tracks_the_stick_slip():
     assert s["rms"] <= 2.5, s
     assert s["rms"] <= 0.5 * o["rms"], (s, o)
     assert s["rock_factor"] > 1.1, s  # it found the rock stronger
+
+
+def test_real_surface_sensors_weaker_rock():
+    """The surface as a rig logs it: the torque through a 30 ms first-order sensor lag with 1 % noise,
+    the top speed with coloured (AR(1), 0.2 s) noise of 0.05 rad/s. The bar still holds."""
+    tr = truth(0.8)
+    rng = np.random.default_rng(11)
+    n = tr.t.size
+    a = math.exp(-PERIOD_S / 0.2)
+    e = rng.normal(0.0, 0.05 * math.sqrt(1 - a * a), n)
+    noise = np.zeros(n)
+    for k in range(1, n):
+        noise[k] = a * noise[k - 1] + e[k]
+    b = math.exp(-PERIOD_S / 0.03)
+    lagged = np.empty(n)
+    lagged[0] = tr.torque_top[0]
+    for k in range(1, n):
+        lagged[k] = b * lagged[k - 1] + (1 - b) * tr.torque_top[k]
+    s = follow(tr, torque=lagged * (1 + 0.01 * rng.standard_normal(n)), speed=tr.w_top + noise)
+    assert passes(s), s
 
 
 @pytest.mark.parametrize("rock", [0.8, 1.2])

@@ -100,9 +100,10 @@ def test_identified_string_recovers_the_rig(identified: tuple[Path, str]) -> Non
         assert meta[f"calibration.identify.{fit}.j_bit_kg_m2"] == pytest.approx(truth["j_disk_kg_m2"], rel=0.10)
         assert 0.5 < meta[f"calibration.identify.{fit}.r2"] <= 1.0
     assert meta["calibration.identify.ee.k_std"] > 0 and meta["calibration.identify.oe.k_std"] > 0
-    # the top inertia from the top torque: within 20 % (the top sensors' filters differ from the bit's;
-    # docs/calibration.md gives the measured bias)
-    assert cfg.string.ir_kg_m2 == pytest.approx(truth["j_motor_kg_m2"], rel=0.20)
+    # the top inertia from the top torque: within 15 % (-5 to -14 % over six seeded logs: the sensors'
+    # unequal lags, fitted but not fully; docs/calibration.md)
+    assert cfg.string.ir_kg_m2 == pytest.approx(truth["j_motor_kg_m2"], rel=0.15)
+    assert 0.0 < meta["calibration.identify.top.delay_s"] < 0.01  # the bit channels lag more (25/20 Hz vs 40/60 Hz)
     assert "equation error: k = " in text and "output error:   k = " in text and "Ir = " in text
     assert text.count("R^2") >= 3 and text.count("+-") >= 7
 

@@ -578,7 +578,8 @@ def _identify(args: argparse.Namespace, ss: LogData, res: CalibrationResult, r_b
               f"{o.segments} segments of {o.segment_s:.3g} s)")
     if ident.top is not None:
         tp = ident.top
-        print(f"  top end:        Ir = {tp.ir:.4g} +- {tp.ir_std:.2g} kg m^2  R^2 {tp.r2:.4f} (top torque)")
+        print(f"  top end:        Ir = {tp.ir:.4g} +- {tp.ir_std:.2g} kg m^2  R^2 {tp.r2:.4f} (top torque; the bit "
+              f"channels fitted to lag the top's by {1e3 * tp.delay_s:.2g} ms)")
     print(f"  the twin gets ({ident.source}): k = {ident.k:.4g} N m/rad, J = {ident.J:.4g} kg m^2, c = {ident.c:.4g} "
           f"N m s/rad (bit end against a fixed top: {math.sqrt(ident.k / ident.J) / (2 * math.pi):.3g} Hz)")
     for w in ident.warnings:

@@ -29,7 +29,8 @@ The twin gets the equation-error k, J (no law enters them) and c (the output err
 equation error's comes out negative); the output error checks them.
 
 With the top torque logged, the top inertia follows from the top end,
-``Ir dw_t/dt = T_top - k (theta_t - theta_b) - c (w_t - w_b)`` (k, c, the twist as above).
+``Ir dw_t/dt = T_top - Ts`` with the shaft torque ``Ts = J dw_b/dt + TOB`` from the bit end
+(:func:`top_inertia_fit`, which also fits the bit channels' extra sensor lag).
 
 All inputs SI on one time base: t [s], speeds [rad/s], torques [N m], WOB [N].
 """
@@ -99,12 +100,14 @@ class OutputErrorFit:
 
 @dataclass(frozen=True)
 class TopInertiaFit:
-    """Top inertia [kg m^2] from the top end (needs the top torque), 1-sigma, R^2 of the top torque."""
+    """Top inertia [kg m^2] from the top end (needs the top torque), 1-sigma, R^2 of the top torque,
+    the fitted relative lag of the bit channels [s]."""
 
     ir: float
     ir_std: float
     r2: float
     bias_nm: float
+    delay_s: float = 0.0  # how much more the bit channels lag than the top channels [s] (fitted)
 
 
 @dataclass(frozen=True)
@@ -148,7 +151,8 @@ class StringIdentification:
         if self.top is not None:
             out.update({"calibration.identify.top.ir_kg_m2": self.top.ir,
                         "calibration.identify.top.ir_std": self.top.ir_std,
-                        "calibration.identify.top.r2": self.top.r2})
+                        "calibration.identify.top.r2": self.top.r2,
+                        "calibration.identify.top.delay_s": self.top.delay_s})
         return out
 
 
@@ -282,36 +286,59 @@ def twist_estimate(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, ee: Eq
 
 
 # --------------------------------------------------------------------------- top inertia
-def top_inertia_fit(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, top_torque_nm: FloatArray,
-                    ee: EquationErrorFit, k: float, c: float, *, blocks: int = 10) -> TopInertiaFit:
-    """Ir from ``T_top - k twist - c (w_t - w_b) = Ir dw_t/dt + bias`` on the same filtered columns."""
-    dt = _check(t_s, w_top, w_bit, top_torque_nm)
+def top_inertia_fit(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, tob_nm: FloatArray,
+                    top_torque_nm: FloatArray, ee: EquationErrorFit, *, blocks: int = 10) -> TopInertiaFit:
+    """Ir from ``T_top(t) = Ir dw_t/dt(t) + Ts(t + d) + bias`` on the same filtered columns.
+
+    ``Ts = J dw_b/dt + TOB`` is the torque the shaft carries, from the bit end's own channels and
+    the identified J (no twist needed). ``d`` is how much more the bit channels lag than the top
+    channels (their sensors' filters differ; a few ms matter against the small ``Ir dw_t/dt``): the
+    shift within +-0.1 / low-pass that leaves the least residual (sample grid, then a parabola),
+    0 when the least is on the edge of that range.
+    """
+    dt = _check(t_s, w_top, w_bit, tob_nm, top_torque_nm)
     fs = 1.0 / dt
     fc = ee.lowpass_hz
-    mT, ms = float(np.mean(top_torque_nm)), float(np.mean(k * twist_estimate(t_s, w_top, w_bit, ee)))
+    mT, ms = float(np.mean(top_torque_nm)), float(np.mean(tob_nm))
     if not (ms > 0 and 0.5 < mT / ms < 5.0):
         raise CalibrationError(
-            f"top inertia identification: the top torque averages {mT:.4g} N m where the string carries {ms:.4g} N m "
-            "on average (the drive's mean torque is the string's plus the drive's own losses): wrong --top-torque-unit, "
-            "sign or topic")
-    tw = twist_estimate(t_s, w_top, w_bit, ee)
-    raw = np.column_stack([np.asarray(w_top, float), tw, np.asarray(w_top, float) - np.asarray(w_bit, float),
-                           np.asarray(top_torque_nm, float)])
-    f = _lowpass(raw, fc, fs)
+            f"top inertia identification: the top torque averages {mT:.4g} N m where the TOB averages {ms:.4g} N m "
+            "(the drive's mean torque is the string's plus the drive's own losses): wrong --top-torque-unit, sign "
+            "or topic")
+    f = _lowpass(np.column_stack([np.asarray(w_top, float), np.asarray(w_bit, float), np.asarray(tob_nm, float),
+                                  np.asarray(top_torque_nm, float)]), fc, fs)
+    a_t = np.gradient(f[:, 0], dt)
+    ts = ee.J * np.gradient(f[:, 1], dt) + f[:, 2]
     keep = _trim(f.shape[0], fc, fs)
-    a_t = np.gradient(f[:, 0], dt)[keep]
-    ts = k * f[keep, 1] + c * f[keep, 2]
-    y = f[keep, 3] - ts
-    X = np.column_stack([a_t, np.ones(a_t.size)])
-    theta, cov = _jackknife(X, y, blocks)
-    pred = X @ theta + ts
+    D = max(1, int(round(0.1 / fc * fs)))
+    if keep.start < D + 1:
+        keep = slice(D + 1, f.shape[0] - D - 1)
+    X = np.column_stack([a_t[keep], np.ones(keep.stop - keep.start)])
     T = f[keep, 3]
+    idx = np.arange(keep.start, keep.stop)
+
+    def rss(shift: float) -> float:
+        y = T - np.interp(idx + shift, np.arange(ts.size), ts)
+        r = y - X @ np.linalg.lstsq(X, y, rcond=None)[0]
+        return float(r @ r)
+
+    grid = np.arange(-D, D + 1)
+    vals = np.array([rss(float(g)) for g in grid])
+    i = int(np.argmin(vals))
+    shift = 0.0
+    if 0 < i < grid.size - 1:
+        a, b, c = vals[i - 1:i + 2]
+        den = a - 2 * b + c
+        shift = float(grid[i] + (0.5 * (a - c) / den if den > 0 else 0.0))
+    y = T - np.interp(idx + shift, np.arange(ts.size), ts)
+    theta, cov = _jackknife(X, y, blocks)
+    pred = X @ theta + (T - y)
     r2 = float(1.0 - np.sum((T - pred) ** 2) / np.sum((T - T.mean()) ** 2))
     if not theta[0] > 0:
         raise CalibrationError(f"top inertia identification failed ({theta[0]:.4g} kg m^2): the top torque's sign or "
                                "unit does not match (--top-torque-unit), or it is not the drive's torque")
     return TopInertiaFit(ir=float(theta[0]), ir_std=float(math.sqrt(max(cov[0, 0], 0.0))), r2=r2,
-                         bias_nm=float(theta[1]))
+                         bias_nm=float(theta[1]), delay_s=shift * dt)
 
 
 # --------------------------------------------------------------------------- output error
@@ -460,7 +487,7 @@ def identify_string(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, tob_n
             c = 0.0
     top = None
     if top_torque_nm is not None:
-        top = top_inertia_fit(t_s, w_top, w_bit, top_torque_nm, ee, k, c)
+        top = top_inertia_fit(t_s, w_top, w_bit, tob_nm, top_torque_nm, ee)
         if top.r2 < 0.5:
             warnings.append(f"the top-inertia fit explains only R^2 = {top.r2:.2f} of the top torque: the drive's "
                             "torque may be a command, not the torque at the shaft")

@@ -73,8 +73,14 @@ def test_host_header_must_name_this_server(server: DashboardServer) -> None:
     ("0.0.0.0", "rebind.example:8080", False),
     ("192.168.1.20", "192.168.1.20:8080", True),
     ("192.168.1.20", "localhost:8080", False),
+    ("192.168.1.20", "rebind.example:8080", False),
+    ("192.168.1.20", "HOSTNAME:8080", True),
+    ("0.0.0.0", "HOSTNAME", True),
 ])
 def test_host_allowed_by_bind(bound: str, host: str, ok: bool) -> None:
+    import socket
+
+    host = host.replace("HOSTNAME", socket.gethostname())
     assert DashboardServer(TwinView(), bound, 8080).host_allowed(host) is ok
 
 

@@ -186,10 +186,10 @@ class DashboardServer:
         return self._httpd.server_address[1] if self._httpd is not None else self._want_port
 
     def host_allowed(self, host_header: str) -> bool:
-        """Whether a request's ``Host`` names this server: the bound address and port, or for a
-        loopback bind ``localhost``, or for a wildcard bind (0.0.0.0, ::) any IP literal,
-        ``localhost`` or this machine's name. Anything else is a page of another origin
-        reaching us through DNS rebinding."""
+        """Whether a request's ``Host`` names this server: the bound address and port; for a
+        loopback bind also ``localhost``; for a wildcard bind (0.0.0.0, ::) any IP literal,
+        ``localhost`` or this machine's name; for one interface also this machine's name.
+        Anything else is a page of another origin reaching us through DNS rebinding."""
         h = host_header.strip().lower()
         if h.startswith("["):
             name, _, rest = h[1:].partition("]")
@@ -204,13 +204,14 @@ class DashboardServer:
         loop = {"localhost", "127.0.0.1", "::1"}
         if bound in loop or bound.startswith("127."):
             return name in loop or name.startswith("127.")
+        me = {socket.gethostname().lower(), socket.getfqdn().lower()} - {"localhost", ""}
         if bound in ("0.0.0.0", "::", ""):
             try:
                 socket.inet_pton(socket.AF_INET6 if ":" in name else socket.AF_INET, name)
                 return True
             except OSError:
-                return name in {"localhost", socket.gethostname().lower(), socket.getfqdn().lower()}
-        return False
+                return name == "localhost" or name in me
+        return name in me  # bound to one interface: its address, or this machine's name
 
     @property
     def url(self) -> str:

@@ -193,3 +193,24 @@ def test_a_stochastic_replay_is_seeded() -> None:
     assert np.array_equal(a.w_bit, b.w_bit) and np.array_equal(a.H, b.H)
     assert not np.array_equal(a.H, c.H)
     assert np.ptp(a.H) > 0
+
+
+@pytest.mark.ros
+def test_a_recorded_ros_run_replays_through_the_twin(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    """plant_node + controller_node over DDS (lock-step, the sampled 100 Hz stiff PI, 245 kN: stick-slip),
+    recorded by the real recorder_node; the bag's top_drive/speed replayed through the same twin (no
+    controller) gives back the recorded bit speed's statistics: every validation row within tolerance."""
+    from drill_twin.cli.up import closed_loop
+
+    d = tmp_path / "run"
+    res = closed_loop("stiff", "lockstep", 40.0, None, {"wob_kn": 245.0}, str(d),
+                      record_topics=["top_drive/speed", "dmm/bit_speed", "dmm/tob", "dmm/wob"], env=ros_env)
+    assert res.exit_code == 0, res
+    rc, text, err = run_cli("simulate", "--top-speed-from", str(d), "--wob-kn", "245", "--window", "20",
+                            "--validate", "--json")
+    assert rc == 0, err
+    out = json.loads(text)
+    assert out["duration_s"] > 39.0
+    v = out["validation"]
+    assert v["verdict"] is True, v
+    assert v["rows"]["period_s"]["ok"] is True and out["severity"] > 0.8

@@ -35,8 +35,8 @@ from .step import _NO_CTRL, _NO_REC, _NO_STREAMS, PRESCRIBED, REC_COLUMNS, Compi
     speed_bound, substeps
 from .string import StringModel
 
-__all__ = ["TopSpeedGrid", "ReplayValidation", "top_speed_grid", "replay_start_state", "replay_lanes", "replay_top_speed",
-           "validate_replay", "validation_text"]
+__all__ = ["TopSpeedGrid", "ReplayValidation", "top_speed_grid", "replay_start_state", "replay_lanes",
+           "replay_top_speed", "validate_replay", "validation_text"]
 
 FloatArray = NDArray[np.float64]
 
@@ -260,7 +260,8 @@ def validate_replay(cfg: TwinConfig, t_s: FloatArray, w_top_rad_s: FloatArray, t
 
 def validation_text(v: ReplayValidation, what: str) -> str:
     """The comparison as a table (log, twin, tolerance, mark per row) and a verdict line."""
-    lines = [f"validation over the last {v.window_s:.4g} s: {what} against the twin replayed along the logged top speed",
+    lines = [f"validation over the last {v.window_s:.4g} s: {what} against the twin replayed along the logged top "
+             "speed",
              f"  {'':40s}{'log':>10s}{'twin':>10s}{'tolerance':>22s}"]
     for _key, label, a, b, tol, ok in v.rows:
         mark = "n/a" if ok is None else ("ok" if ok else "DIFFERS")

@@ -19,11 +19,11 @@ an unknown offset. Two fits, compared:
   inertia, shaft, bit inertia, with the calibrated bit-rock law) is *simulated* by the project's
   one compiled step with node 0 driven along the logged top speed
   (:mod:`~drill_twin.core.replay`), over segments of the log run side by side as lanes, each
-  started from the log's state; k, J, c are fitted so that the simulated bit speed matches the
-  logged one (both through the same low-pass). Sensor noise enters only the compared output,
-  so it does not bias the fit; what the law gets wrong does. Its residuals are the simulated
-  bit speed *and* TOB against the logged ones, each over its std: the bit speed alone fixes only
-  k / J, c / J and the law / J (scaling all four leaves the motion unchanged), the TOB pins the scale.
+  started from the log's state; k, J, c are fitted so that the simulated bit speed *and* TOB
+  match the logged ones (each over its std, all through the same low-pass): the bit speed alone
+  fixes only k / J, c / J and the law / J (scaling all four leaves the motion unchanged), the
+  TOB pins the scale. Sensor noise enters only the compared outputs, so it does not bias the
+  fit; what the law gets wrong does.
 
 The twin gets the equation-error k, J (no law enters them) and c (the output error's where the
 equation error's comes out negative); the output error checks them.
@@ -46,7 +46,8 @@ from numpy.typing import NDArray
 from ...errors import CalibrationError
 
 __all__ = ["EquationErrorFit", "OutputErrorFit", "TopInertiaFit", "StringIdentification", "equation_error_fit",
-           "output_error_fit", "top_inertia_fit", "identify_string", "string_yaml", "default_lowpass_hz"]
+           "output_error_fit", "top_inertia_fit", "identify_string", "string_yaml", "default_lowpass_hz",
+           "twist_estimate", "SHAFT_INERTIA_SHARE"]
 
 FloatArray = NDArray[np.float64]
 

@@ -15,6 +15,12 @@
 - lockstep: ``drill-twin up`` in lock-step for ``--sim-seconds`` of sim time; sim-seconds
   per wall-second at the default control rate (the plant's report: from the handshake to
   the last step).
+- floors, measured in the same run: a bare Python loop sleeping to a 10 ms grid (lateness
+  p50/p99/max; the real-time jitter is printed as a ratio to it) and two plain rclpy
+  processes ping-ponging a Float64 with spin_once (round trips/s; lock-step as a ratio to it).
+- ``--hogs N``: N busy processes run during the measurements; ``--soak RUNS``: RUNS default
+  real-time runs of ``--seconds`` (faults, rejected commands, watchdog trips, hand-overs,
+  DMM p99 against a floor measured before each run).
 - rates: offline (no DDS), stiff controller, severity after spin-up (150 s, last 60 s)
   at 245 and 191 kN: continuous (the paper's) vs sampled at 200, 100 and 50 Hz.
 
@@ -81,6 +87,7 @@ def bench_realtime(seconds: float, tree: Path | None = None) -> dict:
         "plant_missed_periods": rep["dmm_missed_periods"],
         "plant_late_commands": rep["late_commands"],
         "plant_watchdog_trips": rep["watchdog_trips"],
+        "report": rep,
         "loadavg_before": load0,
         "loadavg_after": os.getloadavg(),
     }
@@ -117,6 +124,117 @@ def bench_lockstep(sim_seconds: float, tree: Path | None = None) -> dict:
         "exit_code": r["exit_code"],
         "loadavg_before": load0,
     }
+
+
+_FLOOR_GRID = """
+import sys, time
+import numpy as np
+period, seconds = float(sys.argv[1]), float(sys.argv[2])
+n = int(seconds / period)
+late = np.empty(n)
+t0 = time.monotonic() + period
+for k in range(n):
+    deadline = t0 + k * period
+    d = deadline - time.monotonic()
+    if d > 0:
+        time.sleep(d)
+    late[k] = time.monotonic() - deadline
+print(" ".join(f"{v:.6f}" for v in late))
+"""
+
+_PINGPONG = """
+import sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+role, n = sys.argv[1], int(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("floor_" + role)
+qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+out = node.create_publisher(Float64, "floor/" + ("ping" if role == "ping" else "pong"), qos)
+got = []
+node.create_subscription(Float64, "floor/" + ("pong" if role == "ping" else "ping"), lambda m: got.append(m.data), qos)
+while out.get_subscription_count() < 1 or node.count_publishers("floor/" + ("pong" if role == "ping" else "ping")) < 1:
+    rclpy.spin_once(node, timeout_sec=0.01)
+if role == "ping":
+    t0 = time.monotonic()
+    for i in range(n):
+        out.publish(Float64(data=float(i)))
+        while len(got) <= i:
+            rclpy.spin_once(node, timeout_sec=1.0)
+    print(n / (time.monotonic() - t0))
+else:
+    sent = 0
+    while sent < n:
+        rclpy.spin_once(node, timeout_sec=1.0)
+        while sent < len(got):
+            out.publish(Float64(data=got[sent]))
+            sent += 1
+    out.wait_for_all_acked()
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def floor_grid(period_s: float, seconds: float) -> dict:
+    """The floor of the machine: a bare Python loop sleeping to a ``period_s`` grid (absolute deadlines)."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", _FLOOR_GRID, repr(period_s), repr(seconds)], capture_output=True,
+                         text=True, check=True)
+    late = np.array([float(v) for v in out.stdout.split()]) * 1e3
+    return {"floor_late_p50_ms": float(np.percentile(late, 50)), "floor_late_p99_ms": float(np.percentile(late, 99)),
+            "floor_late_max_ms": float(late.max())}
+
+
+def floor_pingpong(n: int) -> float:
+    """The DDS floor: two plain rclpy processes ping-ponging a Float64 with spin_once [round trips/s]."""
+    import subprocess
+
+    from rosutil import loopback_env
+
+    env = loopback_env()
+    pong = subprocess.Popen([sys.executable, "-c", _PINGPONG, "pong", str(n)], env=env, stdout=subprocess.DEVNULL)
+    try:
+        out = subprocess.run([sys.executable, "-c", _PINGPONG, "ping", str(n)], env=env, capture_output=True,
+                             text=True, check=True, timeout=600)
+    finally:
+        pong.wait(30)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def start_hogs(n: int) -> list:
+    """``n`` busy processes (CPU hogs) for a loaded-machine measurement; stop them with :func:`stop_hogs`."""
+    import subprocess
+
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
+def stop_hogs(hogs: list) -> None:
+    for h in hogs:
+        h.terminate()
+        h.wait(10)
+
+
+def soak(runs: int, seconds: float) -> dict:
+    """``runs`` default real-time runs of ``seconds``: faults, rejected commands, watchdog trips, hand-overs,
+    DMM p99 against the floor measured before each run."""
+    rows = []
+    for i in range(runs):
+        fl = floor_grid(0.01, min(10.0, seconds))
+        r = bench_realtime(seconds)
+        rep = r["report"]
+        row = {"floor_p99_ms": fl["floor_late_p99_ms"], "dmm_p99_ms": r["rx_jitter_p99_ms"],
+               "fault": rep["fault"], "rejected": rep["rejected_commands"], "watchdog_trips": rep["watchdog_trips"],
+               "late": rep["late_commands"], "bridged": rep.get("bridged_periods"), "handovers": rep.get("handovers")}
+        rows.append(row)
+        print(f"  soak run {i + 1}: floor p99 {row['floor_p99_ms']:.2f} ms, DMM p99 {row['dmm_p99_ms']:.2f} ms "
+              f"({row['dmm_p99_ms'] / row['floor_p99_ms']:.2f}x), fault {row['fault']}, rejected {row['rejected']}, "
+              f"watchdog trips {row['watchdog_trips']}, late {row['late']}, bridged {row['bridged']}, "
+              f"hand-overs {row['handovers']}", flush=True)
+    return {"runs": rows, "faults": sum(r["fault"] is not None for r in rows),
+            "rejected": sum(r["rejected"] for r in rows), "watchdog_trips": sum(r["watchdog_trips"] for r in rows),
+            "median_ratio_to_floor": float(np.median([r["dmm_p99_ms"] / r["floor_p99_ms"] for r in rows]))}
 
 
 def bench_rates() -> list[dict]:
@@ -187,9 +305,36 @@ def main() -> int:
     ap.add_argument("--baseline", type=Path, default=None, metavar="DIR",
                     help="also run the nodes of the drill_twin tree in DIR, alternating with this one (before/after)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each tree (alternated) (default 1)")
+    ap.add_argument("--hogs", type=int, default=0, help="CPU hogs (busy processes) running during the measurements")
+    ap.add_argument("--soak", type=int, default=0, metavar="RUNS",
+                    help="RUNS real-time runs of --seconds each (issue 16: 20 x 60 s with --hogs 1, then 2, on a quiet "
+                         "machine): faults, rejected commands, watchdog trips, DMM p99 against the floor")
+    ap.add_argument("--pingpong", type=int, default=3000, help="round trips of the DDS floor (default 3000)")
     a = ap.parse_args()
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}, CPU hogs {a.hogs}")
+    hogs = start_hogs(a.hogs)
+    try:
+        return _measure(a)
+    finally:
+        stop_hogs(hogs)
+
+
+def _measure(a: argparse.Namespace) -> int:
+    if a.soak:
+        r = soak(a.soak, a.seconds)
+        print(f"soak: {a.soak} real-time runs of {a.seconds:g} s with {a.hogs} CPU hogs: faults {r['faults']}, rejected "
+              f"commands {r['rejected']}, watchdog trips {r['watchdog_trips']}, DMM p99 / floor p99 median "
+              f"{r['median_ratio_to_floor']:.2f}x")
+        print("  json:", json.dumps(r))
+        return 0
+    if a.only in (None, "realtime", "lockstep"):
+        fl = floor_grid(0.01, min(20.0, a.seconds))
+        print(f"floor: a bare Python loop sleeping to a 10 ms grid, lateness p50/p99/max {fl['floor_late_p50_ms']:.2f}/"
+              f"{fl['floor_late_p99_ms']:.2f}/{fl['floor_late_max_ms']:.2f} ms")
+    if a.only in (None, "lockstep"):
+        pp = floor_pingpong(a.pingpong)
+        print(f"floor: two plain rclpy processes ping-ponging a Float64 (spin_once): {pp:.0f} round trips/s")
     if a.baseline is not None:
         return side_by_side(a)
     if a.only in (None, "realtime"):
@@ -201,12 +346,16 @@ def main() -> int:
               f"{r['plant_pub_jitter_max_ms']:.2f} ms, missed {r['plant_missed_periods']}, late commands "
               f"{r['plant_late_commands']}, watchdog trips {r['plant_watchdog_trips']}; load {r['loadavg_before']} -> "
               f"{r['loadavg_after']}")
+        print(f"  DMM p99 / floor p99 = {r['rx_jitter_p99_ms'] / fl['floor_late_p99_ms']:.2f}x; faults "
+              f"{r['report']['fault']}, rejected {r['report']['rejected_commands']}, bridged periods "
+              f"{r['report'].get('bridged_periods')}, hand-overs {r['report'].get('handovers')}")
         print("  json:", json.dumps(r))
     if a.only in (None, "lockstep"):
         r = bench_lockstep(a.sim_seconds)
         print(f"lock-step, 100 Hz control: {r['sim_seconds']} sim s in {r['plant_wall_s']:.2f} wall s = "
               f"{r['sim_s_per_wall_s']:.1f}x real time ({r['steps_per_wall_s']:.0f} round trips/s, reply RTT "
               f"p50/p99 {r['reply_rtt_p50_ms']:.2f}/{r['reply_rtt_p99_ms']:.2f} ms); load {r['loadavg_before']}")
+        print(f"  lock-step round trips / DDS ping-pong floor = {r['steps_per_wall_s'] / pp:.2f}x")
         print("  json:", json.dumps(r))
     if a.only in (None, "rates"):
         print("control rate (stiff, spin-up, 150 s, SSS over the last 60 s):")

@@ -116,6 +116,9 @@ def test_spin_up_catch_up_never_holds_a_stale_command():
     ctrl = make_controller(sup.cfg)
     sup.begin_sample()
     applied = _rt_step(sup, ctrl.update(sup.twin.top_speed, sup.period_s), due=5)
+    # samples 1..4 went out in that one tick: their replies come in the next window, after their periods
+    for u in (1e5, 2e5, 3e5, 4e5):
+        sup.offer(u, "A")
     for _ in range(500):
         applied += _rt_step(sup, ctrl.update(sup.twin.top_speed, sup.period_s))
     assert sup.bridged_periods == 4 and sup.rejected_commands == 0
@@ -132,14 +135,16 @@ def test_a_controller_that_is_often_late_is_handed_over_and_back():
     late = None
     applied = []
     for k in range(300):  # 3 s, the reply to every odd sample comes after its tick
-        w = sup.twin.top_speed
-        u = ctrl.update(w, sup.period_s)
-        if k % 2:
-            applied += _rt_step(sup, late)
-            late = u  # it arrives during the next period: taken for the next sample
-        else:
-            applied += _rt_step(sup, u if late is None else u)
+        u = ctrl.update(sup.twin.top_speed, sup.period_s)
+        if late is not None:
+            sup.offer(late, "A")  # the previous sample's reply, after its period was integrated
             late = None
+        if k % 2:
+            applied += _rt_step(sup, None)
+            late = u  # it arrives during the next period
+        else:
+            applied += _rt_step(sup, u)
+    sup.offer(late, "A")  # the last late reply
     assert sup.handovers == 1 and sup.degraded is not None
     assert any(lvl == "warning" and "hand-over to the internal speed loop" in t for lvl, t in logs)
     assert sup.report()["degraded"] and sup.report()["degraded_s"] > 1.0

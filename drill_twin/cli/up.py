@@ -531,6 +531,8 @@ def run(args: argparse.Namespace) -> int:
         check_ros_name("--namespace", args.namespace, "namespace")
     for t in args.topics or ():
         check_ros_name("--topics", t)
+    if args.record is not None and os.path.exists(args.record):  # one error line, before any node starts
+        raise ConfigError(f"--record {args.record} exists already; choose a new directory (the bag is written there)")
 
     return run_closed_loop(controller=args.controller, mode=args.mode, duration_s=args.duration,
                            params_file=args.params_file, overrides=parse_ros_style(args.params),

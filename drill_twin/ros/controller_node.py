@@ -41,7 +41,7 @@ from ..runtime.warm import warm_controller
 from .. import topics
 from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, ERROR, OK, WARN, NodeParam, PeriodStats, accept, build_config,
                      declare_node_params, declare_schema_params, diag_array, diag_status, finite_float, live_values,
-                     reject, run_node)
+                     reject, run_node, spin_once)
 
 __all__ = ["ControllerNode", "CONTROLLER_SCHEMA_PARAMS", "CONTROLLER_RUNTIME_PARAMS", "main"]
 
@@ -80,7 +80,7 @@ class ControllerNode(Node):
         self.ctrl: PIController = make_controller(self.cfg)
         self.plugin: SampleLaw | None = self._load_plugin()
         self.stability_warning = self._check_stability()
-        self.warm_s = warm_controller(self.cfg, self.period_s)  # compiled or loaded before the first sample
+        self.warm_s: float | None = None  # seconds the law's kernel took to compile or load (main(), before spinning)
         self.replies = 0
         self.rejected_inputs = 0
         self.deadline_misses = 0
@@ -108,7 +108,7 @@ class ControllerNode(Node):
         c = self.cfg.controller
         self.get_logger().info(f"controller: {c.strategy} KP {c.kp:g} N m s/rad, KI {c.ki:g} N m/rad, "
                                f"set speed {self.cfg.set_speed_rpm:g} rpm, period {self.period_s * 1e3:g} ms, "
-                               f"command delay {c.delay_periods} periods; kernels ready in {self.warm_s:.2f} s")
+                               f"command delay {c.delay_periods} periods")
 
     def _check_stability(self) -> str | None:
         w = check_sampled_stability(self.cfg.controller, self.cfg.string.ir_kg_m2)
@@ -300,8 +300,15 @@ class ControllerNode(Node):
                 sys.stderr.write(f"warning: [{self.get_name()}] not every reader acknowledged the last torque_cmd\n")
 
 
+def _warm_then_spin(node: ControllerNode, ex: Any) -> None:
+    node.warm_s = warm_controller(node.cfg, node.period_s)  # before the first sample is answered
+    node.get_logger().info(f"kernels ready in {node.warm_s:.2f} s (compiled or loaded before the first sample)")
+    while True:
+        spin_once(node, ex, 0.5)
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(ControllerNode, on_exit=lambda node: node.on_exit(), args=args)
+    return run_node(ControllerNode, body=_warm_then_spin, on_exit=lambda node: node.on_exit(), args=args)
 
 
 if __name__ == "__main__":

@@ -74,7 +74,7 @@ from ..config import TwinConfig
 from ..core.controllers import check_sampled_stability
 from ..errors import ConfigError
 from ..params import PARAMS
-from ..runtime.warm import warm_twin
+from ..runtime.warm import kernel_signatures, warm_twin
 from ..runtime.supervisor import (CONFLICT_TEXT, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS, Supervisor, SupervisorSettings,
                                   write_summary)
 from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, MONITOR_QOS, OK, WARN, NodeParam,
@@ -223,9 +223,8 @@ class PlantNode(Node):
         self.stability_warning = check_sampled_stability(cfg.controller, cfg.string.ir_kg_m2)
         if self.stability_warning:
             self.get_logger().warning(f"internal speed loop: {self.stability_warning}")
-        # every kernel compiled or loaded now, before the handshake: never inside the first period
-        self.warm_s = warm_twin(cfg, self.period_s)
-        self.get_logger().info(f"kernels ready in {self.warm_s:.2f} s (compiled or loaded before the handshake)")
+        self._signatures: int | None = None
+        self.warm_s: float | None = None  # seconds the kernels took to compile or load (run(), before the handshake)
 
     # ------------------------------------------------------------------ plumbing
     @property
@@ -376,6 +375,8 @@ class PlantNode(Node):
             "reply_rtt_p99_ms": float(np.percentile(rtt, 99)),
             "unacked_topics": list(self.unacked_topics),
             "kernels_ready_s": self.warm_s,
+            # kernels compiled or loaded after the warm-up (inside the run): 0 when warming covered them
+            "kernels_after_start": kernel_signatures() - self._signatures if self._signatures is not None else None,
             "controller_matched": self.controller_matched,
             "stability_warning": self.stability_warning or "",
         })
@@ -498,12 +499,37 @@ class PlantNode(Node):
         self._wall0 = time.monotonic()
         return ok
 
+    def warm(self) -> float:
+        """Compile or load every kernel the plant needs (on a throwaway twin); logged, in the report."""
+        self.warm_s = warm_twin(self.cfg, self.period_s)
+        self._signatures = kernel_signatures()
+        self.get_logger().info(f"kernels ready in {self.warm_s:.2f} s (compiled or loaded before the handshake)")
+        return self.warm_s
+
     def run(self, ex: Executor) -> int:
+        self.warm()  # never inside the first period: with a cold cache that is about a minute
         matched = self.handshake(ex)
         self.controller_matched = matched
+        other = self._other_clock()
+        if other:  # another sim-time twin in this domain: its /clock and ours would interleave
+            self.sup.set_fault(other)
+            self._on_fault()
+            return self._hold(ex)
         if self.mode == "lockstep":
             return self._run_lockstep(ex, matched)
         return self._run_realtime(ex, matched)
+
+    def _other_clock(self) -> str | None:
+        """Lock-step: another publisher of our /clock (a second lock-step twin, a player with --clock)."""
+        if self.pub_clock is None:
+            return None
+        topic = self.pub_clock.topic_name
+        n = self.count_publishers(topic)
+        if n <= 1:
+            return None
+        return (f"another sim-time source publishes {topic} in this ROS domain ({n} publishers: a second lock-step "
+                f"twin, or a player with --clock); refusing to start, since every node would see both clocks: run "
+                f"each lock-step twin in its own ROS_DOMAIN_ID, or in real time (no /clock)")
 
     def _done(self) -> bool:
         return self.duration_steps is not None and self.twin.steps >= self.duration_steps

@@ -137,7 +137,13 @@ class Supervisor:
         self.fallback_steps = 0  # periods stepped on the fallback (any cause)
         # the latency rule: sample k's command is applied over period k + delay
         self.delay = cfg.controller.delay_periods if cfg.controller.sampled else 0
-        self._answers: dict[int, float] = {}  # sample index -> its command, until its period comes
+        self._answers: dict[int, float] = {}  # lock-step: sample index -> its command, until its period comes
+        # real time: replies answer the samples in order (the n-th reply answers sample n - 1, never a sample
+        # not published yet); sample index -> its good command, until its period comes
+        self._slots: dict[int, float] = {}
+        self._next_ord: int | None = 0
+        self._sample_idx = 0  # the latest sample published
+        self._slots_started = False
         self.degraded: str | None = None  # why the plant handed over to its internal loop (None: not)
         self._health: deque[bool] = deque(maxlen=max(1, int(round(self.settings.degrade_window_s / self.period_s))))
         self._w_last = self.twin.top_speed  # top speed at the start of the last stepped period
@@ -198,6 +204,7 @@ class Supervisor:
         """State k is being published: forget the replies to earlier samples."""
         self.replies = []
         self._writers = set()
+        self._sample_idx = self.twin.steps
 
     def check_command(self, value: Any) -> float | None:
         """A commanded torque [N m] if acceptable, else None (rejected and counted)."""
@@ -223,8 +230,11 @@ class Supervisor:
                 self.set_conflict(f"{len(self._writers) if len(self._writers) > 1 else 2} writers answering")
         v = self.check_command(value)
         self.replies.append(v)
+        j = self._sample_idx if self._next_ord is None else min(self._next_ord, self._sample_idx)
+        self._next_ord = j + 1
         if v is not None:
             self.last_good_cmd = v
+            self._slots[j] = v
 
     def set_conflict(self, detail: str) -> None:
         """Start (or keep) a conflict: more than one controller publishes torque commands."""
@@ -264,6 +274,7 @@ class Supervisor:
         self._sync = 0
         self._locked = None
         self._answers.clear()  # the delay line starts again, full of the first command after the resume
+        self._next_ord = None  # real time, after a silence: the next reply answers the latest sample
         self.log("warning", f"watchdog: {why}; fallback '{self.fallback}' at t = {self.twin.t:.3f} s")
 
     def resume(self) -> None:
@@ -340,9 +351,10 @@ class Supervisor:
     def realtime_command(self, silent_s: float, watchdog_timeout_s: float, first: bool) -> float:
         """Real time, the latency rule: the torque for the period from the current state k [N m].
 
-        The replies received since sample k went out answer it (the newest good one wins); the
-        answer to sample k - delay is applied. A period whose answer is not there (late, rejected,
-        or a catch-up period the controller never saw) is *bridged* by the fallback (the internal
+        Replies answer the samples in order (one reply per sample, the contract; a second one to
+        the same sample replaces the first); the answer to sample k - delay is applied if it came
+        before this tick. A period whose answer is not there (late, rejected, or a catch-up
+        period whose sample went out late) is *bridged* by the fallback (the internal
         loop, bumpless from the last applied torque; ``hold``: that torque), never by a stale
         command held over again (with the stiff gains at 100 Hz that is an unstable one-period
         delay). Too many such periods in ``degrade_window_s`` (a fraction above
@@ -355,15 +367,16 @@ class Supervisor:
                 self.trip(self.conflict)
             return self.fallback_torque()
         k = self.twin.steps
-        good = [v for v in self.replies if v is not None]
-        if good:
-            if not self._answers:  # the delay line starts full of the first answer
-                for j in range(k - self.delay, k):
-                    self._answers[j] = good[-1]
-            self._answers[k] = good[-1]
-        elif first and not self.replies:
+        if self._slots and not self._slots_started:  # the delay line starts full of the first answer
+            j0 = min(self._slots)
+            for j in range(j0 - self.delay, j0):
+                self._slots[j] = self._slots[j0]
+            self._slots_started = True
+        if first and not self.replies:
             self.late_commands += 1
-        cmd = self._answers.pop(k - self.delay, None)
+        cmd = self._slots.pop(k - self.delay, None)
+        for j in [j for j in self._slots if j < k - self.delay]:  # came after their period: bridged, dropped
+            del self._slots[j]
         self._health.append(cmd is not None)
         if self.degraded is not None:
             self.degraded_steps += 1

@@ -17,7 +17,26 @@ from dataclasses import replace
 
 from ..config import TwinConfig
 
-__all__ = ["warm_twin", "warm_controller", "warm_all"]
+__all__ = ["warm_twin", "warm_controller", "warm_all", "kernel_signatures"]
+
+
+def kernel_signatures() -> int:
+    """How many compiled (or cache-loaded) signatures the package's kernels hold now.
+
+    A count that grows after :func:`warm_twin` means a kernel was compiled or loaded later: inside a
+    control period, which is what warming prevents (the plant reports the difference)."""
+    import sys
+
+    from numba.core.registry import CPUDispatcher
+
+    n = 0
+    for name, mod in list(sys.modules.items()):
+        if mod is None or not name.startswith("drill_twin.core"):
+            continue
+        for v in vars(mod).values():
+            if isinstance(v, CPUDispatcher):
+                n += len(v.signatures)
+    return n
 
 
 def warm_twin(cfg: TwinConfig, period_s: float) -> float:

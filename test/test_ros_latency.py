@@ -1,0 +1,103 @@
+"""The latency rule over DDS (issue 16): a controller that answers late on purpose, the spin-up bound
+of a default real-time run, a second sim-time twin in one domain. Behaviour, not timing."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+
+from rosutil import ExternalController, RosProbe, diagnostics_values, start_controller, start_plant
+
+pytestmark = pytest.mark.ros
+
+KP_OMEGA = 120e3 * 120 * math.pi / 30  # the stiff PI's spin-up command [N m]
+
+
+def test_a_controller_answering_one_sample_late_is_handed_over_and_the_run_stays_bounded(tmp_path, ros_env):
+    """Each reply is sent only when the next sample comes: no period ever has its answer in time."""
+    from drill_twin.core.simulate import make_controller
+    from drill_twin.config import load_twin_config
+
+    summary = tmp_path / "summary.json"
+    ctrl = make_controller(load_twin_config())
+    pending: list[float] = []
+
+    def late_law(w: float) -> float | None:
+        u = ctrl.update(w, 0.01)
+        pending.append(u)
+        return pending.pop(0) if len(pending) > 1 else None  # the previous sample's command
+
+    with RosProbe() as probe:
+        diag = probe.collect("/diagnostics", DiagnosticArray, depth=1000)
+        torque = probe.collect("top_drive/torque")
+        ExternalController(probe, late_law)
+        with start_plant({"mode": "realtime", "duration_s": 3.0, "summary_path": str(summary),
+                          "startup_timeout_s": 2.0}) as plant:
+            probe.spin_until(lambda: not plant.alive(), 120.0, "the 3 s real-time run to end", procs=[plant])
+            assert plant.wait(10) == 0, plant.output()
+            rep = json.loads(summary.read_text())
+            # every state's torque, 0..N (the plant exits once its readers acknowledged them)
+            probe.spin_until(lambda: len(torque) == rep["steps"] + 1, 10.0, "every top_drive/torque sample")
+    assert rep["fault"] is None and rep["rejected_commands"] == 0
+    assert rep["handovers"] >= 1 and rep["degraded_s"] > 0.5 and rep["bridged_periods"] >= 50
+    warn = [d for d in diagnostics_values(diag, "plant") if "handed over to the internal speed loop" in d["message"]]
+    assert warn and all(d["level"] == "1" for d in warn)  # WARN
+    assert torque.data and max(abs(t) for t in torque.data) <= 1.01 * KP_OMEGA
+
+
+def test_a_default_realtime_run_never_commands_beyond_the_spin_up(tmp_path, ros_env):
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        torque = probe.collect("top_drive/torque")
+        cmd = probe.collect("top_drive/torque_cmd")
+        with start_controller(lockstep=False) as c, \
+                start_plant({"mode": "realtime", "duration_s": 3.0, "summary_path": str(summary)}) as plant:
+            probe.spin_until(lambda: not plant.alive(), 120.0, "the 3 s real-time run to end", procs=[plant, c])
+            assert plant.wait(10) == 0, plant.output()
+            rep = json.loads(summary.read_text())
+            probe.spin_until(lambda: len(torque) == rep["steps"] + 1, 10.0, "every top_drive/torque sample")
+            assert rep["kernels_ready_s"] >= 0 and "kernels ready in" in plant.output()
+            assert "kernels ready in" in c.output()
+    assert rep["fault"] is None and rep["rejected_commands"] == 0 and rep["implausible_commands"] == 0
+    # from rest, the stiff PI's largest command is its first; bridged periods never push past it
+    assert cmd.data and max(abs(u) for u in cmd.data) <= 1.01 * KP_OMEGA
+    assert max(abs(t) for t in torque.data) <= 1.01 * KP_OMEGA
+
+
+def test_a_second_sim_time_twin_in_one_domain_refuses_to_start(tmp_path, ros_env):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        probe.node.create_publisher(Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        with start_plant({"duration_s": 1.0, "summary_path": str(summary), "startup_timeout_s": 3.0}) as plant:
+            probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to refuse", procs=[plant])
+            assert plant.wait(10) == 1, plant.output()
+    rep = json.loads(summary.read_text())
+    assert "another sim-time source publishes /clock" in rep["fault"] and rep["steps"] == 0
+
+
+@pytest.mark.slow
+def test_a_realtime_run_from_a_cold_kernel_cache_compiles_before_its_clock_starts(tmp_path, ros_env):
+    """A fresh numba cache (NUMBA_CACHE_DIR empty): every kernel is compiled before the handshake, none
+    inside the run, so the first period is not a minute late (issue 16, part 9)."""
+    cache = tmp_path / "numba_cache"
+    cache.mkdir()
+    env = {"NUMBA_CACHE_DIR": str(cache)}
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        torque = probe.collect("top_drive/torque")
+        with start_controller(lockstep=False, env=env) as c, \
+                start_plant({"mode": "realtime", "duration_s": 1.0, "summary_path": str(summary)}, env=env) as plant:
+            probe.spin_until(lambda: not plant.alive(), 600.0, "the cold-cache real-time run to end", procs=[plant, c])
+            assert plant.wait(10) == 0, plant.output()
+            rep = json.loads(summary.read_text())
+            probe.spin_until(lambda: len(torque) == rep["steps"] + 1, 10.0, "every top_drive/torque sample")
+            assert "kernels ready in" in plant.output() and "kernels ready in" in c.output()
+    assert any(cache.rglob("*.nbi")), "the cache was not cold: nothing was compiled into it"
+    assert rep["kernels_after_start"] == 0 and rep["fault"] is None and rep["rejected_commands"] == 0
+    assert rep["steps"] == 100

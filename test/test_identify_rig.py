@@ -243,3 +243,22 @@ def test_a_long_string_is_identified_as_its_first_mode() -> None:
     w1 = modal_analysis(model, top_fixed=True)[0][0]
     assert math.sqrt(ee.k / ee.J) == pytest.approx(w1, rel=0.02)
     assert ee.k > 1.0 / np.sum(1.0 / model.stiffness) and ee.r2 > 0.99
+
+
+def test_without_drawings_the_identified_twin_replays_the_log(surface_bag: Path, tmp_path: Path) -> None:
+    """No rig file at all (the issue's case: no geometry known): the log's operating point is written,
+    a step that resolves the rig at the log's WOB, a warning that the packaged drive gains do not suit
+    it, and the twin replayed along the logged top speed reproduces the log."""
+    out = tmp_path / "bare.yaml"
+    rc, text, err = run_cli("calibrate", "--stick-slip", str(surface_bag), "--stick-slip-window", "20:40",
+                            "--bit-speed-unit", "rpm", "--law", "stribeck", "--bit-radius-m", "0.025",
+                            "--identify-string", *SURFACE, "--top-torque-topic", "top_drive/torque", "--out", str(out))
+    assert rc == 0, text + err
+    assert "warning: the drive's speed loop" in text and "--string RIG.yaml" in text
+    cfg = twin_config(load_params(out))
+    assert cfg.wob_kn == pytest.approx(0.7, rel=0.01) and cfg.set_speed_rpm == pytest.approx(30.0, rel=0.02)
+    assert 1e-5 <= cfg.dt_s <= 1e-3
+    rc, text, err = run_cli("simulate", "--config", str(out), "--top-speed-from", str(surface_bag),
+                            "--top-speed-unit", "rpm", "--log-window", "20:40", "--validate", "--json")
+    assert rc == 0, err
+    assert json.loads(text)["validation"]["verdict"] is True

@@ -460,7 +460,8 @@ def run(args: argparse.Namespace) -> int:
             twin_params["string_config_file"] = str(derived.resolve())
         if ident is not None:  # the identified string replaces the rig's (and a --bit-radius-m copy)
             derived = out.with_name(out.stem + ".string.yaml")
-            tmp_string = _write_identified(ident, r_bit, derived, base, twin_params, extra_notes)
+            tmp_string = _write_identified(ident, r_bit, derived, base, twin_params, extra_notes, ss.wob_n, res.rpm,
+                                           rig_given=bool(args.string or args.config))
         for n in extra_notes:
             print(f"note: {n}")
         run_params = {k: v for k, v in {**base, **twin_params}.items() if not k.startswith("calibration.")}
@@ -588,10 +589,12 @@ def _identify(args: argparse.Namespace, ss: LogData, res: CalibrationResult, r_b
 
 
 def _write_identified(ident: Any, r_bit: float, path: Path, base: dict[str, Any], twin_params: dict[str, Any],
-                      notes: list[str]) -> Path:
+                      notes: list[str], wob_n: float, rpm: float, *, rig_given: bool) -> Path:
     """Write the identified string to a temporary file beside ``path`` (renamed with the output) and
-    point ``twin_params`` at ``path``: one shaft element, the identified (or the rig's) top inertia, a
-    step that resolves the chain and the law's slope at rest."""
+    point ``twin_params`` at ``path``: one shaft element, the identified (or the rig's) top inertia, the
+    log's operating point where the rig file sets none, a step that resolves the chain and the law's
+    slope at rest (at the log's WOB ``wob_n`` [N]), and a warning when the drive's gains are the
+    packaged field twin's (``rig_given`` False) and too stiff for this rig."""
     import yaml
 
     from ..core.bitrock import rest_stiffness
@@ -614,6 +617,8 @@ def _write_identified(ident: Any, r_bit: float, path: Path, base: dict[str, Any]
         print(f"warning: the top inertia is not identified (no --top-torque-topic): the twin keeps ir_kg_m2 = {ir:g} "
               "kg m^2 of your rig or config; a replay of the logged top speed (simulate --top-speed-from) does not "
               "use it, a run with a controller does")
+    for k, v in (("set_speed_rpm", round(rpm, 6)), ("wob_kn", wob_n / 1e3)):
+        twin_params.setdefault(k, v)  # an identified rig is the user's: the packaged 120 rpm / 245 kN would not suit it
     try:
         cfg = twin_config({k: v for k, v in {**base, **twin_params, "string_config_file": name}.items()
                            if not k.startswith("calibration.")})
@@ -621,11 +626,18 @@ def _write_identified(ident: Any, r_bit: float, path: Path, base: dict[str, Any]
         os.unlink(name)
         raise ConfigError(f"the identified string does not make a valid twin: {err}") from None
     fastest = max(math.sqrt(ident.k * (1.0 / ir + 1.0 / ident.J)),
-                  rest_stiffness(cfg.bitrock, cfg.wob_n, r_bit) / ident.J)
+                  rest_stiffness(cfg.bitrock, wob_n, r_bit) / ident.J)
     if cfg.dt_s * fastest > 0.5:
         period = 1.0 / float(twin_params.get("control_rate_hz", base.get("control_rate_hz", 100.0)) or 100.0)
         twin_params["dt_s"] = period / math.ceil(period * fastest / 0.5)
         notes.append(f"dt_s {cfg.dt_s:g} s does not resolve the identified rig (fastest rate {fastest:.4g} 1/s): "
                      f"written as {twin_params['dt_s']:g} s (a whole fraction of the control period)")
+    kp = cfg.controller.kp
+    if kp * float(twin_params.get("dt_s", cfg.dt_s)) / ir > 0.5:
+        print(f"warning: the drive's speed loop ({cfg.controller.strategy} kp = {kp:g} N m s/rad"
+              + (", the packaged field twin's" if not rig_given else "") + f") is far too stiff for a top inertia of "
+              f"{ir:.4g} kg m^2 at dt_s = {float(twin_params.get('dt_s', cfg.dt_s)):g} s: runs with a controller "
+              "(simulate, up, severity-map) would blow up; give --string RIG.yaml with your drive's gains "
+              "(stiff.kp, stiff.ki, ...). A replay of the logged top speed (simulate --top-speed-from) needs none")
     notes.append(f"the twin's string is the identified one: {path} (k, J, c above; one element)")
     return Path(name)

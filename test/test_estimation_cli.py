@@ -34,6 +34,35 @@ def log(tmp_path_factory):
     return bag, tr
 
 
+def _reference(tr) -> np.ndarray:
+    """The same estimator on the same samples (joining at 10 s, seed 4, 16 members), in this process."""
+    cfg = replace(twin_config({"stochastic": True, "seed": 4}), stochastic=TABLE3)
+    est = EnsembleEstimator(cfg, EstimatorConfig(members=16, seed=4), 0.01)
+    ref = []
+    for k in range(1001, tr.t.size):
+        e = est.step(float(tr.torque_top[k]), float(tr.w_top[k]))
+        if (k - 1000) % 2 == 0:
+            ref.append((e.bit_speed_rad_s, e.bit_speed_std_rad_s, e.tob_nm, e.severity))
+    return np.array(ref)
+
+
+def test_bunched_speed_stamps_pair_by_index(log, tmp_path):
+    """A loaded lock-step recorder bunches a topic's stamps; the plant's torque has one sample more (its
+    last state's). The i-th torque still goes with the i-th speed, timed by the steady torque stamps."""
+    _, tr = log
+    t_ns = T0_NS + np.arange(tr.t.size + 1, dtype=np.int64) * 10_000_000
+    bunched = T0_NS + (np.arange(tr.t.size, dtype=np.int64) * 10_000_000) // 700_000_000 * 700_000_000
+    bag = tmp_path / "bunched"
+    write_float_bag(bag, {"top_drive/speed": (bunched, tr.w_top),
+                          "top_drive/torque": (t_ns, np.append(tr.torque_top, tr.torque_top[-1]))})
+    r = _run("estimate", "--from", str(bag), "--out", str(tmp_path / "est"), "--stochastic", "table3", "--start-s",
+             "10", "--members", "16", "--seed", "4")
+    assert r.returncode == 0, r.stderr
+    a = np.loadtxt(tmp_path / "est" / "estimate.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(a[:, 0], 10.02 + 0.02 * np.arange(1000), atol=1e-9)
+    np.testing.assert_allclose(a[:, 1:], _reference(tr), rtol=1e-8, atol=1e-6)
+
+
 def test_csv_and_bag_are_the_core_estimate(log, tmp_path):
     bag, tr = log
     out = tmp_path / "est"
@@ -46,15 +75,7 @@ def test_csv_and_bag_are_the_core_estimate(log, tmp_path):
     a = np.loadtxt(out / "estimate.csv", delimiter=",", skiprows=1)
     assert a.shape == (1000, 5)  # 20 s at the DMM rate (50 Hz)
     np.testing.assert_allclose(a[:, 0], 10.02 + 0.02 * np.arange(1000), atol=1e-9)
-    # the same estimator on the same samples, in this process
-    cfg = replace(twin_config({"stochastic": True, "seed": 4}), stochastic=TABLE3)
-    est = EnsembleEstimator(cfg, EstimatorConfig(members=16, seed=4), 0.01)
-    ref = []
-    for k in range(1001, tr.t.size):
-        e = est.step(float(tr.torque_top[k]), float(tr.w_top[k]))
-        if (k - 1000) % 2 == 0:
-            ref.append((e.bit_speed_rad_s, e.bit_speed_std_rad_s, e.tob_nm, e.severity))
-    np.testing.assert_allclose(a[:, 1:], np.array(ref), rtol=1e-8, atol=1e-6)
+    np.testing.assert_allclose(a[:, 1:], _reference(tr), rtol=1e-8, atol=1e-6)
     s = read_float_series(out / "estimate_bag", ["estimate/bit_speed", "estimate/bit_speed_std", "estimate/tob",
                                                  "estimate/severity"])
     for i, name in enumerate(("estimate/bit_speed", "estimate/bit_speed_std", "estimate/tob", "estimate/severity")):

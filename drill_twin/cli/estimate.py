@@ -49,20 +49,37 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _spread(t: np.ndarray) -> float:
+    """Largest deviation of a stamp series' steps from their median [s] (inf when they do not advance)."""
+    d = np.diff(t) * 1e-9
+    if d.size == 0 or not np.median(d) > 0:
+        return math.inf
+    return float(np.max(np.abs(d - np.median(d))))
+
+
 def _pair(speed, torque, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:  # noqa: ANN001
-    """(t_ns, top speed, torque over the period ending there, period [s]) from the two series."""
-    if len(speed) < 3:
-        raise BagError(f"{speed.topic} has {len(speed)} messages; the estimator needs a log of many samples")
-    dts = np.diff(speed.t_ns) * 1e-9
-    period = float(np.median(dts))
-    if not period > 0:
-        raise BagError(f"{speed.topic}: the timestamps do not advance (median step {period:g} s)")
+    """(t_ns, top speed, torque over the period ending there, period [s]) from the two series.
+
+    Equal counts and stamps: sample by sample. The plant's contract (one torque and one speed per
+    period, its last state's torque without a speed): by index, timed by the steadier stamp series
+    (a loaded lock-step recorder bunches some topics' stamps). Otherwise, for each speed the latest
+    torque stamped at or before it (within half a period).
+    """
+    if len(speed) < 3 or len(torque) < 3:
+        short = speed if len(speed) < 3 else torque
+        raise BagError(f"{short.topic} has {len(short)} messages; the estimator needs a log of many samples")
+    by_index = len(speed) <= len(torque) <= len(speed) + 1
+    steady = torque if by_index and _spread(torque.t_ns) < _spread(speed.t_ns) else speed
+    if _spread(steady.t_ns) == math.inf:
+        raise BagError(f"{steady.topic}: the timestamps do not advance (median step 0 s)")
+    period = float(np.median(np.diff(steady.t_ns))) * 1e-9
     n_sub = max(1, int(round(period / dt_s)))
     if abs(n_sub * dt_s - period) > 0.05 * period:
         raise ConfigError(f"the log's sample period {period * 1e3:.4g} ms is not a whole multiple of the model's "
                           f"dt_s = {dt_s:g} s; set dt_s in --config to divide it")
-    if len(torque) == len(speed) and np.all(np.abs(torque.t_ns - speed.t_ns) * 1e-9 < 0.5 * period):
-        return speed.t_ns, speed.values, torque.values, n_sub * dt_s
+    if by_index:
+        n = len(speed)
+        return steady.t_ns[:n], speed.values, torque.values[:n], n_sub * dt_s
     # otherwise the latest torque at or before each speed sample (within half a period)
     idx = np.searchsorted(torque.t_ns, speed.t_ns + int(0.5 * period * 1e9), side="right") - 1
     ok = idx >= 0
@@ -158,3 +175,8 @@ def _score(bag: str, t0_ns: int, tns: list[int], a: np.ndarray) -> None:
     cover = float(np.mean(np.abs(err) <= 2.0 * a[inside, 2]))
     print(f"against the bag's {topics.BIT_SPEED}: RMS error {math.sqrt(float(np.mean(err ** 2))):.3f} rad/s, "
           f"within 2 std {100 * cover:.1f} % of the time")
+    d = np.diff(dmm.t_ns) * 1e-9
+    if d.size and (d.min() <= 0 or d.max() > 5 * np.median(d)):
+        sys.stderr.write(f"warning: the bag's {topics.BIT_SPEED} stamps are irregular (steps from {d.min():.3g} s to "
+                         f"{d.max():.3g} s, median {np.median(d):.3g} s): the score by stamp above is not reliable "
+                         f"(a lock-step recording on a loaded machine bunches its stamps; compare by sample index)\n")

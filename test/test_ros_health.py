@@ -172,6 +172,23 @@ rclpy.spin(n)
 """
 
 
+_LONG_LEASE_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<dds xmlns="http://www.eprosima.com">
+  <profiles>
+    <participant profile_name="frozen_reader" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <leaseDuration><sec>3600</sec></leaseDuration>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
+
+
 def test_a_reader_that_never_acknowledges_is_reported_and_not_waited_for_forever(tmp_path, private_domain, ros_env):
     """The end of a bounded run waits for every reader's acknowledgement, bounded by ack_timeout_s, and says who did not."""
     import subprocess
@@ -179,7 +196,13 @@ def test_a_reader_that_never_acknowledges_is_reported_and_not_waited_for_forever
     from rosutil import PY, loopback_env
 
     summary = tmp_path / "summary.json"
-    reader = subprocess.Popen([PY, "-c", _FROZEN_READER], env=loopback_env(), stdout=subprocess.DEVNULL,
+    # A stopped process stops announcing itself: after its participant's lease (20 s by default)
+    # the plant would drop the frozen reader as gone, and on a slow machine the run can outlast
+    # that. A lease of an hour keeps it matched however long the run takes (a condition, not a race).
+    profile = tmp_path / "frozen_reader_profile.xml"
+    profile.write_text(_LONG_LEASE_PROFILE)
+    env = loopback_env({"FASTDDS_DEFAULT_PROFILES_FILE": str(profile), "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)})
+    reader = subprocess.Popen([PY, "-c", _FROZEN_READER], env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)
     try:
         with RosProbe() as probe:

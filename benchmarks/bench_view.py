@@ -41,6 +41,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "test"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from timing import cpu_description  # noqa: E402
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 
@@ -221,7 +223,7 @@ def main() -> int:
     ATTACH = tuple(x for x in a.attach.split(",") if x in ("foxglove", "browser", "floor"))
     VIEW_ARGS.extend(a.view_args.split())
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}")
+    print(f"machine: {cpu_description()}, load average {os.getloadavg()}")
     if a.only in (None, "realtime"):
         rows = [realtime_run(a.seconds, view) for _ in range(a.rounds) for view in (False, True)]
         print(f"\nreal time, DMM 50 Hz, {a.seconds:g} s per run, received in another process:")

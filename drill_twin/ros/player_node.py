@@ -110,15 +110,22 @@ class PlayerNode(Node):
             self.clock_pub = self.create_publisher(message_class(_CLOCK_TYPE), "/clock",
                                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.published = 0
+        self.unreceived: dict[int, int] = {}  # topic index -> messages published with no matched subscriber
 
     def wait_for_subscribers(self) -> bool:
-        """Wait (up to wait_s) until every played topic (and /clock when played) has a subscriber."""
+        """Wait (up to wait_s) until every played topic (and /clock when played) has a subscriber; past
+        wait_s, go on waiting (at most 10 s more) while a subscriber the graph already shows is not matched
+        yet: a reader of only some topics gets its topics from the first message."""
         deadline = time.monotonic() + self.wait_s
+        pubs = [p for p in (*self.pubs, self.clock_pub) if p is not None]
         while rclpy.ok(context=self.context):
-            if all(p.get_subscription_count() > 0 for p in (*self.pubs, self.clock_pub) if p is not None):
+            if all(p.get_subscription_count() > 0 for p in pubs):
                 return True
-            if time.monotonic() >= deadline:
-                return False
+            now = time.monotonic()
+            if now >= deadline:
+                unmatched = [p for p in pubs if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
+                if not unmatched or now >= deadline + 10.0:
+                    return False
             time.sleep(0.02)
         return False
 
@@ -152,10 +159,16 @@ class PlayerNode(Node):
                 pub = self.pubs[int(bag.topic_index[k])]
                 if pub is None:
                     continue
+                if not pub.get_subscription_count():  # nobody to receive it: said at the end
+                    i = int(bag.topic_index[k])
+                    self.unreceived[i] = self.unreceived.get(i, 0) + 1
                 pub.publish(bag.data[k])
                 self.published += 1
             if not self.loop:
                 break
+        for i, n in sorted(self.unreceived.items()):
+            sys.stderr.write(f"warning: {n} messages of {self.names[i]} went out while it had no subscriber "
+                             f"(no reader received them)\n")
         self.await_acks()
         return self.published
 

@@ -280,7 +280,9 @@ def side_by_side(a: argparse.Namespace) -> int:
             if rt:
                 parts.append(f"50 Hz rx jitter p50/p99/max {rt['rx_jitter_p50_ms']:.2f}/{rt['rx_jitter_p99_ms']:.2f}/"
                              f"{rt['rx_jitter_max_ms']:.2f} ms, max gap {rt['rx_max_gap_periods']:.2f} periods, "
-                             f"missed {rt['rx_missed_periods']}")
+                             f"missed {rt['rx_missed_periods']}; fault {rt['report'].get('fault')}, rejected "
+                             f"{rt['report'].get('rejected_commands')}, watchdog trips {rt['report'].get('watchdog_trips')}"
+                             f", late {rt['report'].get('late_commands')}")
             parts.append(f"load {os.getloadavg()[0]:.2f}")
             print("; ".join(parts), flush=True)
     print("summary (median over runs):")

@@ -378,7 +378,7 @@ def test_csv_import_errors_name_the_line(tmp_path: Path, text: str, args: list[s
 
 
 def test_csv_import_relative_time_with_offset(tmp_path: Path) -> None:
-    from drill_twin.io.csvlog import import_csv
+    from drill_twin.io.fieldimport import import_csv
 
     (tmp_path / "f.csv").write_text("time_ms,rig/rpm,rig/tob_knm\n0,120,5.5\n20,121,\n40,119.5,5.75\n")
     bag = import_csv(tmp_path / "f.csv", tmp_path / "b", time_unit="ms", t0_ns=T0_NS)

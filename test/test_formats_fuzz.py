@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from test_formats_import import _surface, _witsml, _write_dlis, _write_las
 
 from drill_twin.errors import BagError
-from drill_twin.io.fieldlog import import_log
+from drill_twin.io.fieldimport import import_log
 
 FUZZ = settings(max_examples=200, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

@@ -15,7 +15,7 @@ import pytest
 
 from drill_twin.cli import main
 from drill_twin.io.bags import read_float_series
-from drill_twin.io.fieldlog import sniff_format
+from drill_twin.io.fieldimport import sniff_format
 from drill_twin.io.units import LBF_N, topic_units
 
 T0 = 1_796_000_000_000_000_000  # 2026-11-29T..Z [ns]

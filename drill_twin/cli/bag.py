@@ -133,7 +133,7 @@ def run_export(args: argparse.Namespace) -> int:
 def run_import(args: argparse.Namespace) -> int:
     from ..errors import BagError
     from ..io.bags import bag_info, format_info
-    from ..io.fieldlog import import_log, sniff_format
+    from ..io.fieldimport import import_log, sniff_format
 
     rename: dict[str, str] = {}
     for r in args.rename:

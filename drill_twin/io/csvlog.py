@@ -9,11 +9,11 @@ Field logs often come as spreadsheets; engineers want bags as spreadsheets too.
   unit conversion), written with ``repr`` precision, so a round trip is exact. A bag that
   records units (a field-log import) gets a units row (``ns``, then each topic's unit),
   which the import reads back.
-* :func:`read_csv_log` / :func:`import_csv`: the inverse, and CSVs as surface systems
+* :func:`read_csv_log` (and :func:`drill_twin.io.fieldimport.import_csv`): the inverse, and CSVs as surface systems
   export them. A time column (numbers in ``--time-unit`` s, ms, us or ns, or ISO-8601
   date-times), a units row (detected or ``units_row``), any delimiter and ``,`` as the
   decimal mark; each other column becomes a Float64 topic of a rosbag2 MCAP bag through
-  :func:`drill_twin.io.fieldlog.import_log` (nulls and empty cells dropped and counted,
+  :func:`drill_twin.io.fieldimport.import_log` (nulls and empty cells dropped and counted,
   units recorded, time going backwards refused). A cell that is not a number is an error
   naming its line and column.
   Column names that are not ROS topic names (DAQ headers such as ``Bit Speed [rpm]``) are
@@ -42,7 +42,7 @@ from .bags import read_float_series
 if TYPE_CHECKING:
     from .fieldlog import FieldLog
 
-__all__ = ["export_csv", "import_csv", "read_csv_log", "sanitise_topic", "column_topics", "TIME_UNITS_NS"]
+__all__ = ["export_csv", "read_csv_log", "sanitise_topic", "column_topics", "TIME_UNITS_NS"]
 
 TIME_UNITS_NS = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
 _TOPIC = re.compile(r"^/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
@@ -150,28 +150,6 @@ def column_topics(header: Sequence[str], time_index: int, rename: Mapping[str, s
                            f"name with --rename '{h}=NAME'")
         topics[key] = h
     return out
-
-
-def import_csv(src: str | os.PathLike[str], out: str | os.PathLike[str], *, time_column: str | None = None,
-               time_unit: str | None = None, t0_ns: int = 0, storage: str = "mcap",
-               rename: Mapping[str, str] | None = None, report: list[str] | None = None,
-               delimiter: str | None = None, decimal: str = ".", units_row: bool | None = None,
-               nulls: Sequence[float] | None = None) -> Path:
-    """Make a rosbag2 bag of Float64 topics from a wide CSV; returns the bag directory.
-
-    :func:`read_csv_log` reads it (``time_column``, ``time_unit``, ``delimiter``,
-    ``decimal``, ``units_row``), then :func:`drill_twin.io.fieldlog.import_log` writes it:
-    ``t0_ns`` is added to every time [ns]; other columns become topics named by their
-    headers (:func:`column_topics`: renamed by ``rename``, else sanitised); ``nulls`` and
-    empty cells are dropped and counted; the units found are recorded with the topics.
-    Lines for the user (the column -> topic mapping, ``warning:`` lines on the time axis)
-    are appended to ``report``.
-    """
-    from .fieldlog import import_log
-
-    return import_log(src, out, fmt="csv", rename=rename, nulls=nulls, t0_ns=t0_ns, storage=storage, report=report,
-                      time_column=time_column, time_unit=time_unit, delimiter=delimiter, decimal=decimal,
-                      units_row=units_row)
 
 
 _UNIT_SUFFIX = re.compile(r"^(.*?)\s*[\[(]([^\[\]()]+)[\])]\s*$")

@@ -2,7 +2,7 @@
 
 The index is the first curve; it must be a time (unit s, ms, min ...; a depth-indexed
 log is refused, since the twin needs time series). The header's ``NULL`` is kept with
-each curve so that :func:`~drill_twin.io.fieldlog.import_log` drops and counts it; the
+each curve so that :func:`~drill_twin.io.fieldimport.import_log` drops and counts it; the
 curve units are kept as the file states them.
 """
 

@@ -165,3 +165,25 @@ def test_realtime_delay_rule_applies_the_answer_d_periods_later():
     # the line starts full of the first answer; then sample k's answer applies over period k + 2
     assert out == [1000.0, 1000.0, 1000.0, 2000.0, 3000.0, 4000.0]
     assert sup.bridged_periods == 0 and math.isclose(sup.report()["command_delay_periods"], 2)
+
+
+def test_simulate_and_severity_map_offer_the_delay_and_warn_for_an_unstable_choice(tmp_path, capsys):
+    from drill_twin.cli import main as cli_main
+
+    # 100 Hz, one period late: the warning says why and what to change, then the blow-up is one error line
+    assert cli_main(["simulate", "--duration", "5", "--control-rate-hz", "100", "--command-delay-periods", "1"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("warning: ") and "UNSTABLE" in err[0] and "above 133 Hz" in err[0]
+    assert err[1].startswith("error: numerical blow-up") and len(err) == 2
+    # 200 Hz is stable one period late; the JSON says which delay ran
+    assert cli_main(["simulate", "--duration", "5", "--control-rate-hz", "200", "--command-delay-periods", "1",
+                     "--json"]) == 0
+    out = capsys.readouterr()
+    assert '"command_delay_periods": 1' in out.out and "warning" not in out.err
+    assert cli_main(["severity-map", "--rpm", "120:120:1", "--wob-kn", "191:191:1", "--duration", "4", "--window",
+                     "2", "--command-delay-periods", "1", "--out", str(tmp_path / "m")]) == 2
+    assert "needs a sampled controller" in capsys.readouterr().err
+    assert cli_main(["severity-map", "--rpm", "120:120:1", "--wob-kn", "191:191:1", "--duration", "4", "--window",
+                     "2", "--control-rate-hz", "200", "--command-delay-periods", "1", "--workers", "1",
+                     "--no-progress", "--out", str(tmp_path / "m")]) == 0
+    assert '"command_delay_periods": 1' in (tmp_path / "m" / "settings.json").read_text()

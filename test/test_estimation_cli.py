@@ -105,3 +105,15 @@ def test_an_existing_estimate_is_not_overwritten(log, tmp_path):
     r = _run("estimate", "--from", str(bag), "--out", str(tmp_path / "e"))
     assert r.returncode == 2 and "not overwriting" in r.stderr
     assert (tmp_path / "e" / "estimate.csv").read_text() == "keep\n"
+
+
+def test_a_log_from_rest_starts_once_the_drive_runs(log, tmp_path):
+    """The log starts with the string at rest: the filter (whose prior is a running twin) waits for the
+    top drive to reach half the set speed, and says so; a drive that never turns is an error."""
+    bag, tr = log
+    r = _run("estimate", "--from", str(bag), "--out", str(tmp_path / "e"), "--members", "8", "--start-s", "0")
+    assert r.returncode == 0, r.stderr
+    k0 = int(np.argmax(np.abs(tr.w_top) >= 0.5 * 4 * np.pi))
+    assert k0 > 0 and f"below half the set speed until {tr.t[k0]:.2f} s" in r.stderr
+    r = _run("estimate", "--from", str(bag), "--out", str(tmp_path / "f"), "--rpm", "400")
+    assert r.returncode == 2 and "never reaches half the model's set speed (400 rpm)" in r.stderr

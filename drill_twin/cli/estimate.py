@@ -89,7 +89,7 @@ def _pair(speed, torque, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.estimation import EnsembleEstimator, EstimatorConfig
+    from ..core.estimation import EnsembleEstimator, EstimatorConfig, can_join
     from ..io.bags import read_float_series, write_float_bag
 
     check_number("--start-s", args.start_s, 0.0, None, "s")
@@ -121,7 +121,14 @@ def run(args: argparse.Namespace) -> int:
     start = np.flatnonzero(t_s >= args.start_s - 1e-9)
     if start.size < 2:
         raise ConfigError(f"--start-s {args.start_s:g} s is beyond the log's end ({t_s[-1]:.3f} s)")
-    k0 = int(start[0])
+    running = [int(k) for k in start if can_join(float(w_top[k]), cfg.omega_set)]
+    if not running or running[0] >= t_s.size - 1:
+        raise ConfigError(f"the top speed never reaches half the model's set speed ({cfg.set_speed_rpm:g} rpm) after "
+                          f"--start-s: the filter starts on a running rig (set --rpm to the rig's)")
+    k0 = running[0]
+    if k0 > int(start[0]):
+        sys.stderr.write(f"warning: the rig's top drive is below half the set speed until {t_s[k0]:.2f} s; "
+                         f"the filter starts there\n")
     ecfg = EstimatorConfig(members=int(args.members), seed=int(cfg.seed))
     est = EnsembleEstimator(cfg, ecfg, period)
     every = max(1, int(round(1.0 / (cfg.dmm_rate_hz * period))))

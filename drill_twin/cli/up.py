@@ -248,7 +248,7 @@ def _wait_for_estimator(ns: str, proc: _Proc, env: dict[str, str], timeout_s: fl
         rclpy.try_shutdown(context=ctx)
 
 
-def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float = 1.0, timeout_s: float = 60.0) -> None:
+def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float = 2.0, timeout_s: float = 60.0) -> None:
     """At the end of a bounded run: wait until estimator_node has published nothing for ``quiet_s``
     (it may still be working through the plant's last samples on a loaded machine), at most ``timeout_s``."""
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
@@ -271,7 +271,7 @@ def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float =
                                    lambda m: last.__setitem__(0, time.monotonic()), DMM_QOS)
     try:
         deadline = time.monotonic() + timeout_s
-        match_by = time.monotonic() + 5.0
+        match_by = time.monotonic() + 15.0  # a late joiner's discovery: up to seconds on a loaded machine
         while time.monotonic() < deadline and proc.alive():
             ex.spin_once(timeout_sec=0.05)
             matched = sub.get_publisher_count() > 0

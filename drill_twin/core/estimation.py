@@ -39,7 +39,7 @@ from .bitrock import bit_torque, burn_in_h
 from .normals import NormalStream
 from .step import HELD, SAMPLED, advance, compile_twin, controller_coeffs, speed_bound
 
-__all__ = ["EstimatorConfig", "Estimate", "EnsembleEstimator", "prior_snapshots", "running_severity"]
+__all__ = ["EstimatorConfig", "Estimate", "EnsembleEstimator", "prior_snapshots", "running_severity", "can_join"]
 
 
 def _pos(name: str, v: float, unit: str) -> None:
@@ -152,6 +152,14 @@ def prior_snapshots(cfg: TwinConfig, period_s: float, n: int, *, spinup_s: float
     if blow[0] >= 0:
         raise ConfigError("the prior's model run blew up: check the twin's parameters (control rate, gains)")
     return out
+
+
+def can_join(top_speed_rad_s: float, omega_set: float) -> bool:
+    """Whether the filter may start at a sample with this top speed [rad/s]: at least half the model's
+    set speed [rad/s]. The prior is snapshots of a running twin; a rig at rest or spinning up from rest
+    is outside it (members spinning at the set speed, updated towards a standing top, collapse onto a
+    wrong state: measured RMS 7.9 rad/s after a start at rest). The stiff drive reaches it in ~30 ms."""
+    return math.isfinite(top_speed_rad_s) and abs(top_speed_rad_s) >= 0.5 * abs(omega_set)
 
 
 def running_severity(w: NDArray[np.float64], omega: float) -> float:

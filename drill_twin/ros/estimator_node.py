@@ -7,14 +7,13 @@ and runs :class:`drill_twin.core.estimation.EnsembleEstimator` once per surface 
 ``estimate/bit_speed_std`` [rad/s], ``estimate/tob`` [N m] and ``estimate/severity`` [-] (over
 the last ``severity_window_s``); ``/diagnostics`` each second.
 
-Pairing: the plant publishes a period's torque, then the speed at its end, once per period; the
-i-th torque goes with the i-th speed (each topic arrives in order, the two may interleave either
-way): forecast holding the torque, then the update with the speed. A speed equal to the last one
-bit for bit with nothing waiting to pair (the plant re-sending sample 0 while no controller has
-answered) is not a new period and is ignored. When one topic runs more than 50 samples ahead of the
-other (a stream lost), its periods are forecast without an update (or its speeds dropped). A
-non-finite torque or speed is rejected and counted: that period is forecast with the last torque,
-without an update. The node never steps the plant and never publishes on its topics.
+Pairing: the plant publishes a period's torque just before the speed at its end; each speed goes
+with the latest torque published before it (the writers' source timestamps), whatever order the
+two topics' callbacks run in and whichever of their first messages a late-matched reader missed.
+A torque with no speed is a period forecast without an update, a speed whose torque was lost the
+same with the last torque; sample 0 re-sent (while the plant waits for its first reply) is not a
+new period. A non-finite torque or speed is rejected and counted: that period is forecast with the
+last torque, without an update. The node never steps the plant and never publishes on its topics.
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ from std_msgs.msg import Float64
 
 from .. import topics
 from ..config import TwinConfig
-from ..core.estimation import EnsembleEstimator, EstimatorConfig
+from ..core.estimation import EnsembleEstimator, EstimatorConfig, can_join
 from ..core.plant import substeps_per_period
 from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, OK, WARN, NodeParam, build_config, declare_node_params,
                      declare_schema_params, diag_array, diag_status, finite_float, live_values, run_node, spin_once)
@@ -60,12 +59,20 @@ ESTIMATOR_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("severity_window_s", _D.severity_window_s, "window of estimate/severity", "s", 0.1, 3600.0,
               read_only=True),
     NodeParam("join_after_s", 0.0, "skip the surface samples of this much time before the filter starts (a run's "
-              "spin-up)", "s", 0.0, 1e6, read_only=True),
+              "spin-up); it starts then at the first top speed of at least half the set speed", "s", 0.0, 1e6,
+              read_only=True),
     NodeParam("diagnostics_period_s", 1.0, "publish /diagnostics every this much wall time", "s", 0.01, 3600.0,
               read_only=True),
 )
 
 _MAX_UNPAIRED = 50  # samples one topic may run ahead of the other before they are taken as lost
+
+
+def _stamp(info: Any) -> int:
+    """The writer's source timestamp [ns] of a message (0 when rclpy gives none)."""
+    if isinstance(info, dict):
+        return int(info.get("source_timestamp", 0))
+    return int(getattr(info, "source_timestamp", 0) or 0)
 
 
 class EstimatorNode(Node):
@@ -90,6 +97,7 @@ class EstimatorNode(Node):
         self.warm_s = time.perf_counter() - t0
         self.publish_every = max(1, int(round(1.0 / (self.cfg.dmm_rate_hz * self.period_s))))
         self.skip = int(round(float(p("join_after_s").value) / self.period_s))
+        self.joined = False
         self.seen = 0  # surface samples received (paired torque + speed, or an unpaired torque)
         self.updates = 0
         self.forecasts_only = 0
@@ -97,8 +105,8 @@ class EstimatorNode(Node):
         self.ignored_speeds = 0
         self.step_ms_max = 0.0
         self._step_s_sum = 0.0
-        self._torques: deque[float | None] = deque()
-        self._speeds: deque[float | None] = deque()
+        self._torques: deque[tuple[int, float | None]] = deque()  # (source timestamp [ns], value)
+        self._speeds: deque[tuple[int, float | None]] = deque()
         self._last_speed: float | None = None
         self._last_torque = 0.0
         self.last = None
@@ -112,39 +120,59 @@ class EstimatorNode(Node):
                                f"publishing every {self.publish_every} samples; kernels ready in {self.warm_s:.2f} s")
 
     # ------------------------------------------------------------------ the samples
-    def _on_torque(self, msg: Float64) -> None:
+    def _on_torque(self, msg: Float64, info: Any) -> None:
         ok = finite_float(msg.data)
         if not ok:
             self._reject("top_drive/torque", msg.data)
-        self._torques.append(float(msg.data) if ok else None)
+        self._torques.append((_stamp(info), float(msg.data) if ok else None))
         self._pair()
 
-    def _on_speed(self, msg: Float64) -> None:
+    def _on_speed(self, msg: Float64, info: Any) -> None:
         w = float(msg.data) if finite_float(msg.data) else None
         if w is None:
             self._reject("top_drive/speed", msg.data)
-        elif not self._torques and not self._speeds and w == self._last_speed:
-            self.ignored_speeds += 1  # sample 0 re-sent while the plant waits for its first reply: no new period
-            return
-        self._speeds.append(w)
+        self._speeds.append((_stamp(info), w))
         self._pair()
 
     def _pair(self) -> None:
-        """The i-th torque with the i-th speed (each topic arrives in order; the two may interleave either way)."""
-        while self._torques and self._speeds:
-            u, w = self._torques.popleft(), self._speeds.popleft()
-            if w is not None:
-                self._last_speed = w
-            if u is None:  # the torque of this period is not known: hold the last one, no update
-                u, w = self._last_torque, None
-            self._sample(u, w)
-        # one topic stopped (a lost stream): periods forecast alone / speeds dropped, never a growing backlog
-        while len(self._torques) > _MAX_UNPAIRED:
-            u = self._torques.popleft()
-            self._sample(self._last_torque if u is None else u, None)
-        while len(self._speeds) > _MAX_UNPAIRED:
+        """Each speed with the latest torque published before it (their writers' source timestamps).
+
+        The plant publishes a period's torque just before the speed at its end; each topic arrives in
+        order. Torques published before a speed and not taken are periods whose speed was lost: forecast
+        alone. A speed with no torque before it waits for the next torque: if that one was published
+        after it, the speed's own torque was lost (the filter forecasts the period with the last torque,
+        no update) or, with nothing ever paired, it is a start-up sample; a speed equal bit for bit to the
+        last one with no new torque is sample 0 re-sent while the plant waits for its first reply.
+        """
+        while self._speeds:
+            ts, w = self._speeds[0]
+            before = [i for i, (tt, _) in enumerate(self._torques) if tt <= ts]
+            if before:
+                for _ in range(before[-1]):  # older untaken torques: their speeds were lost
+                    _, u = self._torques.popleft()
+                    self._sample(self._last_torque if u is None else u, None)
+                _, u = self._torques.popleft()
+                self._speeds.popleft()
+                if w is not None:
+                    self._last_speed = w
+                self._sample(self._last_torque if u is None else u, None if u is None else w)
+                continue
+            if not self._torques:
+                if w is not None and w == self._last_speed:
+                    self._speeds.popleft()
+                    self.ignored_speeds += 1  # a re-sent sample: no new period
+                    continue
+                if len(self._speeds) <= _MAX_UNPAIRED:
+                    return  # its torque may still be on its way
+            # the next torque was published after this speed (or none for too long): its own was lost
             self._speeds.popleft()
-            self.ignored_speeds += 1
+            if self._last_speed is None:
+                self.ignored_speeds += 1  # before anything was paired (a reader matched late): not a period
+            else:
+                self._sample(self._last_torque, None)
+        while len(self._torques) > _MAX_UNPAIRED:  # no speeds for too long: periods forecast alone
+            _, u = self._torques.popleft()
+            self._sample(self._last_torque if u is None else u, None)
 
     def _reject(self, topic: str, value: Any) -> None:
         self.rejected_inputs += 1
@@ -155,6 +183,11 @@ class EstimatorNode(Node):
         self.seen += 1
         if self.seen <= self.skip:
             return
+        if not self.joined:  # the first sample of a running rig starts the filter (core.estimation.can_join)
+            if speed is None or not can_join(speed, self.cfg.omega_set):
+                return
+            self.joined = True
+            self.get_logger().info(f"joined at sample {self.seen - 1} (top speed {speed:.3f} rad/s)")
         self._last_torque = torque
         t0 = time.perf_counter()
         try:

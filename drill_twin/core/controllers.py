@@ -20,10 +20,13 @@ from typing import NamedTuple
 
 import numpy as np
 from .jit import njit
+from numba import types
+from numba.extending import overload
 from scipy.optimize import brentq
 
 from ..config import ControllerConfig, StringConfig
 from ..errors import ConfigError
+from .simd import lane, select_gt, splat
 from .string import build_model, modal_analysis
 
 __all__ = [
@@ -67,25 +70,52 @@ def ctrl_coeffs(cfg: ControllerConfig, omega_set: float, impedance: float) -> Ct
                       float(cfg.hp_tau_s))
 
 
+def _sel_gt(a, b, x, y):  # noqa: ANN001, ANN202
+    """x where a > b else y: a scalar select, or lane by lane (:func:`~drill_twin.core.simd.select_gt`)."""
+    return x if a > b else y
+
+
+@overload(_sel_gt, inline="always")
+def _sel_gt_impl(a, b, x, y):  # noqa: ANN001, ANN202
+    if all(isinstance(t, (types.Float, types.Integer)) for t in (a, b, x, y)):
+        # lane 0 of the vector select: LLVM makes it one scalar select (exact), and no Python
+        # conditional is inlined (numba's SSA pass warns about those)
+        return lambda a, b, x, y: lane(select_gt(a, b, x, y), 0)
+    return lambda a, b, x, y: select_gt(a, b, x, y)
+
+
+def _zero_like(x):  # noqa: ANN001, ANN202
+    """0.0 of the kind of ``x``: a scalar, or a vector of LANES zeros."""
+    return 0.0
+
+
+@overload(_zero_like, inline="always")
+def _zero_like_impl(x):  # noqa: ANN001, ANN202
+    if isinstance(x, (types.Float, types.Integer)):
+        return lambda x: 0.0
+    return lambda x: splat(0.0)
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def pi_law(cc, w_top, t_hat, z, lp):
     """THE PI law: (torque [N m], dz/dt [rad/s], dlp/dt [N m/s]) at top speed ``w_top`` [rad/s].
 
     ``t_hat`` is the string-torque estimate at the top [N m] (ZTorque only). Clamped to
     +-limit with conditional integration (the integral stops while the output is saturated
-    and the error pushes further). Written with selects so that loops over realizations vectorise.
+    and the error pushes further). One source for scalars (the sampled PI, ``controller_node``)
+    and for the step's SIMD vectors (the continuous PI of LANES realizations at once): the same
+    operations in the same order, the selects lane by lane.
     """
     e = cc.omega - w_top
-    dlp = 0.0
+    dlp = _zero_like(w_top)
     if cc.ztorque != 0.0:
-        e -= cc.mobility * (t_hat - lp) / cc.impedance
+        e = e - cc.mobility * (t_hat - lp) / cc.impedance
         dlp = (t_hat - lp) / cc.tau
     u = cc.kp * e + cc.ki * z
     lim = cc.limit
-    hi = u > lim
-    lo = u < -lim
-    dz = (0.0 if e > 0 else e) if hi else ((0.0 if e < 0 else e) if lo else e)
-    return (lim if hi else (-lim if lo else u)), dz, dlp
+    zero = _zero_like(w_top)
+    dz = _sel_gt(u, lim, _sel_gt(e, 0.0, zero, e), _sel_gt(-lim, u, _sel_gt(0.0, e, zero, e), e))
+    return _sel_gt(u, lim, lim, _sel_gt(-lim, u, -lim, u)), dz, dlp
 
 
 @njit(cache=True, inline="always", error_model="numpy")

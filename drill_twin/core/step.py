@@ -44,9 +44,9 @@ from numpy.typing import NDArray
 
 from ..config import TwinConfig
 from .bitrock import law_vector, vlaw
-from .controllers import CtrlCoeffs, ctrl_coeffs, pi_sample
+from .controllers import CtrlCoeffs, ctrl_coeffs, pi_law, pi_sample
 from .normals import fill_lanes
-from .simd import LANES, fma, lane, select_gt, splat, uload, vabs, vload, vload2, vmax, vstore, vstore2
+from .simd import LANES, fma, lane, splat, uload, vabs, vload, vload2, vmax, vstore, vstore2
 from .state import StateLayout
 from .string import StringModel, build_model
 
@@ -177,25 +177,10 @@ def _row(a0, a1, a2, b0, b1, b2, pm, p0, p1, wm, w0, w1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _vpi_law(cc, w_top, t_hat, z, lp):
-    """:func:`~drill_twin.core.controllers.pi_law` lane by lane, the same operations in the same order."""
-    e = cc.omega - w_top
-    dlp = splat(0.0)
-    if cc.ztorque != 0.0:
-        e = e - cc.mobility * (t_hat - lp) / cc.impedance
-        dlp = (t_hat - lp) / cc.tau
-    u = cc.kp * e + cc.ki * z
-    lim = cc.limit
-    zero = splat(0.0)
-    dz = select_gt(u, lim, select_gt(e, 0.0, zero, e), select_gt(-lim, u, select_gt(0.0, e, zero, e), e))
-    return select_gt(u, lim, splat(lim), select_gt(-lim, u, splat(-lim), u)), dz, dlp
-
-
-@njit(cache=True, inline="always", error_model="numpy")
 def _top(sc, cc, mode, row, w, held, z, lp):
     """(top-drive acceleration, dz/dt, dlp/dt) given the top row of A x: the drive torque over Ir."""
     if mode == CONTINUOUS:
-        u, dz, dlp = _vpi_law(cc, w, -sc.ir * row, z, lp)
+        u, dz, dlp = pi_law(cc, w, -sc.ir * row, z, lp)
         return fma(u, sc.inv_top, row), dz, dlp
     zero = splat(0.0)
     if mode == PRESCRIBED:  # a kinematic constraint: held is node 0's acceleration
@@ -307,7 +292,7 @@ def _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, row, n, nb, buf)
     if mode == CONTINUOUS:
         top = _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2], splat(0.0), vload(x, 0), vload(x, L),
                    splat(0.0), wt, vload(x, it + L))
-        u = _vpi_law(cc, wt, -sc.ir * top, vload(x, ih + L), vload(x, ih + 2 * L))[0]
+        u = pi_law(cc, wt, -sc.ir * top, vload(x, ih + L), vload(x, ih + 2 * L))[0]
     elif mode == PRESCRIBED:  # the drive torque the prescribed motion takes: Ir (a - (A x)_top)
         top = _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2], splat(0.0), vload(x, 0), vload(x, L),
                    splat(0.0), wt, vload(x, it + L))

@@ -40,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="map seed (realization r at point g uses [seed, g, r])")
     p.add_argument("--control-rate-hz", type=float, default=None,
                    help="sampled control at this rate (default: continuous; plug-ins: 100 Hz)")
+    p.add_argument("--command-delay-periods", type=int, default=None, metavar="N",
+                   help="tune for a loop whose commands apply N control periods late (needs --control-rate-hz; "
+                        "default: the config's, 0)")
     p.add_argument("--start", default="spinup", choices=START_MODES, help="deterministic start (default spinup)")
     p.add_argument("--kp", type=float, default=None, help="starting KP [N m s/rad] (default: the configured one)")
     p.add_argument("--ki", type=float, default=None, help="starting KI [N m/rad] (default: the configured one)")

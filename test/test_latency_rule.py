@@ -187,3 +187,29 @@ def test_simulate_and_severity_map_offer_the_delay_and_warn_for_an_unstable_choi
                      "2", "--control-rate-hz", "200", "--command-delay-periods", "1", "--workers", "1",
                      "--no-progress", "--out", str(tmp_path / "m")]) == 0
     assert '"command_delay_periods": 1' in (tmp_path / "m" / "settings.json").read_text()
+
+
+def test_a_controller_with_its_own_one_period_delay_is_handed_over_before_it_grows_far():
+    """On time, but every reply is the command of the sample before (a delay inside the controller): at
+    100 Hz the stiff loop is unstable; the growing top-speed error hands over to the internal loop."""
+    sup, logs = _sup({"wob_kn": 191.0})
+    ctrl = make_controller(sup.cfg)
+    sup.begin_sample()
+    prev = None
+    applied = []
+    for _ in range(1500):  # 15 s
+        u = ctrl.update(sup.twin.top_speed, sup.period_s)
+        applied += _rt_step(sup, u if prev is None else prev)
+        prev = u
+        if sup.handovers:
+            break
+    assert sup.handovers == 1 and "top-speed error more than doubled" in sup.degraded and sup.fault is None
+    assert sup.rejected_commands == 0  # caught before any command went beyond max_torque_cmd_nm
+    assert any("hand-over to the internal speed loop" in t for _, t in logs)
+    assert max(abs(a) for a in applied) < DEFAULT_MAX_TORQUE_CMD_NM
+    for _ in range(100):  # one window on the internal loop: bounded, no fault
+        u = ctrl.update(sup.twin.top_speed, sup.period_s)
+        applied += _rt_step(sup, prev)
+        prev = u
+    # (the external PI, unaware, may now send implausible commands: rejected, never applied)
+    assert max(abs(a) for a in applied) < DEFAULT_MAX_TORQUE_CMD_NM and sup.fault is None

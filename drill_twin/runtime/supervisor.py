@@ -147,6 +147,10 @@ class Supervisor:
         self.degraded: str | None = None  # why the plant handed over to its internal loop (None: not)
         self._health: deque[bool] = deque(maxlen=max(1, int(round(self.settings.degrade_window_s / self.period_s))))
         self._w_last = self.twin.top_speed  # top speed at the start of the last stepped period
+        self._err: list[float] = []  # real time: |top-speed error| of this growth window's periods
+        self._err_n = max(1, int(round(0.05 / self.period_s)))
+        self._err_prev: float | None = None
+        self._growths = 0
         # state machine
         self.fallback_active = False
         self.fault: str | None = None
@@ -395,10 +399,13 @@ class Supervisor:
                                  f"command in time (late or rejected)")
                 self.log("warning", f"hand-over to the internal speed loop: {self.degraded} at t = {self.twin.t:.3f} s;"
                                     f" hand-back after {self.settings.degrade_window_s:g} s answered in time")
-                self._health.clear()
-                self.fallback_active = True
-                self.degraded_steps += 1
-                return self.fallback_torque("internal")
+                return self._hand_over()
+        if not self.fallback_active and self.degraded is None and self._growing():
+            self.handovers += 1
+            self.degraded = ("the top-speed error more than doubled within 0.05 s, beyond 20 % of the set speed "
+                             "(an unstable loop: more command delay than KP dt / Ir allows?)")
+            self.log("warning", f"hand-over to the internal speed loop: {self.degraded} at t = {self.twin.t:.3f} s")
+            return self._hand_over()
         if cmd is not None:
             if self.fallback_active:
                 self.resume()
@@ -410,6 +417,30 @@ class Supervisor:
         if not self.fallback_active:
             self.bridged_periods += 1
         return self.fallback_torque()
+
+    def _hand_over(self) -> float:
+        self._health.clear()
+        self._err, self._err_prev, self._growths = [], None, 0
+        self.fallback_active = True
+        self.degraded_steps += 1
+        return self.fallback_torque("internal")
+
+    def _growing(self) -> bool:
+        """The external loop's top-speed error grows fast: over 2x from one 0.05 s window to the next,
+        beyond 20 % of the set speed (an unstable sampled loop grows 1.15x per period at KP dt / Ir = 1.33
+        one period late, and a spin-up under it overshoots at once; stick-slip's swings, seconds long,
+        and a healthy spin-up's decay do not: no 60 s run of stiff, SoftSpeed or ZTorque at 40-200 rpm
+        and 100-300 kN triggers it)."""
+        self._err.append(abs(self.cfg.omega_set - self.twin.top_speed))
+        if len(self._err) < self._err_n:
+            return False
+        cur, self._err = max(self._err), []
+        prev, self._err_prev = self._err_prev, cur
+        if prev is not None and cur > 2.0 * prev and cur > 0.2 * self.cfg.omega_set:
+            self._growths += 1
+        else:
+            self._growths = 0
+        return self._growths >= 1
 
     # ------------------------------------------------------------------ stepping
     def step(self, torque: float) -> bool:

@@ -18,7 +18,7 @@ from ..errors import ConfigError
 from ..params import PARAMS_BY_NAME, STRATEGIES
 
 __all__ = ["add_case_args", "case_config", "parse_ros_style", "check_number", "check_param_flag",
-           "check_out_file", "PLOT_SUFFIXES", "MAX_DURATION_S"]
+           "check_out_file", "write_sim_csv", "PLOT_SUFFIXES", "MAX_DURATION_S"]
 
 #: Figure formats matplotlib's Agg canvas writes.
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".svgz", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
@@ -191,3 +191,15 @@ def check_remap(flag: str, item: str) -> tuple[str, str]:
         raise ConfigError(f"{flag} {item!r} must look like OLD:=NEW")
     old, new = item.split(":=", 1)
     return check_ros_name(flag, old.strip()), check_ros_name(flag, new.strip())
+
+
+def write_sim_csv(path: str | os.PathLike[str], res: Any) -> None:
+    """A :class:`~drill_twin.core.simulate.SimResult`'s records as CSV (SI units in the header)."""
+    import numpy as np
+
+    hdr = "t_s,bit_speed_rad_s,top_speed_rad_s,top_torque_nm,tob_nm,H"
+    try:
+        np.savetxt(path, np.column_stack([res.t, res.w_bit, res.w_top, res.torque_top, res.tob, res.H]),
+                   delimiter=",", header=hdr, comments="", fmt="%.9g")
+    except OSError as err:
+        raise ConfigError(f"cannot write {path}: {err.strerror}") from err

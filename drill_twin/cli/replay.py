@@ -21,7 +21,7 @@ from ..core.calibration import parse_window
 from ..core.severity import SEVERE
 from ..errors import BagError, ConfigError
 from ..io.units import UNITS
-from .common import MAX_DURATION_S, PLOT_SUFFIXES, case_config, check_number, check_out_file
+from .common import MAX_DURATION_S, PLOT_SUFFIXES, case_config, check_number, check_out_file, write_sim_csv
 
 __all__ = ["add_replay_args", "run_replay"]
 
@@ -154,12 +154,7 @@ def run_replay(args: argparse.Namespace) -> int:
         out["validation"] = {"rows": {r[0]: {"log": r[2], "twin": r[3], "tolerance": r[4], "ok": r[5]} for r in rows},
                              "verdict": val.verdict}
     if args.csv:
-        hdr = "t_s,bit_speed_rad_s,top_speed_rad_s,top_torque_nm,tob_nm,H"
-        try:
-            np.savetxt(args.csv, np.column_stack([res.t, res.w_bit, res.w_top, res.torque_top, res.tob, res.H]),
-                       delimiter=",", header=hdr, comments="", fmt="%.9g")
-        except OSError as err:
-            raise ConfigError(f"cannot write {args.csv}: {err.strerror}") from err
+        write_sim_csv(args.csv, res)
     if args.plot:
         from ..plotting import plot_runs
 

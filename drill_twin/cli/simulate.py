@@ -7,13 +7,11 @@ import json
 import sys
 from dataclasses import asdict
 
-import numpy as np
-
 from ..core.severity import SEVERE
 from ..core.simulate import simulate
 from ..errors import ConfigError
 from .common import (MAX_DURATION_S, PLOT_SUFFIXES, add_case_args, case_config, check_number, check_out_file,
-                     check_param_flag)
+                     check_param_flag, write_sim_csv)
 
 __all__ = ["register", "run", "default_window_s"]
 
@@ -103,12 +101,7 @@ def run(args: argparse.Namespace) -> int:
         **res.summary(),
     }
     if args.csv:
-        hdr = "t_s,bit_speed_rad_s,top_speed_rad_s,top_torque_nm,tob_nm,H"
-        try:
-            np.savetxt(args.csv, np.column_stack([res.t, res.w_bit, res.w_top, res.torque_top, res.tob, res.H]),
-                       delimiter=",", header=hdr, comments="", fmt="%.9g")
-        except OSError as err:
-            raise ConfigError(f"cannot write {args.csv}: {err.strerror}") from err
+        write_sim_csv(args.csv, res)
     if args.plot:
         from ..plotting import plot_runs
 

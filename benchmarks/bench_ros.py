@@ -281,8 +281,8 @@ def side_by_side(a: argparse.Namespace) -> int:
                 parts.append(f"50 Hz rx jitter p50/p99/max {rt['rx_jitter_p50_ms']:.2f}/{rt['rx_jitter_p99_ms']:.2f}/"
                              f"{rt['rx_jitter_max_ms']:.2f} ms, max gap {rt['rx_max_gap_periods']:.2f} periods, "
                              f"missed {rt['rx_missed_periods']}; fault {rt['report'].get('fault')}, rejected "
-                             f"{rt['report'].get('rejected_commands')}, watchdog trips {rt['report'].get('watchdog_trips')}"
-                             f", late {rt['report'].get('late_commands')}")
+                             f"{rt['report'].get('rejected_commands')}, watchdog trips "
+                             f"{rt['report'].get('watchdog_trips')}, late {rt['report'].get('late_commands')}")
             parts.append(f"load {os.getloadavg()[0]:.2f}")
             print("; ".join(parts), flush=True)
     print("summary (median over runs):")
@@ -325,8 +325,8 @@ def main() -> int:
 def _measure(a: argparse.Namespace) -> int:
     if a.soak:
         r = soak(a.soak, a.seconds)
-        print(f"soak: {a.soak} real-time runs of {a.seconds:g} s with {a.hogs} CPU hogs: faults {r['faults']}, rejected "
-              f"commands {r['rejected']}, watchdog trips {r['watchdog_trips']}, DMM p99 / floor p99 median "
+        print(f"soak: {a.soak} real-time runs of {a.seconds:g} s with {a.hogs} CPU hogs: faults {r['faults']}, "
+              f"rejected commands {r['rejected']}, watchdog trips {r['watchdog_trips']}, DMM p99 / floor p99 median "
               f"{r['median_ratio_to_floor']:.2f}x")
         print("  json:", json.dumps(r))
         return 0

@@ -386,7 +386,8 @@ class Supervisor:
             self.degraded_steps += 1
             if len(self._health) == self._health.maxlen and all(self._health):
                 self.log("info", f"hand-back: the external controller answered every period in time for "
-                                 f"{self.settings.degrade_window_s:g} s; closed loop resumed at t = {self.twin.t:.3f} s")
+                                 f"{self.settings.degrade_window_s:g} s; closed loop resumed at "
+                                 f"t = {self.twin.t:.3f} s")
                 self.degraded = None
                 self.resume()
             else:

@@ -48,7 +48,7 @@ def test_colcon_build_and_ament_index_find_the_executables(tmp_path):
     info = json.loads(out.stdout.strip().splitlines()[-1])
     prefix = Path(info["prefix"])
     assert prefix == tmp_path / "install" / "drill_twin"
-    for exe in ("plant_node", "controller_node", "recorder_node", "player_node", "drill-twin"):
+    for exe in ("plant_node", "controller_node", "recorder_node", "player_node", "view_node", "estimator_node", "drill-twin"):
         f = prefix / "lib" / "drill_twin" / exe
         assert f.is_file() and os.access(f, os.X_OK), f
     share = Path(info["share"])

@@ -28,3 +28,19 @@ def test_up_record_into_an_existing_directory_is_one_error_line(tmp_path, ros_en
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: --record") and "exists already" in lines[0], r.stderr
     assert list(d.iterdir()) == []  # nothing started, nothing written
+
+
+def test_up_summary_prints_unsolicited_replies_hand_overs_and_a_lost_controller():
+    from drill_twin.cli.up import external_lost, format_report
+
+    r = {"severity": 0.5, "severity_window_s": 10.0, "sim_time_s": 10.0, "wall_s": 10.0, "realtime_factor": 1.0,
+         "mode": "realtime", "wob_kn": 245.0, "set_speed_rpm": 120.0, "watchdog_trips": 0, "rejected_commands": 0,
+         "deadline_misses": 0, "dmm_jitter_p50_ms": 0.1, "dmm_jitter_p99_ms": 1.0, "dmm_jitter_max_ms": 2.0,
+         "dmm_missed_periods": 0, "late_commands": 3, "unsolicited_replies": 7, "bridged_periods": 12,
+         "handovers": 1, "degraded_s": 1.5, "degraded": None, "fallback_s": 2.0, "controller_matched": True}
+    text = format_report(r)
+    assert "warning: 7 unsolicited torque_cmd replies" in text
+    assert "12 periods bridged by the fallback, 1 hand-overs to the internal speed loop (1.50 s on it)" in text
+    assert external_lost(r) is None and "FAULT" not in text
+    lost = {**r, "fallback_s": 6.0}
+    assert "6.0 s of 10.0 s on the plant's fallback" in external_lost(lost) and "FAULT: " in format_report(lost)

@@ -16,6 +16,7 @@ $(STAMP): requirements.txt constraints.txt setup.py
 	$(PY) -m pip install --quiet --upgrade 'pip==26.3'
 	$(PY) -m pip install --quiet -r requirements.txt -c constraints.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(VENV)/bin/drill-twin warm
 	touch $(STAMP)
 
 demo: venv

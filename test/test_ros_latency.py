@@ -82,6 +82,7 @@ def test_a_second_sim_time_twin_in_one_domain_refuses_to_start(tmp_path, ros_env
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # two cold compiles of every kernel on 2 cores: minutes on a loaded machine
 def test_a_realtime_run_from_a_cold_kernel_cache_compiles_before_its_clock_starts(tmp_path, ros_env):
     """A fresh numba cache (NUMBA_CACHE_DIR empty): every kernel is compiled before the handshake, none
     inside the run, so the first period is not a minute late (issue 16, part 9)."""
@@ -92,7 +93,8 @@ def test_a_realtime_run_from_a_cold_kernel_cache_compiles_before_its_clock_start
     with RosProbe() as probe:
         torque = probe.collect("top_drive/torque")
         with start_controller(lockstep=False, env=env) as c, \
-                start_plant({"mode": "realtime", "duration_s": 1.0, "summary_path": str(summary)}, env=env) as plant:
+                start_plant({"mode": "realtime", "duration_s": 1.0, "summary_path": str(summary),
+                             "startup_timeout_s": 600.0}, env=env) as plant:  # the controller compiles too
             probe.spin_until(lambda: not plant.alive(), 600.0, "the cold-cache real-time run to end", procs=[plant, c])
             assert plant.wait(10) == 0, plant.output()
             rep = json.loads(summary.read_text())

@@ -53,8 +53,10 @@ def test_a_default_realtime_run_never_commands_beyond_the_spin_up(tmp_path, ros_
     with RosProbe() as probe:
         torque = probe.collect("top_drive/torque")
         cmd = probe.collect("top_drive/torque_cmd")
+        probe.collect("dmm/bit_speed")  # so the plant can await this probe: every sample must reach it
         with start_controller(lockstep=False) as c, \
-                start_plant({"mode": "realtime", "duration_s": 3.0, "summary_path": str(summary)}) as plant:
+                start_plant({"mode": "realtime", "duration_s": 3.0, "summary_path": str(summary),
+                             "await_subscriber": probe.node.get_name()}) as plant:
             probe.spin_until(lambda: not plant.alive(), 120.0, "the 3 s real-time run to end", procs=[plant, c])
             assert plant.wait(10) == 0, plant.output()
             rep = json.loads(summary.read_text())
@@ -92,9 +94,11 @@ def test_a_realtime_run_from_a_cold_kernel_cache_compiles_before_its_clock_start
     summary = tmp_path / "summary.json"
     with RosProbe() as probe:
         torque = probe.collect("top_drive/torque")
+        probe.collect("dmm/bit_speed")  # so the plant can await this probe: every sample must reach it
         with start_controller(lockstep=False, env=env) as c, \
                 start_plant({"mode": "realtime", "duration_s": 1.0, "summary_path": str(summary),
-                             "startup_timeout_s": 600.0}, env=env) as plant:  # the controller compiles too
+                             "startup_timeout_s": 600.0, "await_subscriber": probe.node.get_name()},
+                            env=env) as plant:  # the controller compiles too
             probe.spin_until(lambda: not plant.alive(), 600.0, "the cold-cache real-time run to end", procs=[plant, c])
             assert plant.wait(10) == 0, plant.output()
             rep = json.loads(summary.read_text())

@@ -197,6 +197,26 @@ def test_realtime_watchdog_trips_after_the_timeout_only():
     assert sup.realtime_command(0.25, 0.2, True) == 500.0 and sup.fallback_active and sup.watchdog_trips == 1
 
 
+def test_a_controller_gone_silent_is_a_watchdog_trip_even_after_a_lateness_hand_over():
+    """No reply for the watchdog's time means the controller is gone: the watchdog trips, whether the
+    periods before were answered (the lateness hand-over has not fired) or late (it had fired)."""
+    for late_first in (False, True):
+        sup, _ = _sup(fallback="hold")
+        silent = 0.0
+        for k in range(400):  # answered every period, then (late_first) every other one, then silent
+            sup.begin_sample()
+            answered = k < 100 or (late_first and k < 300 and k % 2 == 0)
+            if answered:
+                sup.offer(500.0, "A")
+                silent = 0.0
+            else:
+                silent += sup.period_s
+            sup.step(sup.realtime_command(silent, 0.2, True))
+            if late_first and k == 299:
+                assert sup.handovers == 1 and sup.degraded is not None and sup.watchdog_trips == 0
+        assert sup.watchdog_trips == 1 and sup.fallback_active and sup.degraded is None, late_first
+
+
 def test_blow_up_is_a_fault():
     """50 Hz sampling is unstable for the stiff gains (KP dt / Ir = 2.67 > 2): the run must fault."""
     sup, logs = _sup({"control_rate_hz": 50.0, "wob_kn": 245.0})

@@ -382,6 +382,12 @@ class Supervisor:
         for j in [j for j in self._slots if j < k - self.delay]:  # came after their period: bridged, dropped
             del self._slots[j]
         self._health.append(cmd is not None)
+        if cmd is None and silent_s > watchdog_timeout_s and (not self.fallback_active or self.degraded is not None):
+            # no reply at all for the watchdog's time: the controller is gone. That is the watchdog's
+            # verdict, whether or not its lateness had already handed over (then the trip replaces it)
+            self.degraded = None
+            self.trip(f"no torque_cmd for {silent_s:.3f} s")
+            return self.fallback_torque()
         if self.degraded is not None:
             self.degraded_steps += 1
             if len(self._health) == self._health.maxlen and all(self._health):
@@ -413,8 +419,6 @@ class Supervisor:
             self._lock()
             self._internal_live = False
             return cmd
-        if not self.fallback_active and silent_s > watchdog_timeout_s:
-            self.trip(f"no torque_cmd for {silent_s:.3f} s")
         if not self.fallback_active:
             self.bridged_periods += 1
         return self.fallback_torque()

@@ -248,7 +248,7 @@ def _wait_for_estimator(ns: str, proc: _Proc, env: dict[str, str], timeout_s: fl
         rclpy.try_shutdown(context=ctx)
 
 
-def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float = 2.0, timeout_s: float = 60.0) -> None:
+def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float = 10.0, timeout_s: float = 120.0) -> None:
     """At the end of a bounded run: wait until estimator_node has published nothing for ``quiet_s``
     (it may still be working through the plant's last samples on a loaded machine), at most ``timeout_s``."""
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})

@@ -30,7 +30,7 @@ def start_estimator(params=None, **kw) -> NodeProcess:
     return NodeProcess("drill_twin.ros.estimator_node", params or {}, **kw)
 
 
-def test_the_node_is_the_offline_estimator(private_domain, ros_env):
+def test_the_node_is_the_offline_estimator(ros_env):
     duration, join = 6.0, 1.0
     with RosProbe() as probe:
         got = {name: probe.collect(name) for name in ESTIMATE}
@@ -71,7 +71,7 @@ def test_the_node_is_the_offline_estimator(private_domain, ros_env):
         np.testing.assert_allclose(got[name].data, ref_rows[:, i], rtol=1e-12, atol=1e-9, err_msg=name)
 
 
-def test_bad_messages_are_rejected_and_the_node_keeps_going(private_domain, ros_env):
+def test_bad_messages_are_rejected_and_the_node_keeps_going(ros_env):
     from std_msgs.msg import Float64
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -106,7 +106,7 @@ def test_bad_messages_are_rejected_and_the_node_keeps_going(private_domain, ros_
     assert len(bit) == len(samples) and all(math.isfinite(x) for x in bit.data)
 
 
-def test_up_estimator_records_its_topics(tmp_path, private_domain, ros_env):
+def test_up_estimator_records_its_topics(tmp_path, ros_env):
     """``drill-twin up --estimator --record DIR``: the estimate joins after the spin-up and is in the bag."""
     import subprocess
     import sys

@@ -42,9 +42,10 @@ def test_the_node_is_the_offline_estimator(ros_env):
             probe.spin_until(lambda: all(probe.node.count_publishers(n) >= 1 for n in ESTIMATE), 60.0,
                              "the estimator's publishers", procs=[est])
             with start_controller(RIG):
-                # the plant matches every reader on the graph (the estimator's) before its first step
+                # the plant, a new participant, has discovered and matched the estimator's readers (and
+                # the probe's) before its first step: the estimator counts samples from the first it gets
                 plant = start_plant({**RIG, "duration_s": duration, "reply_timeout_s": 5.0,
-                                     "await_subscriber": "test_probe"})
+                                     "await_subscriber": "test_probe,estimator_node:top_drive/speed"})
                 with plant:
                     probe.spin_until(lambda: not plant.alive(), 120.0, "the plant to finish", procs=[plant])
                     assert plant.wait(5) == 0, plant.output()

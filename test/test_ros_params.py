@@ -121,7 +121,9 @@ def test_live_parameters_match_the_schema(nodes, node):
 
 
 @pytest.mark.parametrize("override, expect", [("wob_kn:=200", "write e.g. 200.0"), ("mode:=fast", "mode 'fast'"),
-                                              ("nu2:=0.9", "nu2")])
+                                              ("nu2:=0.9", "nu2"),
+                                              ("await_subscriber:=recorder,estimator_node:top_drive/sped",
+                                               "await_subscriber entry 'estimator_node:top_drive/sped'")])
 def test_bad_start_parameters_are_one_error_line_exit_2(override, expect, ros_env):
     extra = ["-p", "stochastic:=true"] if override.startswith("nu2") else []
     r = subprocess.run([sys.executable, "-m", "drill_twin.ros.plant_node", "--ros-args", "-p", override, *extra],

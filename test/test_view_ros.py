@@ -22,23 +22,18 @@ def _f64(payload: bytes) -> float:
     return struct.unpack_from("<d", payload, 4)[0]
 
 
-def _run_in(run: list[float], seq: list[float]) -> int | None:
-    """Where ``run`` occurs in ``seq`` as a contiguous run (None if nowhere)."""
-    n = len(run)
-    return next((i for i in range(len(seq) - n + 1) if seq[i] == run[0] and seq[i:i + n] == run), None)
-
-
 def _overlap(a: list[float], b: list[float], n: int) -> tuple[int, int] | None:
     """(i, j) with a[i:i+n] == b[j:j+n], where one stream's first sample is in the other
-    (the two readers may have joined the DDS stream at different samples); None if not yet."""
-    if not a or not b:
+    (the two readers may have joined the DDS stream at different samples); None if not yet.
+    Every place the first sample's value occurs is tried: a stalled bit repeats a value."""
+    if len(a) < n or len(b) < n:
         return None
-    j = _run_in(a[:1], b)
-    if j is not None and len(a) >= n and b[j:j + n] == a[:n]:
-        return 0, j
-    i = _run_in(b[:1], a)
-    if i is not None and len(b) >= n and a[i:i + n] == b[:n]:
-        return i, 0
+    for j in (j for j, v in enumerate(b[:len(b) - n + 1]) if v == a[0]):
+        if b[j:j + n] == a[:n]:
+            return 0, j
+    for i in (i for i, v in enumerate(a[:len(a) - n + 1]) if v == b[0]):
+        if a[i:i + n] == b[:n]:
+            return i, 0
     return None
 
 
@@ -127,8 +122,9 @@ def test_dashboard_state_namespaced_twin_and_waiting(ros_env):
         assert _state(http)["status"] == "waiting"
         with start_controller({"strategy": "softspeed"}, namespace="/rig1"), start_plant(namespace="/rig1") as plant:
             _until(lambda: (s := _state(http))["status"] == "live" and len(s["rows"]) > 50
-                   and s["latest"].get("severity") is not None and bool(s["controller"].get("strategy")),
-                   60, "the dashboard state to go live with severity and the controller")
+                   and s["latest"].get("severity") is not None and bool(s["controller"].get("strategy"))
+                   and s["time"].get("sim_time_s") is not None,
+                   60, "the dashboard state to go live with severity, the controller and the plant's sim time")
             s = _state(http)
             assert plant.stop(signal.SIGINT) == 0, plant.output()
         assert s["ns"] == "/rig1" and s["namespaces"] == ["/rig1"]

@@ -45,7 +45,7 @@ from ..config import config_dir, load_params, twin_config
 from ..errors import ConfigError, DrillTwinError
 from ..params import NODE_ONLY_PARAMS, PARAMS_BY_NAME
 from ..runtime.graph import CONTROLLERS, MODES, recorder_params, twin_node_params
-from ..topics import CONTROLLER_TOPICS, PLANT_TOPICS
+from ..topics import CONTROLLER_TOPICS, PLANT_TOPICS, TOP_SPEED
 
 RECORDED = PLANT_TOPICS + CONTROLLER_TOPICS  # the recorder's default topics that up waits on
 # the estimator's prior is snapshots of a running twin: it joins a run started from rest after the spin-up
@@ -332,6 +332,7 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             plant_args += ["-p", f"duration_s:={float(duration_s)!r}"]
 
         procs: dict[str, _Proc] = {}
+        plant_await: list[str] = []  # nodes the plant waits for (and matches) before its first step
         stopping = threading.Event()
         conflict: str | None = None
 
@@ -360,17 +361,21 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                 rec = _wait_for_recorder(ns, list(record_topics or RECORDED), procs["recorder"], child_env, 120.0)
                 # discovery can take seconds here: the plant and the controller wait until they
                 # have matched the recorder's readers before the first sample / reply
-                wait_rec = ["-p", f"await_subscriber:={rec}"]
-                plant_args += wait_rec if not record_topics or any(
-                    t.lstrip("/") == "dmm/bit_speed" for t in record_topics) else []
-                ctrl_args += wait_rec if not record_topics or any(
-                    t.lstrip("/") == "top_drive/torque_cmd" for t in record_topics) else []
+                if not record_topics or any(t.lstrip("/") == "dmm/bit_speed" for t in record_topics):
+                    plant_await.append(rec)
+                if not record_topics or any(t.lstrip("/") == "top_drive/torque_cmd" for t in record_topics):
+                    ctrl_args += ["-p", f"await_subscriber:={rec}"]
             if estimator:  # before the plant, so that it follows the run from its first sample
                 # it joins after the spin-up from rest (a run's first ESTIMATOR_JOIN_S), as on a running rig
                 procs["estimator"] = _Proc("estimator", [py, "-m", "drill_twin.ros.estimator_node", "--ros-args",
                                                          *common, "-p", f"join_after_s:={ESTIMATOR_JOIN_S!r}",
                                                          *remap], child_env, stdout, stderr)
                 _wait_for_estimator(ns, procs["estimator"], child_env, 120.0)
+                # and the plant, a new participant, must have matched its readers before sample 0 (the
+                # estimator counts the run's samples from the first it gets)
+                plant_await.append(f"estimator_node:{TOP_SPEED}")
+            if plant_await:
+                plant_args += ["-p", f"await_subscriber:={','.join(plant_await)}"]
             if controller != "none":
                 procs["controller"] = _Proc("controller", [py, "-m", "drill_twin.ros.controller_node", "--ros-args",
                                                            *common, *ctrl_args, *remap], child_env, stdout, stderr)

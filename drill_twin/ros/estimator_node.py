@@ -111,6 +111,8 @@ class EstimatorNode(Node):
         self._last_torque = 0.0
         self.last = None
         self.sub_torque = self.create_subscription(Float64, topics.TOP_TORQUE, self._on_torque, CONTROL_QOS)
+        # the speed reader last: a plant awaiting it (await_subscriber estimator_node:top_drive/speed)
+        # has discovered the torque reader by then (a participant announces its readers in order)
         self.sub_speed = self.create_subscription(Float64, topics.TOP_SPEED, self._on_speed, CONTROL_QOS)
         self.pubs = [self.create_publisher(Float64, name, DMM_QOS) for name in ESTIMATE_TOPICS]
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAGNOSTICS_QOS)

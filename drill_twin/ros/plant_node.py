@@ -114,8 +114,9 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
               "subscriptions (a recorder, a test probe) besides matching every subscriber already on the graph",
               "-", 0, 1000, read_only=True),
     NodeParam("await_subscriber", "", "before the first step, also wait until the node of this name (e.g. "
-              "recorder; several: comma-separated) subscribes to dmm/bit_speed and every subscriber on the graph "
-              "is matched; '' = don't", read_only=True),
+              "recorder; several: comma-separated) subscribes to dmm/bit_speed (NAME:TOPIC: to that output, "
+              "e.g. estimator_node:top_drive/speed) and every subscriber on the graph is matched; '' = don't",
+              read_only=True),
     NodeParam("summary_path", "", "write the run's report (JSON) here on exit, on a fault and on a conflict; "
               "'' = don't", read_only=True),
     NodeParam("severity_window_s", 60.0, "stick-slip severity (Eq. 33) over the last window of the run", "s",
@@ -193,6 +194,7 @@ class PlantNode(Node):
         self.sub_cmd = self.create_subscription(Float64, topics.TORQUE_CMD, self._on_cmd, CONTROL_QOS)
         self._outputs = (self.pub_speed, self.pub_torque, self.pub_bit, self.pub_tob, self.pub_wob,
                          *((self.pub_clock,) if self.pub_clock is not None else ()))
+        self._awaited = self._parse_awaited(g("await_subscriber"))
 
         self._t_pub_ns = 0
         self._t_pub_wall = 0.0
@@ -449,13 +451,31 @@ class PlantNode(Node):
                 return False
         if self.pub_bit.get_subscription_count() < self.get_parameter("min_dmm_subscribers").value:
             return False
-        names = {n.strip() for n in self.get_parameter("await_subscriber").value.split(",") if n.strip()}
-        if names:
-            topic = self.pub_bit.topic_name
-            if not names <= {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}:
-                return False
+        if self._awaited:
+            for name, topic in self._awaited:
+                if name not in {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}:
+                    return False
             return not self._unmatched()
         return True
+
+    def _parse_awaited(self, value: str) -> tuple[tuple[str, str], ...]:
+        """``await_subscriber`` as (node name, fully qualified output topic) pairs.
+
+        ``NAME`` awaits NAME's reader of dmm/bit_speed, ``NAME:TOPIC`` its reader of that output
+        (a node that reads several: the one it creates last; a participant announces its readers
+        in order, so the others are on our graph by then and get matched too)."""
+        outputs = {p.topic_name: p for p in self._outputs}
+        out = []
+        for entry in (v.strip() for v in value.split(",")):
+            if not entry:
+                continue
+            name, _, topic = (part.strip() for part in entry.partition(":"))
+            fq = self.resolve_topic_name(topic) if topic else self.pub_bit.topic_name
+            if not name or fq not in outputs:
+                raise ConfigError(f"plant_node: await_subscriber entry '{entry}': give NODE or NODE:TOPIC with TOPIC "
+                                  f"one of the plant's outputs ({', '.join(sorted(outputs))})")
+            out.append((name, fq))
+        return tuple(out)
 
     def _unmatched(self) -> list[str]:
         """Outputs with subscribers on the graph that our writer has not matched yet."""

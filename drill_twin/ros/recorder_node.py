@@ -22,7 +22,9 @@
   that the one before it has arrived, so every lock-step sample gets its own step's time,
   whatever order the executor hands the topics over in.
 * Bounded loss: the MCAP chunk is closed and flushed to the OS every ``flush_period_s``
-  (wall clock, default 0.5 s), so ``kill -9`` loses at most that. SIGINT/SIGTERM close
+  (wall clock, default 0.5 s), so ``kill -9`` loses what was received in that time (plus, in
+  sim time, up to 0.3 s waiting for ``/clock``) and what had not reached the node yet
+  (docs/bags.md). SIGINT/SIGTERM close
   the bag (summary + ``metadata.yaml``) and exit 0. ``drill-twin bag repair DIR`` makes a
   killed recording whole.
 """

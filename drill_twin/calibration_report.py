@@ -33,6 +33,13 @@ __all__ = ["summary_text", "validation_table", "write_report", "psd", "write_fit
 _RPM = 30.0 / math.pi
 
 
+
+def _ou_verdict(c) -> str:
+    """The OU check's verdict in words: a check that could not be made says so, never 'NOT OU-like'."""
+    if c.inconclusive:
+        return "inconclusive (too short a log to refit at 2x and 4x decimation)"
+    return "OU-like" if c.ou_like else "NOT Ornstein-Uhlenbeck-like"
+
 def psd(w: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Welch PSD of a bit-speed series [rpm^2/Hz] against frequency [Hz] (mean removed)."""
     from scipy.signal import welch
@@ -100,7 +107,7 @@ def summary_text(res: CalibrationResult, runs: Sequence[ValidationRun] = ()) -> 
             lines.append(f"  OU check: nu1 = {' / '.join(f'{v:.4g}' for v in c.nu1)}, nu2 = "
                          f"{' / '.join(f'{v:.4g}' for v in c.nu2)} at {' / '.join(f'{f}x' for f in c.factors)} "
                          f"decimation; autocorrelation vs exp(-kappa1 tau): max deviation {c.acf_max_dev:.3f}, "
-                         f"minimum {c.acf_min:.3f}: {'OU-like' if c.ou_like else 'NOT Ornstein-Uhlenbeck-like'}")
+                         f"minimum {c.acf_min:.3f}: {_ou_verdict(c)}")
     else:
         lines.append("stochastic: not calibrated (no steady log)")
     lines += [f"note: {n}" for n in res.notes]
@@ -224,7 +231,7 @@ def write_report(res: CalibrationResult, out_dir: str | os.PathLike[str], steady
             ax.axhline(0.0, color="0.5", lw=0.6)
             ax.set_xlabel("lag tau [s]")
             ax.set_ylabel("autocorrelation [-]")
-            ax.set_title("OU-like" if c.ou_like else "NOT Ornstein-Uhlenbeck-like: nu1, nu2 depend on the rate",
+            ax.set_title(_ou_verdict(c) + ("" if c.ou_like or c.inconclusive else ": nu1, nu2 depend on the rate"),
                          fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)

@@ -19,7 +19,7 @@ def test_short_steady_window_is_inconclusive_not_consistent(tmp_path: Path, caps
     out = tmp_path / "c.yaml"
     rc = main(["calibrate", "--stick-slip", str(ROOT / "bags" / "sample_stick_slip_245kn"),
                "--steady", str(ROOT / "bags" / "sample_steady_191kn"), "--steady-window", "10:13",
-               "--min-samples", "100", "--out", str(out)])
+               "--min-samples", "100", "--out", str(out), "--report", str(tmp_path / "report")])
     text = capsys.readouterr().out
     assert rc == 0
     assert "consistent" not in text
@@ -30,3 +30,7 @@ def test_short_steady_window_is_inconclusive_not_consistent(tmp_path: Path, caps
     meta = read_calibration(out)
     assert meta["calibration.ou_like"] is False and meta["calibration.ou_check.inconclusive"] is True
     assert meta["calibration.ou_check.factors"] == "1"
+    # the report's summary and its figure title give the same verdict: inconclusive, not "NOT OU-like"
+    summary = (tmp_path / "report" / "summary.txt").read_text()
+    ou = [ln for ln in summary.splitlines() if "OU check:" in ln]
+    assert len(ou) == 1 and "inconclusive" in ou[0] and "NOT" not in ou[0], ou

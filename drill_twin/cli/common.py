@@ -17,7 +17,7 @@ from ..config import TwinConfig, check_params, config_dir, load_params, load_sto
 from ..errors import ConfigError
 from ..params import PARAMS_BY_NAME, STRATEGIES
 
-__all__ = ["add_case_args", "case_config", "parse_ros_style", "check_number", "check_param_flag",
+__all__ = ["add_case_args", "case_config", "operating_point_params", "parse_ros_style", "check_number", "check_param_flag",
            "check_out_file", "write_sim_csv", "PLOT_SUFFIXES", "MAX_DURATION_S"]
 
 #: Figure formats matplotlib's Agg canvas writes.
@@ -132,22 +132,29 @@ def parse_ros_style(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
-def case_config(args: argparse.Namespace) -> TwinConfig:
-    """TwinConfig from --config plus the case flags (flags win); every flag in the schema's range."""
-    path = args.config or config_dir() / "twin.yaml"
+def operating_point_params(args: argparse.Namespace) -> tuple[dict, Path]:
+    """The params of --config (default config/twin.yaml), checked, with --rpm, --wob-kn and --seed
+    applied (flags win, each in the schema's range); and the file's path."""
+    path = Path(args.config or config_dir() / "twin.yaml")
     params = load_params(path)
     check_params(params, where=str(path))  # names the file in the message
-    from ..core.plugin import base_strategy, is_plugin
-
-    plugin = is_plugin(args.controller)
-    if args.controller is not None:
-        params["strategy"] = base_strategy(args.controller)  # a plug-in starts from stiff's gains
     if args.rpm is not None:
         params["set_speed_rpm"] = check_param_flag("--rpm", "set_speed_rpm", args.rpm, positive=True)
     if args.wob_kn is not None:
         params["wob_kn"] = check_param_flag("--wob-kn", "wob_kn", args.wob_kn)
     if args.seed is not None:
         params["seed"] = int(check_param_flag("--seed", "seed", args.seed))
+    return params, path
+
+
+def case_config(args: argparse.Namespace) -> TwinConfig:
+    """TwinConfig from --config plus the case flags (flags win); every flag in the schema's range."""
+    from ..core.plugin import base_strategy, is_plugin
+
+    params, path = operating_point_params(args)
+    plugin = is_plugin(args.controller)
+    if args.controller is not None:
+        params["strategy"] = base_strategy(args.controller)  # a plug-in starts from stiff's gains
     if args.torque_limit_knm is not None:
         params["torque_limit_nm"] = check_param_flag("--torque-limit-knm", "torque_limit_nm", args.torque_limit_knm,
                                                      1e3, positive=True, unit="kN m") * 1e3

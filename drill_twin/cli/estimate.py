@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import topics
-from ..config import check_params, config_dir, load_params, load_stochastic, twin_config
+from ..config import load_stochastic, twin_config
 from ..errors import BagError, ConfigError
-from .common import check_number, check_param_flag
+from .common import check_number, operating_point_params
 
 __all__ = ["register", "run", "ESTIMATE_TOPICS", "CSV_HEADER"]
 
@@ -101,15 +101,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out} already holds an estimate; not overwriting (give a new directory)")
     if not out.parent.is_dir():
         raise ConfigError(f"cannot write --out {out}: directory {out.parent} does not exist")
-    path = args.config or config_dir() / "twin.yaml"
-    params = load_params(path)
-    check_params(params, where=str(path))
-    if args.rpm is not None:
-        params["set_speed_rpm"] = check_param_flag("--rpm", "set_speed_rpm", args.rpm, positive=True)
-    if args.wob_kn is not None:
-        params["wob_kn"] = check_param_flag("--wob-kn", "wob_kn", args.wob_kn)
-    if args.seed is not None:
-        params["seed"] = int(check_param_flag("--seed", "seed", args.seed))
+    params, _ = operating_point_params(args)
     cfg = twin_config(params)
     if args.stochastic is not None:
         cfg = replace(cfg, stochastic=load_stochastic(args.stochastic))

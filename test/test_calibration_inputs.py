@@ -287,7 +287,7 @@ def test_bag_import_mapping_errors(header: str, args: list[str], pattern: str, t
 
 def test_bag_import_warns_on_a_time_unit_slip(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     csv = tmp_path / "daq.csv"
-    csv.write_text("Time [ms],rpm\n" + "".join(f"{i},30\n" for i in range(50)))
+    csv.write_text("time,rpm\n" + "".join(f"{i},30\n" for i in range(50)))  # ms, unstated
     assert main(["bag", "import", str(csv), "--out", str(tmp_path / "b")]) == 0  # ms read as s
     text = capsys.readouterr().out
     assert "warning:" in text and "--time-unit ms" in text and "1 Hz" in text

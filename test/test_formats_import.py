@@ -354,14 +354,21 @@ def test_csv_decimal_epoch_seconds_are_exact_to_the_ns(tmp_path: Path, capsys: p
     np.testing.assert_array_equal(got.values, 120.5)
 
 
-def test_a_header_time_unit_that_is_not_used_is_a_warning(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_header_time_unit_is_the_time_unit(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``Time [ms]`` means milliseconds (a DAQ export's usual header); a --time-unit that contradicts it is refused."""
+    from drill_twin.io import bag_info
+
     f = tmp_path / "h.csv"
     f.write_text("Time [ms],rpm\n" + "".join(f"{k},30\n" for k in range(50)))
     rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "b"))
-    assert rc == 0
-    assert "warning: the time column's header 'Time [ms]' says ms, the times are read in s" in out
+    assert rc == 0 and "note: times read in ms, as the time column's header 'Time [ms]' says" in out
+    assert "warning:" not in out, out
+    info = bag_info(tmp_path / "b")
+    assert info.end_ns - info.start_ns == 49_000_000, (info.start_ns, info.end_ns)  # 50 samples at 1 kHz
     rc, out, err = _cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "c"), "--time-unit", "ms")
-    assert rc == 0 and "the time column's header" not in out
+    assert rc == 0 and "time column's header" not in out
+    _one_error(*_cli(capsys, "bag", "import", str(f), "--out", str(tmp_path / "d"), "--time-unit", "s")[::2],
+               r"--time-unit s contradicts the file's time unit 'ms' \(column 'Time \[ms\]', in its header\)")
 
 
 def test_witsml_data_delimiter_and_131_column_index(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

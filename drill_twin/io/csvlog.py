@@ -10,8 +10,8 @@ Field logs often come as spreadsheets; engineers want bags as spreadsheets too.
   records units (a field-log import) gets a units row (``ns``, then each topic's unit),
   which the import reads back.
 * :func:`read_csv_log` (and :func:`drill_twin.io.fieldimport.import_csv`): the inverse, and CSVs as surface systems
-  export them. A time column (numbers in ``--time-unit`` s, ms, us or ns, or ISO-8601
-  date-times), a units row (detected or ``units_row``), any delimiter and ``,`` as the
+  export them. A time column (numbers in ``--time-unit`` s, ms, us or ns, by default the
+  units row's or the header's ``Time [ms]``, or ISO-8601 date-times), a units row (detected or ``units_row``), any delimiter and ``,`` as the
   decimal mark; each other column becomes a Float64 topic of a rosbag2 MCAP bag through
   :func:`drill_twin.io.fieldimport.import_log` (nulls and empty cells dropped and counted,
   units recorded, time going backwards refused). A cell that is not a number is an error
@@ -186,8 +186,8 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
     no ``,``, else ``,``; with ``decimal=','`` the default is ``;``). ``decimal``: ``.``
     or ``,``. ``units_row``: the second row holds units (None: detected when none of
     its cells is a number or a time). Times: numbers in ``time_unit`` (s, ms, us, ns;
-    default the units row's, else s; a header's ``[ms]`` that is not used is a
-    ``warning:``), parsed as decimal text, so exact to the ns; or ISO-8601 date-times
+    default the units row's, else the time column's header's ``Time [ms]``, else s; a
+    ``--time-unit`` that contradicts either is an error), parsed as decimal text, so exact to the ns; or ISO-8601 date-times
     (absolute, UTC when no offset is given). Units: the units row's, else a header's
     bracketed suffix (``Bit Speed [rpm]``).
     """
@@ -251,13 +251,17 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
             units = [second[k] if k < len(second) and second[k] else units[k] for k in range(len(header))]
             body_start = 2
             notes.append(f"units row: line 2 ({', '.join(f'{h} [{u}]' for h, u in zip(header, units) if u)})")
-    # the time unit: --time-unit, else a units row's (a header's "[ms]" is only checked: see _time_check)
+    # the time unit: --time-unit, else a units row's, else the time column's header's ("Time [ms]")
     stated = units[ti] if body_start == 2 else ""
+    from_header = not stated and time_unit_ns(_header_unit(header[ti])) is not None
+    if from_header:
+        stated = _header_unit(header[ti])
     if time_unit is not None and time_unit not in TU:
         raise BagError(f"unknown time unit {time_unit!r} (use {', '.join(TIME_UNITS_NS)})")
     if time_unit is not None and stated and time_unit_ns(stated) not in (None, TU[time_unit]):
         raise BagError(f"{src}: --time-unit {time_unit} contradicts the file's time unit {stated!r} (column "
-                       f"{header[ti]!r}); leave --time-unit out to use the file's")
+                       f"{header[ti]!r}{', in its header' if from_header else ''}); leave --time-unit out to use "
+                       f"the file's")
     scale = TU[time_unit] if time_unit is not None else (time_unit_ns(stated) or TU["s"])
     unit_name = next((k for k, v in TU.items() if v == scale), "s")
     ts: list[int] = []
@@ -310,11 +314,8 @@ def read_csv_log(src: str | os.PathLike[str], *, time_column: str | None = None,
                 hint = " (decimal commas? give --decimal ,)" if decimal == "." and re.fullmatch(r"[+-]?\d+,\d+", c) \
                     else ""
                 raise BagError(f"{src}:{line}: column {h!r}: {c!r} is not a number{hint}") from err
-    said = time_unit_ns(_header_unit(header[ti])) if body_start == 1 else None
-    if not iso and said is not None and said != scale:
-        shown = next(k for k, v in TU.items() if v == said) if said in TU.values() else _header_unit(header[ti])
-        notes.append(f"warning: the time column's header {header[ti]!r} says {shown}, the times are read in "
-                     f"{unit_name} (give --time-unit {shown} if the header is right)")
+    if not iso and from_header and time_unit is None:
+        notes.append(f"note: times read in {unit_name}, as the time column's header {header[ti]!r} says")
     if naive:
         notes.append("note: the ISO-8601 times give no UTC offset; taken as UTC")
     channels = tuple(Channel(h, units[k], np.asarray(cols[k], dtype=np.float64))

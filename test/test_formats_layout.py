@@ -22,7 +22,7 @@ def test_shipped_layout_uses_plain_message_paths() -> None:
     shipped = json.loads((ROOT / "config" / "foxglove_layout.json").read_text())
     for lay in (shipped, layout("/rig1")):
         paths = _paths(lay)
-        assert len(paths) == 6
+        assert len(paths) == 10  # 6 of the plant and the controller, 4 of the estimator
         for p in paths:
             assert "@" not in p and PLAIN.match(p), p
             assert p.endswith(".data")
@@ -32,3 +32,5 @@ def test_titles_state_the_units_the_topics_carry() -> None:
     titles = {k: c["foxglovePanelTitle"] for k, c in layout("")["configById"].items()}
     assert "[rad/s]" in titles["Plot!speed"] and "[N m]" in titles["Plot!tob"] and "[N]" in titles["Plot!wob"]
     assert "[N m]" in titles["Plot!top"]
+    assert "[rad/s]" in titles["Plot!estimate"]
+    assert "[rad/s]" in titles["Plot!estimate_spread"] and "severity [-]" in titles["Plot!estimate_spread"]

@@ -227,7 +227,8 @@ def test_shipped_foxglove_layout_is_the_generated_one_and_names_real_topics():
 
     assert (ROOT / "config" / "foxglove_layout.json").read_text() == layout_json("")
     lay = layout("/rig1")
-    known = {"/rig1/" + t for t in topics.PLANT_TOPICS + topics.CONTROLLER_TOPICS} | {topics.DIAGNOSTICS}
+    known = {"/rig1/" + t for t in topics.PLANT_TOPICS + topics.CONTROLLER_TOPICS + topics.ESTIMATE_TOPICS}
+    known |= {topics.DIAGNOSTICS}
     paths = [p["value"].split(".", 1)[0] for c in lay["configById"].values() for p in c.get("paths", [])]
     paths += [c[k] for c in lay["configById"].values() for k in ("topicPath", "topicToRender") if k in c]
     assert paths and set(paths) <= known, set(paths) - known
@@ -236,6 +237,10 @@ def test_shipped_foxglove_layout_is_the_generated_one_and_names_real_topics():
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
 
     assert sorted(leaves(lay["layout"])) == sorted(lay["configById"])
+    # the estimate over the DMM truth on one plot; its spread and severity on their own
+    series = {k: [p["value"] for p in c.get("paths", [])] for k, c in lay["configById"].items()}
+    assert series["Plot!estimate"] == ["/rig1/estimate/bit_speed.data", "/rig1/dmm/bit_speed.data"]
+    assert series["Plot!estimate_spread"] == ["/rig1/estimate/bit_speed_std.data", "/rig1/estimate/severity.data"]
 
 
 # --------------------------------------------------------------------------- CLI
@@ -282,6 +287,11 @@ def test_write_layout_and_loopback_check(tmp_path):
     assert wanted_topic("/rig1/dmm/bit_speed", f64, "/rig2") is None
     assert wanted_topic("/dmm/bit_speed", ["std_msgs/msg/String"]) is None
     assert wanted_topic("/clock", ["rosgraph_msgs/msg/Clock"])[1] == "clock"
+    # the estimator's topics: always read (the dashboard draws them, Foxglove gets them)
+    assert wanted_topic("/rig1/estimate/bit_speed", f64) == ("std_msgs/msg/Float64", "estimate", True)
+    assert wanted_topic("/estimate/severity", f64, "") == ("std_msgs/msg/Float64", "estimate", True)
+    assert wanted_topic("/rig1/estimate/tob", f64, "/rig2") is None
+    assert wanted_topic("/estimate/other", f64) is None
 
 
 # --------------------------------------------------------------------------- the plant's twin/monitor batches
@@ -345,3 +355,127 @@ def test_monitor_rows_use_the_plants_sim_time_and_mask_the_single_topics():
     view.on_float("/dmm/bit_speed", 7.0, 5.1)
     view.on_float("/dmm/bit_speed", 7.5, 5.12)
     assert view.snapshot(wall_s=5.12)["time"]["base"] in ("wall", "clock")
+
+
+# --------------------------------------------------------------------------- the estimator's estimate/*
+def _estimate(view: TwinView, ns: str, vals: list[tuple[float, float, float, float]], srcs: list[float],
+              arrival: float, drain_order: bool = True) -> None:
+    """Estimates published at ``srcs`` [s, the writer's clock], taken at ``arrival`` [s, monotonic]:
+    topic by topic (as the view's drain takes them: every bit speed first), or sample by sample."""
+    names = [f"{ns}/estimate/bit_speed", f"{ns}/estimate/bit_speed_std", f"{ns}/estimate/tob", f"{ns}/estimate/severity"]
+    order = [(c, k) for c in range(4) for k in range(len(vals))] if drain_order else \
+        [(c, k) for k in range(len(vals)) for c in range(4)]
+    for c, k in order:
+        view.on_float(names[c], vals[k][c], arrival, srcs[k] + c * 1e-5)  # the four of a sample in this order
+
+
+def test_estimate_is_placed_on_the_dmm_samples_it_follows_even_when_it_lags():
+    """Monitor rows (plant at 10x real time) and a lagging estimator that joined at DMM sample 5: estimate j
+    is drawn at sample 5 + j's sim time, whether it arrives before or after the batch holding that sample."""
+    view = TwinView(stale_s=5.0, dmm_rate_hz=50.0)
+    n = 100
+    t = 3.0 + 0.02 * np.arange(n)
+    pub = 1000.0 + 0.002 * np.arange(n)  # the plant's wall time of each DMM step [s since the epoch]
+    rows = [(t[k], 10.0 + k, 12.0, 5e3, 2.4e5, pub[k]) for k in range(n)]
+    est = [(20.0 + j, 0.5 + 0.01 * j, 4e3 + j, 0.1 * j) for j in range(n - 5)]
+    src = [pub[5 + j] + 1e-4 + 0.003 * j for j in range(n - 5)]  # after its sample, later and later (it lags)
+    arrival = 50.0
+    view.on_monitor("", rows[:25], arrival)
+    _estimate(view, "", est[:3], src[:3], arrival + 0.01)
+    view.on_monitor("", rows[25:50], arrival + 0.05)
+    _estimate(view, "", est[3:40], src[3:40], arrival + 0.06, drain_order=False)
+    view.on_monitor("", rows[50:], arrival + 0.1)
+    _estimate(view, "", est[40:], src[40:], arrival + 0.15)
+    view.tick(arrival + 0.3)
+    s = view.snapshot(wall_s=arrival + 0.3)
+    assert s["status"] == "live" and s["estimate_columns"] == ["seq", "t_s", "bit_rad_s", "bit_std_rad_s", "tob_nm",
+                                                                 "severity"]
+    got = s["estimate"]
+    assert len(got) == n - 5 and s["estimate_samples"] == n - 5 and view.rejected == 0
+    assert [e[1] for e in got] == pytest.approx(list(t[5:]), abs=1e-9)  # the DMM rows' own time axis
+    assert [tuple(e[2:]) for e in got] == est  # SI, each column with its own sample
+    assert s["latest"]["estimate"] == dict(zip(["t_s", "bit_rad_s", "bit_std_rad_s", "tob_nm", "severity"],
+                                               [pytest.approx(t[-1]), *est[-1]]))
+    assert [r[1] for r in s["rows"]] == pytest.approx(list(t))  # the DMM rows are untouched
+    json.dumps(s, allow_nan=False)
+    # a delta carries only the new points
+    d = view.snapshot(since_seq=s["seq"], epoch=s["epoch"], wall_s=arrival + 0.3)
+    assert d["estimate"] == [] and not d["reset"]
+
+
+def test_estimate_over_single_dmm_topics_on_clock_time():
+    """A twin read from its topics (a bag with /clock): the estimate follows the DMM sample published before it."""
+    view = TwinView(stale_s=5.0)
+    t = np.arange(30) * 0.02 + 7.0
+    _feed(view, t, np.full(30, 12.0), wall0=100.0)  # DMM sample k arrives (and is stamped) at 100 + k ms
+    # no source timestamps (a writer that gives none): the arrival stands in on both sides
+    _estimate(view, "", [(11.0 + j, 0.3, 1e3, 0.2) for j in range(20)], [100.0105 + j * 1e-3 for j in range(20)],
+              0.0)  # (arrival unused where src is given)
+    view.tick(100.5)
+    s = view.snapshot(wall_s=100.5)
+    assert [e[1] for e in s["estimate"]] == pytest.approx(list(t[10:30]))  # estimate 0 after sample 10
+    assert s["time"]["base"] == "clock"
+
+
+def test_estimate_alone_is_the_bit_speed_of_a_rig_without_dmm():
+    """No DMM stream: the estimate has its own time base and keeps the twin live; nothing waits for it."""
+    view = TwinView(stale_s=1.0)
+    for k in range(20):  # wall time: one estimate every 20 ms
+        _estimate(view, "/rig", [(10.0 + k, 0.4, 2e3, 0.3)], [500.0 + 0.02 * k], 10.0 + 0.02 * k)
+    view.tick(10.5)
+    s = view.snapshot(wall_s=10.5)
+    assert s["ns"] == "/rig" and s["status"] == "live" and s["rows"] == [] and s["time"]["base"] == "wall"
+    assert [e[1] for e in s["estimate"]] == pytest.approx([0.02 * k for k in range(20)])
+    assert [e[2] for e in s["estimate"]] == [10.0 + k for k in range(20)]
+    view.tick(12.0)
+    assert view.snapshot(wall_s=12.0)["status"] == "waiting"  # the estimator stopped
+    # on a /clock (a played rig log): sim time from the clock origin plus the count
+    clocked = TwinView(stale_s=1.0)
+    clocked.on_clock(40 * 10**9, 20.0)
+    for k in range(5):
+        _estimate(clocked, "", [(10.0, 0.4, 2e3, 0.3)], [600.0 + 0.02 * k], 20.0 + 0.001 * k)
+    clocked.tick(20.2)
+    c = clocked.snapshot(wall_s=20.2)
+    assert c["time"]["base"] == "clock" and [e[1] for e in c["estimate"]] == pytest.approx([40.0, 40.02, 40.04,
+                                                                                              40.06, 40.08])
+    assert c["time"]["sim_s"] == pytest.approx(40.08)
+
+
+def test_dmm_without_estimate_has_no_estimate_and_bad_estimates_are_rejected_not_drawn():
+    view = TwinView(stale_s=5.0)
+    t = np.arange(40) * 0.02
+    _feed(view, t, np.full(40, 12.0), wall0=100.0)
+    view.tick(100.5)
+    s = view.snapshot(wall_s=100.5)
+    assert s["status"] == "live" and s["estimate"] == [] and "estimate" not in s["latest"]
+    assert s["estimate_samples"] == 0
+    # non-finite estimates: rejected and counted; the point keeps its place, that column null
+    vals = [(11.0, 0.3, 1e3, 0.2), (math.nan, 0.3, 1e3, 0.2), (11.2, math.inf, -math.inf, math.nan), (11.3, 0.3, 1e3, 0.2)]
+    _estimate(view, "", vals, [100.0205 + j * 1e-3 for j in range(4)], 100.6)
+    view.tick(100.7)
+    s = view.snapshot(wall_s=100.7)
+    assert view.rejected == 4 and s["rejected"] == 4
+    e = s["estimate"]
+    assert [x[1] for x in e] == pytest.approx(list(t[20:24]))
+    assert [list(x[2:]) for x in e] == [[11.0, 0.3, 1e3, 0.2], [None, 0.3, 1e3, 0.2], [11.2, None, None, None],
+                                        [11.3, 0.3, 1e3, 0.2]]
+    json.dumps(s, allow_nan=False)  # strict JSON: nothing non-finite reaches the page
+    # a lost estimate/bit_speed_std: that point's std is null, the next ones keep theirs
+    view.on_float("/estimate/bit_speed", 12.0, 100.8, 100.0245)
+    view.on_float("/estimate/bit_speed", 12.1, 100.8, 100.0255)
+    view.on_float("/estimate/bit_speed_std", 0.7, 100.8, 100.02551)
+    for name in ("/estimate/tob", "/estimate/severity"):
+        view.on_float(name, 1.0, 100.8, 100.02451)
+        view.on_float(name, 2.0, 100.8, 100.02552)
+    view.tick(101.0)
+    e = view.snapshot(wall_s=101.0)["estimate"]
+    assert [list(x[2:]) for x in e[-2:]] == [[12.0, None, 1.0, 1.0], [12.1, 0.7, 2.0, 2.0]]
+    # a lost estimate/bit_speed: the rest of its sample is dropped, not taken for the next sample's
+    for name in ("/estimate/bit_speed_std", "/estimate/tob", "/estimate/severity"):
+        view.on_float(name, -1.0, 101.1, 100.02651)
+    view.on_float("/estimate/bit_speed", 12.3, 101.1, 100.0275)
+    for name in ("/estimate/bit_speed_std", "/estimate/tob", "/estimate/severity"):
+        view.on_float(name, 3.0, 101.1, 100.02751)
+    view.tick(101.3)
+    e = view.snapshot(wall_s=101.3)["estimate"]
+    assert list(e[-1][2:]) == [12.3, 3.0, 3.0, 3.0]

@@ -15,6 +15,11 @@ twin by a quarter; ``benchmarks/bench_view.py``). From the batches it feeds
 - the dashboard (:mod:`drill_twin.view.state` + :mod:`drill_twin.view.dashboard`,
   default ``http://127.0.0.1:8080/``), with the plant's sim time as the time axis.
 
+An ``estimator_node``'s ``estimate/*`` (optional: nothing waits for them) are read from their
+topics whenever they exist (the watched namespace's are subscribed at start-up), and go to both:
+the dashboard draws the estimate over the DMM (or alone, on a rig without one), Foxglove gets
+the topics as received. They cost the estimator a reader each, never the plant.
+
 A twin without a monitor (a bag being played, another project's plant) is read from its
 single topics (``dmm/*``, ``top_drive/speed``, ``/clock`` as the time base), as they
 appear on the graph, in any namespace; the watched namespace's (``--namespace``, else the
@@ -66,7 +71,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from ..cli.view import add_view_args
 from ..errors import ConfigError, DrillTwinError
 from ..view.cdr import CdrError, clock_ns, float64_data
-from ..view.state import StatusRecord, TwinView, split_topic
+from ..view.state import StatusRecord, TwinView, split_estimate, split_topic
 from .. import topics
 from .common import DIAGNOSTICS_QOS, MONITOR_QOS, run_node
 
@@ -83,9 +88,10 @@ DRAIN_HZ = 50.0  # how often the view takes what arrived
 def wanted_topic(name: str, types: Sequence[str], namespace: str | None = None) -> tuple[str, str, bool] | None:
     """(type, role, always) when the view reads ``name``, else None.
 
-    role: 'float' (a dashboard Float64), 'other' (a Float64 only for Foxglove),
-    'diag', 'clock', 'monitor' (a plant's twin/monitor batches). ``namespace`` restricts
-    dmm/* and top_drive/* to one twin.
+    role: 'float' (a dashboard Float64), 'estimate' (an estimator's ``estimate/*``: the
+    dashboard and Foxglove), 'other' (a Float64 only for Foxglove), 'diag', 'clock',
+    'monitor' (a plant's twin/monitor batches). ``namespace`` restricts dmm/*, top_drive/*
+    and estimate/* to one twin.
     """
     if name == topics.DIAGNOSTICS and "diagnostic_msgs/msg/DiagnosticArray" in types:
         return "diagnostic_msgs/msg/DiagnosticArray", "diag", True
@@ -97,11 +103,15 @@ def wanted_topic(name: str, types: Sequence[str], namespace: str | None = None) 
     if topics.FLOAT64 not in types:
         return None
     parts = name.strip("/").split("/")
-    if len(parts) < 2 or parts[-2] not in ("dmm", "top_drive"):
+    if len(parts) < 2 or parts[-2] not in ("dmm", "top_drive", "estimate"):
         return None
     ns = "/" + "/".join(parts[:-2]) if len(parts) > 2 else ""
     if namespace is not None and ns != namespace:
         return None
+    if split_estimate(name) is not None:
+        return topics.FLOAT64, "estimate", True
+    if parts[-2] == "estimate":
+        return None  # not one of the estimator's topics
     if split_topic(name) is not None:
         return topics.FLOAT64, "float", True
     return topics.FLOAT64, "other", False
@@ -143,6 +153,8 @@ class ViewNode(Node):
         self._know(f"{base}/{topics.MONITOR}", topics.MONITOR_TYPE, "monitor")
         for rel in (topics.BIT_SPEED, topics.TOB, topics.WOB):
             self._know(f"{base}/{rel}", topics.FLOAT64, "float")
+        for rel in topics.ESTIMATE_TOPICS:  # an estimator started later matches these too
+            self._know(f"{base}/{rel}", topics.FLOAT64, "estimate")
         self._know(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "diag")
         self._know(topics.CLOCK, "rosgraph_msgs/msg/Clock", "clock")  # known; read once a twin needs it
         self.create_timer(discover_period_s, self.discover, clock=self._steady)
@@ -204,7 +216,7 @@ class ViewNode(Node):
         # /clock) are read, so that the view never adds and drops a reader on a starting plant's round trip
         settled = {ns for ns, t0 in self._unmonitored_since.items() if now - t0 >= 1.0}
         for name, (msgtype, role) in self._known.items():
-            if role in ("monitor", "diag"):
+            if role in ("monitor", "diag", "estimate"):
                 want = True
             elif role == "float":
                 ns = _ns_of(name)
@@ -241,16 +253,18 @@ class ViewNode(Node):
             # arrival = when DDS received it (a drain takes many at once), on the monotonic clock
             rx = int(d.get("received_timestamp", 0))
             now = rx * 1e-9 + self._mono_minus_wall if rx else mono()
+            src = int(d.get("source_timestamp", 0))  # when the writer published it [ns since the epoch]
             if bridge is not None and not (fed_by_monitor and now - self._fed_at.get(_ns_of(name), -1e9) < 2.0):
                 # (while a twin's monitor delivers, its dmm/* and top_drive/{speed,torque} reach Foxglove from
                 # the batches; 2 s after its last batch, from the topics again: a bag played where it ran)
                 # log time = when the twin published it (DDS source timestamp), so the rate cap
                 # sees the twin's rate, not a burst of backlog after the view was starved of CPU
-                src = int(d.get("source_timestamp", 0))
                 bridge.log(name, data, src or wall_ns())
             try:
                 if role == "float":
-                    view.on_float(name, float64_data(data), now)
+                    view.on_float(name, float64_data(data), now, src * 1e-9 if src else None)
+                elif role == "estimate":
+                    view.on_estimate(name, float64_data(data), now, src * 1e-9 if src else None)
                 elif role == "clock":
                     view.on_clock(clock_ns(data), now)
                 elif role == "monitor":
@@ -273,8 +287,9 @@ class ViewNode(Node):
             return
         t, wall, top, torque, bit, tob, wob = a.T
         dmm = ~np.isnan(bit)
+        # (the step's wall time last: the estimate, stamped by its own writer, is placed against it)
         self.view.on_monitor(ns, zip(t[dmm].tolist(), bit[dmm].tolist(), top[dmm].tolist(), tob[dmm].tolist(),
-                                     wob[dmm].tolist()), now)
+                                     wob[dmm].tolist(), wall[dmm].tolist()), now)
         bridge = self.bridge
         if bridge is None:
             return

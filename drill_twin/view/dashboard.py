@@ -142,9 +142,9 @@ class _Handler(BaseHTTPRequestHandler):
                 snap = dash.view.snapshot(ns, since_seq=seq, epoch=epoch, wall_s=t0)
                 seq, epoch = snap["seq"], snap["epoch"]
                 # nothing new (a stopped twin): one event a second is enough, and spares the browser
-                state = json.dumps({k: v for k, v in snap.items() if k not in ("seq", "rows", "severity")},
+                state = json.dumps({k: v for k, v in snap.items() if k not in ("seq", "rows", "severity", "estimate")},
                                    separators=(",", ":"), default=_nan_none)
-                if snap["rows"] or snap["severity"] or state != last_state or t0 - last_sent >= 1.0:
+                if snap["rows"] or snap["severity"] or snap["estimate"] or state != last_state or t0 - last_sent >= 1.0:
                     data = json.dumps(snap, separators=(",", ":"), default=_nan_none)
                     self.wfile.write(f"data: {data}\n\n".encode())
                     self.wfile.flush()

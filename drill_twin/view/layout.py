@@ -5,6 +5,9 @@ The file is what the Foxglove app imports with *Layouts > Import from file* (its
 too: the plots read the SI topics' ``.data`` as they are (rad/s, N m, N), because
 message-path functions such as ``.@mul(...)`` / ``.@div(...)`` are Foxglove's alone and
 Lichtblick's path grammar rejects them (every plot fails there).
+The estimator's panels (``estimate/*`` of an ``estimator_node``) stay empty where none runs:
+the estimate of the bit speed over the DMM's, and its spread and severity on a plot of
+their own (the two apps' plots draw no band: mean +- 2 std is the dashboard's).
 The same topic names are in the bags ``drill-twin up --record`` writes, so one layout
 serves both. :func:`layout` builds it for any namespace; the shipped file is
 ``layout('')`` (a test keeps the two equal).
@@ -44,6 +47,11 @@ def layout(namespace: str = "") -> dict[str, Any]:
         "Plot!wob": _plot("Weight on bit [N]", [(t(topics.WOB) + d, "WOB")], 0.0),
         "Plot!top": _plot("Top drive torque [N m]", [(t(topics.TOP_TORQUE) + d, "applied"),
                                                       (t(topics.TORQUE_CMD) + d, "command")]),
+        "Plot!estimate": _plot("Bit speed: estimate over DMM [rad/s]", [(t(topics.ESTIMATE_BIT_SPEED) + d, "estimate"),
+                                                                        (t(topics.BIT_SPEED) + d, "DMM")], 0.0),
+        "Plot!estimate_spread": _plot("Estimate: bit speed std [rad/s], severity [-]",
+                                      [(t(topics.ESTIMATE_BIT_SPEED_STD) + d, "std"),
+                                       (t(topics.ESTIMATE_SEVERITY) + d, "severity")], 0.0),
         "DiagnosticSummary!diag": {"foxglovePanelTitle": "Health", "topicToRender": topics.DIAGNOSTICS,
                                    "minLevel": 0, "pinnedIds": [], "hardwareIdFilter": f"drill_twin{ns}",
                                    "sortByLevel": True},
@@ -56,9 +64,13 @@ def layout(namespace: str = "") -> dict[str, Any]:
     }
     tree = {
         "direction": "row", "splitPercentage": 68,
-        "first": {"direction": "column", "splitPercentage": 50,
+        "first": {"direction": "column", "splitPercentage": 34,
                   "first": {"direction": "row", "first": "Plot!speed", "second": "Plot!tob", "splitPercentage": 50},
-                  "second": {"direction": "row", "first": "Plot!wob", "second": "Plot!top", "splitPercentage": 50}},
+                  "second": {"direction": "column", "splitPercentage": 50,
+                             "first": {"direction": "row", "first": "Plot!wob", "second": "Plot!top",
+                                       "splitPercentage": 50},
+                             "second": {"direction": "row", "first": "Plot!estimate",
+                                        "second": "Plot!estimate_spread", "splitPercentage": 50}}},
         "second": {"direction": "column", "splitPercentage": 45, "first": "DiagnosticSummary!diag",
                    "second": {"direction": "column", "first": "DiagnosticStatusPanel!plant", "second": "RawMessages!raw",
                               "splitPercentage": 65}},

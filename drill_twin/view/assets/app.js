@@ -6,17 +6,21 @@
   const css = getComputedStyle(document.documentElement);
   const color = (v) => css.getPropertyValue(v).trim();
   const C = { bit: color("--bit"), top: color("--top"), set: color("--set"), tob: color("--tob"), wob: color("--wob"),
-              sev: color("--sev"), severe: color("--severe"), line: color("--line"), dim: color("--dim") };
+              sev: color("--sev"), severe: color("--severe"), line: color("--line"), dim: color("--dim"),
+              est: color("--est") };
+  const RPM = 60 / (2 * Math.PI);
   const params = new URLSearchParams(location.search);
   // what the page shows, for tests and scripts (a hidden element: changing it costs no layout)
   const probe = $("probe");
   let ns = params.get("ns");
   // rows: t [s], bit [rpm], top [rpm], tob [N m], wob [N]; sev: t, sss
-  let R = { t: [], bit: [], top: [], tob: [], wob: [] }, S = { t: [], v: [] };
-  let epoch = -1, last = null, windowS = 60, severe = 0.8, updates = 0, totals = { speed: 0, tob: 0, wob: 0, sev: 0 };
+  // estimate (the estimator's, optional): t [s], bit, lo, hi (mean -+ 2 std) [rpm], sev [-]
+  let R = { t: [], bit: [], top: [], tob: [], wob: [] }, S = { t: [], v: [] }, E = { t: [], bit: [], lo: [], hi: [], sev: [] };
+  let epoch = -1, last = null, windowS = 60, severe = 0.8, updates = 0,
+    totals = { speed: 0, tob: 0, wob: 0, sev: 0, est: 0 };
   let drawPending = false, lastDraw = 0, tilesPending = false, chartsPending = true;
 
-  function clear() { R = { t: [], bit: [], top: [], tob: [], wob: [] }; S = { t: [], v: [] }; }
+  function clear() { R = { t: [], bit: [], top: [], tob: [], wob: [] }; S = { t: [], v: [] }; E = { t: [], bit: [], lo: [], hi: [], sev: [] }; }
 
   function trim(tEnd) {
     const lo = tEnd - windowS;
@@ -24,6 +28,8 @@
     if (i) for (const k in R) R[k].splice(0, i);
     let j = 0; while (j < S.t.length && S.t[j] < lo) j++;
     if (j) { S.t.splice(0, j); S.v.splice(0, j); }
+    let e = 0; while (e < E.t.length && E.t[e] < lo) e++;
+    if (e) for (const k in E) E[k].splice(0, e);
   }
 
   // write the DOM only when a value changes: an unchanged page costs the browser nothing
@@ -37,13 +43,23 @@
     updates++;
     window.dashboardUpdates = updates;  // (not in the DOM: a DOM write per event would cost a frame)
     windowS = s.window_s || 60; severe = s.severe || 0.8;
-    const fresh = s.reset || s.epoch !== epoch || s.rows.length > 0 || s.severity.length > 0;
+    const est = s.estimate || [];
+    const fresh = s.reset || s.epoch !== epoch || s.rows.length > 0 || s.severity.length > 0 || est.length > 0;
     if (s.reset || s.epoch !== epoch) { clear(); epoch = s.epoch; }
     if (probe.dataset.epoch !== String(epoch)) probe.dataset.epoch = String(epoch);
     for (const r of s.rows) { R.t.push(r[1]); R.bit.push(r[2]); R.top.push(r[3]); R.tob.push(r[4]); R.wob.push(r[5]); }
     for (const p of s.severity) { S.t.push(p[1]); S.v.push(p[2]); }
+    // estimate rows: seq, t_s, bit_rad_s, bit_std_rad_s, tob_nm, severity (SI; null: rejected or lost)
+    const ok = (v) => v !== null && v !== undefined && isFinite(v);
+    for (const p of est) {
+      const b = ok(p[2]) ? p[2] * RPM : null, sd = ok(p[3]) && b !== null ? 2 * p[3] * RPM : null;
+      E.t.push(p[1]); E.bit.push(b); E.lo.push(sd === null ? null : b - sd); E.hi.push(sd === null ? null : b + sd);
+      E.sev.push(ok(p[5]) ? p[5] : null);
+    }
+    totals.est += est.length;
     totals.speed += s.rows.length; totals.tob += s.rows.length; totals.wob += s.rows.length; totals.sev += s.severity.length;
-    if (R.t.length) trim(R.t[R.t.length - 1]);
+    const tLast = Math.max(R.t.length ? R.t[R.t.length - 1] : -Infinity, E.t.length ? E.t[E.t.length - 1] : -Infinity);
+    if (isFinite(tLast)) trim(tLast);
     last = s;
     twins(s);
     // tiles and charts change in one frame (one frame per update, never two): see draw()
@@ -91,6 +107,15 @@
     setText("u-tob", u.tob); setText("cu-tob", u.tob);
     setText("u-wob", u.wob); setText("cu-wob", u.wob);
     setText("v-sev", fmt(L.severity, 2));
+    const LE = L.estimate;  // the estimator's latest: beside the DMM's readouts
+    setHidden("u-est-bit", !LE); setHidden("u-est-sev", !LE);
+    // (inline, short: a tile is one line of unit; "± 2 std" as on the chart)
+    setText("u-sev", LE ? "SSS" : "SSS (severe > 0.8)");
+    if (LE) {
+      setText("u-est-bit", " · est " + fmt(LE.bit_rad_s == null ? null : LE.bit_rad_s * RPM, 1) + " ± " +
+        fmt(LE.bit_std_rad_s == null ? null : 2 * LE.bit_std_rad_s * RPM, 1));
+      setText("u-est-sev", " · estimate " + fmt(LE.severity, 2));
+    }
     const sev = L.severity > severe;
     if ($("t-sev").classList.contains("severe") !== sev) $("t-sev").classList.toggle("severe", sev);
     const setRpm = K.set_speed_rpm || P.set_speed_rpm;
@@ -126,7 +151,8 @@
     return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * p;
   }
 
-  // series: [{x: [], y: [], color, width, dash}], opts: {tEnd, hlines: [{y, color, dash}], ymin, ymax}
+  // series: [{x: [], y: [], color, width, dash}], opts: {tEnd, hlines: [{y, color, dash}], ymin, ymax,
+  // bands: [{x: [], lo: [], hi: [], color}]: filled between lo and hi (a null ends a piece)}; the bands drawn
   function chart(cv, series, opts) {
     const dpr = window.devicePixelRatio || 1, w = cv.clientWidth, h = cv.clientHeight;
     if (cv.width !== Math.round(w * dpr) || cv.height !== Math.round(h * dpr)) { cv.width = Math.round(w * dpr); cv.height = Math.round(h * dpr); }
@@ -139,6 +165,8 @@
     const tEnd = opts.tEnd, t0 = tEnd - windowS;
     let lo = Infinity, hi = -Infinity;
     for (const s of series) for (let i = 0; i < s.y.length; i++) { const v = s.y[i]; if (v != null && isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; } }
+    const bands = opts.bands || [];
+    for (const b of bands) for (let i = 0; i < b.x.length; i++) { if (b.lo[i] != null && b.lo[i] < lo) lo = b.lo[i]; if (b.hi[i] != null && b.hi[i] > hi) hi = b.hi[i]; }
     for (const l of opts.hlines || []) { if (l.y < lo) lo = l.y; if (l.y > hi) hi = l.y; }
     if (opts.ymin != null) lo = Math.min(lo, opts.ymin);
     if (opts.ymax != null) hi = Math.max(hi, opts.ymax);
@@ -160,6 +188,24 @@
       g.beginPath(); g.moveTo(padL, Y(l.y)); g.lineTo(w - padR, Y(l.y)); g.stroke(); g.restore();
     }
     g.save(); g.beginPath(); g.rect(padL, padT, w - padL - padR, h - padT - padB); g.clip();
+    let drawn = 0;
+    for (const b of bands) {
+      // one polygon per run of points with both bounds: the upper edge forward, the lower edge back
+      g.save(); g.fillStyle = b.color; g.globalAlpha = 0.25;
+      let i = 0;
+      while (i < b.x.length) {
+        while (i < b.x.length && (b.lo[i] == null || b.hi[i] == null)) i++;
+        let j = i; while (j < b.x.length && b.lo[j] != null && b.hi[j] != null) j++;
+        if (j - i >= 2) {
+          g.beginPath(); g.moveTo(X(b.x[i]), Y(b.hi[i]));
+          for (let k = i + 1; k < j; k++) g.lineTo(X(b.x[k]), Y(b.hi[k]));
+          for (let k = j - 1; k >= i; k--) g.lineTo(X(b.x[k]), Y(b.lo[k]));
+          g.closePath(); g.fill(); drawn++;
+        }
+        i = j;
+      }
+      g.restore();
+    }
     for (const s of series) {
       g.strokeStyle = s.color; g.lineWidth = s.width || 1.6; g.setLineDash(s.dash || []);
       g.beginPath();
@@ -174,6 +220,7 @@
       flush(); g.stroke();
     }
     g.restore();
+    return drawn;
   }
 
   function draw() {
@@ -181,15 +228,24 @@
     if (tilesPending && last) { tilesPending = false; tiles(last); }
     if (!chartsPending) return;
     chartsPending = false;
-    const tEnd = R.t.length ? R.t[R.t.length - 1] : (S.t.length ? S.t[S.t.length - 1] : windowS);
+    const tEnd = R.t.length ? Math.max(R.t[R.t.length - 1], E.t.length ? E.t[E.t.length - 1] : -Infinity)
+      : (E.t.length ? E.t[E.t.length - 1] : (S.t.length ? S.t[S.t.length - 1] : windowS));
     const u = (last && last.units) || { tob_scale: 1e-3, wob_scale: 1e-3 };
     const setRpm = last && (Number((last.controller || {}).set_speed_rpm) || Number((last.plant || {}).set_speed_rpm));
-    chart($("c-speed"), [{ x: R.t, y: R.top, color: C.top, width: 1.4 }, { x: R.t, y: R.bit, color: C.bit, width: 1.8 }],
-      { tEnd, ymin: 0, hlines: setRpm ? [{ y: setRpm, color: C.set, dash: [3, 4] }] : [] });
+    // the estimate (when an estimator runs): its band (mean -+ 2 std) under the DMM truth, its mean over it
+    const hasEst = E.t.length > 0;
+    setHidden("k-est", !hasEst); setHidden("k-est-sev", !hasEst);
+    const speed = [{ x: R.t, y: R.top, color: C.top, width: 1.4 }, { x: R.t, y: R.bit, color: C.bit, width: 1.8 }];
+    if (hasEst) speed.push({ x: E.t, y: E.bit, color: C.est, width: 1.4, dash: [5, 3] });
+    const bands = chart($("c-speed"), speed, { tEnd, ymin: 0, hlines: setRpm ? [{ y: setRpm, color: C.set, dash: [3, 4] }] : [],
+      bands: hasEst ? [{ x: E.t, lo: E.lo, hi: E.hi, color: C.est }] : [] });
+    probe.dataset.speedSeries = String(speed.length); probe.dataset.estBands = String(bands);
     chart($("c-tob"), [{ x: R.t, y: R.tob.map((v) => v == null ? null : v * u.tob_scale), color: C.tob }], { tEnd, ymin: 0 });
     chart($("c-wob"), [{ x: R.t, y: R.wob.map((v) => v == null ? null : v * u.wob_scale), color: C.wob }], { tEnd, ymin: 0 });
-    chart($("c-sev"), [{ x: S.t, y: S.v, color: C.sev, width: 2 }], { tEnd, ymin: 0, ymax: 1.0, hlines: [{ y: severe, color: C.severe }] });
-    for (const [id, n, k] of [["c-speed", R.t.length, "speed"], ["c-tob", R.t.length, "tob"], ["c-wob", R.t.length, "wob"], ["c-sev", S.t.length, "sev"]]) {
+    const sevSeries = [{ x: S.t, y: S.v, color: C.sev, width: 2 }];
+    if (hasEst) sevSeries.push({ x: E.t, y: E.sev, color: C.est, width: 1.4, dash: [5, 3] });
+    chart($("c-sev"), sevSeries, { tEnd, ymin: 0, ymax: 1.0, hlines: [{ y: severe, color: C.severe }] });
+    for (const [id, n, k] of [["c-speed", R.t.length, "speed"], ["c-tob", R.t.length, "tob"], ["c-wob", R.t.length, "wob"], ["c-sev", S.t.length, "sev"], ["c-speed", E.t.length, "est"]]) {
       probe.dataset[k + "Points"] = String(n); probe.dataset[k + "Total"] = String(totals[k]);
     }
   }

@@ -5,7 +5,7 @@ Every topic carries ``std_msgs/msg/Float64`` in SI units, except ``/clock`` and
 the calibrator's defaults and the docs.
 """
 
-__all__ = ["BIT_SPEED", "TOB", "WOB", "TOP_SPEED", "TOP_TORQUE", "TORQUE_CMD", "CLOCK", "DIAGNOSTICS",
+__all__ = ["BIT_SPEED", "TOB", "WOB", "TOP_SPEED", "TOP_TORQUE", "TORQUE_CMD", "SPEED_REF", "CLOCK", "DIAGNOSTICS",
            "MONITOR", "MONITOR_COLUMNS", "MONITOR_TYPE", "PLANT_TOPICS", "CONTROLLER_TOPICS", "FLOAT64",
            "ESTIMATE_BIT_SPEED", "ESTIMATE_BIT_SPEED_STD", "ESTIMATE_TOB", "ESTIMATE_SEVERITY", "ESTIMATE_TOPICS"]
 
@@ -15,6 +15,9 @@ WOB = "dmm/wob"  # weight on bit [N], dmm_rate_hz, plant -> out
 TOP_SPEED = "top_drive/speed"  # [rad/s], control rate, plant -> controller
 TOP_TORQUE = "top_drive/torque"  # applied top torque [N m], control rate, plant -> controller
 TORQUE_CMD = "top_drive/torque_cmd"  # [N m], one per top_drive/speed in lock-step, controller -> plant
+# [rad/s], the plant's command input instead of torque_cmd when top_drive_mode is speed (one per
+# top_drive/speed in lock-step; a controller, a user's node or a played bag publishes it)
+SPEED_REF = "top_drive/speed_ref"
 CLOCK = "/clock"  # rosgraph_msgs/Clock, lock-step only
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
 # the plant's batched copy of its outputs for viewers (std_msgs/Float64MultiArray, rows x MONITOR_COLUMNS,

@@ -17,7 +17,7 @@ from ..config import BitRockParams, ControllerConfig, StochasticParams
 from ..errors import BlowUpError
 from .controllers import CtrlCoeffs, ctrl_coeffs
 from .state import StateLayout
-from .step import HELD, advance, compile_model, drift
+from .step import HELD, PRESCRIBED, REC_COLUMNS, advance, compile_model, drift
 from .string import StringModel
 
 __all__ = ["Plant", "blowup_error", "check_step_stability"]
@@ -135,6 +135,32 @@ class Plant:
         if blow[0] >= 0:
             raise blowup_error(xs[:, 0], self.layout, w_bound)
         return xs[:, 0]
+
+    def advance_prescribed(self, x: NDArray[np.float64], wob_n: float, dW: NDArray[np.float64], acc: float,
+                           w_bound: float = math.inf) -> tuple[NDArray[np.float64], float]:
+        """Advance ``len(dW)`` Heun steps from ``x`` with node 0 on the held acceleration ``acc`` [rad/s^2]
+        (the step's :data:`~drill_twin.core.step.PRESCRIBED` mode, as the offline replay runs it).
+
+        Returns (the new state, the drive torque the motion takes at its end [N m]: the step's
+        record ``Ir (acc - (A x)_top)``). Raises :class:`BlowUpError` as :meth:`advance` does.
+        """
+        dW = np.asarray(dW, dtype=float)
+        steps = dW.size
+        cm = self._cm_cache.get(steps)
+        if cm is None:
+            cm = compile_model(self.model, self.bitrock, self.stochastic, self.dt, steps * self.dt)
+            self._cm_cache[steps] = cm
+        xs = np.array(x, dtype=float).reshape(-1, 1)
+        ctrl = np.zeros((4, 1))
+        ctrl[3, 0] = acc
+        blow = np.full(1, -1, dtype=np.int64)
+        rec = np.zeros((2, len(REC_COLUMNS), 1))
+        normals = dW.reshape(1, -1) if self.stochastic is not None else None
+        advance(cm, xs, wob_n, 1, mode=PRESCRIBED, ctrl=ctrl, normals=normals, sqdt=1.0, w_bound=w_bound, blow=blow,
+                rec=rec)
+        if blow[0] >= 0:
+            raise blowup_error(xs[:, 0], self.layout, w_bound)
+        return xs[:, 0], float(rec[1, REC_COLUMNS.index("torque_top"), 0])
 
     def rhs(self, x: NDArray[np.float64], wob_n: float, torque: float | None = None) -> NDArray[np.float64]:
         """Deterministic right-hand side dx/dt: held ``torque``, else the continuous PI (needs ``controller``)."""

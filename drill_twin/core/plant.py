@@ -1,7 +1,8 @@
 """The stateful twin: what ``plant_node`` wraps and the sampled simulation drives.
 
 :class:`TwinPlant` owns the state vector, the random stream and the operating inputs
-(WOB) and advances exactly one control period per :meth:`step` with a held top torque.
+(WOB) and advances exactly one control period per :meth:`step` with a held top torque, or per
+:meth:`step_speed` with node 0 moved to a speed reference (the top drive in speed mode).
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ class TwinPlant:
         self.t = 0.0
         self.steps = 0
         self.torque_nm = 0.0
+        # speed mode (:meth:`step_speed`): the reference node 0 reached at the end of the last period
+        self.speed_ref = float(self.x[self.plant.i_top_w])
         sp = cfg.stochastic
         if sp is not None and burn_in and self.x[self.plant.i_h] == 0.0:
             self.x[self.plant.i_h] = burn_in_h(self.rng, cfg.omega_set, sp)
@@ -73,6 +76,29 @@ class TwinPlant:
                                         w_bound=speed_bound(self.cfg.omega_set))
         except BlowUpError as err:
             raise BlowUpError(f"{err} (step {self.steps}, t = {self.t:.3f} s)") from None
+        self.steps += 1
+        self.t = self.steps * self.period_s
+
+    def step_speed(self, ref_rad_s: float) -> None:
+        """Advance one control period with node 0 on a prescribed motion to the speed reference ``ref_rad_s``.
+
+        The reference is reached at the end of the period: node 0's acceleration over it is held at
+        ``(ref - previous ref) / period`` (the previous reference is where node 0 is, up to rounding;
+        at the start node 0's speed), the convention of :func:`~drill_twin.core.replay.replay_lanes`
+        (a speed series r_0, r_1, ... is the replay grid [w_top(0), r_0, r_1, ...]), run by the same
+        compiled step (:data:`~drill_twin.core.step.PRESCRIBED`). ``torque_nm`` becomes the drive torque
+        that motion takes at the end of the period (the step's record). Raises
+        :class:`~drill_twin.errors.BlowUpError` (the state is left as it was) as :meth:`step` does.
+        """
+        ref = float(ref_rad_s)
+        acc = (ref - self.speed_ref) / self.period_s
+        try:
+            self.x, torque = self.plant.advance_prescribed(self.x, self.wob_n, self.draw(), acc,
+                                                           w_bound=speed_bound(self.cfg.omega_set))
+        except BlowUpError as err:
+            raise BlowUpError(f"{err} (step {self.steps}, t = {self.t:.3f} s)") from None
+        self.speed_ref = ref
+        self.torque_nm = torque
         self.steps += 1
         self.t = self.steps * self.period_s
 

@@ -104,15 +104,19 @@ def replay_start_state(model: StringModel, w_top_rad_s: float, w_bit_rad_s: floa
 
 
 def replay_lanes(cm: CompiledModel, x: FloatArray, w_grid: FloatArray, wob_n: float | FloatArray, *,
-                 streams: NDArray[np.uint64] | None = None, w_bound: float = math.inf, record: bool = True
-                 ) -> tuple[FloatArray | None, NDArray[np.int64]]:
+                 streams: NDArray[np.uint64] | None = None, w_bound: float = math.inf, record: bool = True,
+                 central_torque: bool = True) -> tuple[FloatArray | None, NDArray[np.int64]]:
     """Advance the lanes ``x`` (S, R) in place along prescribed top speeds.
 
     ``w_grid`` (N + 1,) or (N + 1, R): node 0's speed [rad/s] at the chunk boundaries of
     ``cm`` (chunk ``cm.period_s``); node 0's speed is set to ``w_grid[0]`` first. ``wob_n``
     [N]: one WOB, or one per chunk (N,), for all lanes. ``streams`` (R, 4): the lanes' normal
     streams when ``cm`` is stochastic. Returns (records (N + 1, len(REC_COLUMNS), R) or None,
-    blow-up record index per lane, -1 where none).
+    blow-up record index per lane, -1 where none). The recorded top torque takes the speed's
+    central slope at each record instant (``central_torque``, needs the next grid point); with
+    ``central_torque=False`` it is the step's own record, with the ending chunk's held
+    acceleration: what the plant node publishes in speed mode, where the next reference is not
+    known yet (the two differ by ``Ir (a_next - a) / 2``).
     """
     S, R = x.shape
     wg = np.asarray(w_grid, float)
@@ -148,7 +152,7 @@ def replay_lanes(cm: CompiledModel, x: FloatArray, w_grid: FloatArray, wob_n: fl
             call = _advance.get_overload(tuple(_advance.typeof_pyval(a) for a in full))
         else:
             call(*full)
-    if rec is not None:  # the step records Ir (a - (A x)_top) with the chunk's mean a; take the speed's slope at the
+    if rec is not None and central_torque:  # the step records Ir (a - (A x)_top) with the chunk's mean a; take the speed's slope at the
         # record instant instead (central differences: second order in the chunk, where the mean is first order)
         used = np.concatenate([acc[:1], acc], axis=0)
         rec[:, 2, :] += cm.coeffs.ir * (np.gradient(wg, cm.period_s, axis=0) - used)

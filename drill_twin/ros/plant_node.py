@@ -8,7 +8,11 @@ relative topics (``-r __ns:=/rig1`` namespaces a twin):
   ``control_rate_hz / dmm_rate_hz`` control periods (the downhole DMM tool, 50 Hz);
 - out ``top_drive/speed`` [rad/s] and ``top_drive/torque`` [N m, applied over the period
   that ended] every control period; ``/clock`` in lock-step; ``/diagnostics`` each second;
-- in ``top_drive/torque_cmd`` [N m], held over the next period (zero-order hold).
+- in ``top_drive/torque_cmd`` [N m], held over the next period (zero-order hold); with
+  ``top_drive_mode: speed`` instead ``top_drive/speed_ref`` [rad/s], which node 0 reaches at the
+  end of the next period (a prescribed motion through the one compiled step, the convention of
+  the offline replay ``drill-twin simulate --top-speed-from``); ``top_drive/torque`` is then the
+  drive torque that motion takes at the end of the period.
 
 This module translates messages and paces the loop; watchdog, fallback, command checks,
 counters, severity and the report are the supervisor's (see its docstring).
@@ -75,8 +79,8 @@ from ..core.controllers import check_sampled_stability
 from ..errors import ConfigError
 from ..params import PARAMS
 from ..runtime.warm import kernel_signatures, warm_twin
-from ..runtime.supervisor import (CONFLICT_TEXT, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS, Supervisor, SupervisorSettings,
-                                  write_summary)
+from ..runtime.supervisor import (COMMANDS, DEFAULT_MAX_SPEED_REF_RAD_S, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS,
+                                  Supervisor, SupervisorSettings, command_topic, write_summary)
 from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, MONITOR_QOS, OK, WARN, NodeParam,
                      PeriodStats, accept, build_config, declare_node_params, declare_schema_params, diag_array,
                      diag_status, live_values, reject, run_node, spin_once)
@@ -98,6 +102,11 @@ PLANT_RUNTIME_PARAMS: tuple[str, ...] = (
 PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("mode", "lockstep", "timing: lock-step on sim time (faster than real time) or a wall-clock timer",
               read_only=True, choices=MODES),
+    NodeParam("top_drive_mode", "torque", "the command input: torque (top_drive/torque_cmd [N m], held over the "
+              "period) or speed (top_drive/speed_ref [rad/s], reached at the end of the period: node 0 moves as "
+              "prescribed, top_drive/torque reports the torque that takes)", read_only=True, choices=COMMANDS),
+    NodeParam("max_speed_ref_rad_s", DEFAULT_MAX_SPEED_REF_RAD_S, "speed mode: plausibility bound; a speed_ref of "
+              "larger magnitude is rejected and counted", "rad/s", 0.001, 1e4, read_only=True),
     NodeParam("reply_timeout_s", 0.5, "lock-step: wall time to wait for one torque_cmd reply before the fallback",
               "s", 0.001, 60.0),
     NodeParam("watchdog_timeout_s", 0.2, "real-time: no torque_cmd for this long trips the fallback", "s", 0.001, 60.0),
@@ -164,7 +173,8 @@ class PlantNode(Node):
         cfg: TwinConfig = build_config(live_values(self, PLANT_SCHEMA_PARAMS))
         try:
             settings = SupervisorSettings(fallback=g("fallback"), max_torque_cmd_nm=g("max_torque_cmd_nm"),
-                                          severity_window_s=g("severity_window_s"))
+                                          severity_window_s=g("severity_window_s"), command=g("top_drive_mode"),
+                                          max_speed_ref_rad_s=g("max_speed_ref_rad_s"))
         except ConfigError as err:
             raise ConfigError(f"plant_node: {err}") from err
         self.sup = Supervisor(cfg, cfg.controller.control_period_s, settings, log=self._log)
@@ -191,7 +201,9 @@ class PlantNode(Node):
         self._mon: list[float] = []  # rows of MONITOR_COLUMNS since the last batch, flat
         self._mon_on = self.pub_monitor is not None  # buffering (until the first batch finds no reader)
         self._mon_next = 0.0
-        self.sub_cmd = self.create_subscription(Float64, topics.TORQUE_CMD, self._on_cmd, CONTROL_QOS)
+        self.top_drive_mode: str = g("top_drive_mode")
+        self.sub_cmd = self.create_subscription(Float64, command_topic(self.top_drive_mode), self._on_cmd,
+                                                CONTROL_QOS)
         self._outputs = (self.pub_speed, self.pub_torque, self.pub_bit, self.pub_tob, self.pub_wob,
                          *((self.pub_clock,) if self.pub_clock is not None else ()))
         self._awaited = self._parse_awaited(g("await_subscriber"))
@@ -220,7 +232,8 @@ class PlantNode(Node):
         self.get_logger().info(
             f"plant: {self.mode}, control {1.0 / self.period_s:g} Hz, DMM {cfg.dmm_rate_hz:g} Hz, "
             f"WOB {cfg.wob_kn:g} kN, {'stochastic' if cfg.stochastic else 'deterministic'}, "
-            f"seed {cfg.seed}, fallback {settings.fallback}, command delay {self.sup.delay} periods")
+            f"seed {cfg.seed}, fallback {settings.fallback}, command delay {self.sup.delay} periods, "
+            f"top drive {self.top_drive_mode} ({self.sub_cmd.topic_name})")
         # the latency rule's stability, for the plant's own loop (the internal fallback and hand-over)
         self.stability_warning = check_sampled_stability(cfg.controller, cfg.string.ir_kg_m2)
         if self.stability_warning:
@@ -568,7 +581,8 @@ class PlantNode(Node):
                 self._publish_diagnostics()
                 next_diag = now + 1.0
             if now >= next_log:
-                self.get_logger().error(f"{CONFLICT_TEXT}: {self._cmd_publishers()} matched; still not stepping")
+                self.get_logger().error(f"{self.sup.conflict_text}: {self._cmd_publishers()} matched; still not "
+                                        "stepping")
                 next_log = now + 10.0
         self._clear_conflict()
         self._send_sample()  # the current sample again, for the one controller left
@@ -620,7 +634,7 @@ class PlantNode(Node):
                     why = f"no reply to the first top_drive/speed sample within {t:g} s"
                 else:
                     timeout = self.get_parameter("reply_timeout_s").value
-                    why = f"no torque_cmd reply within {timeout:g} s"
+                    why = f"no {self.sup.command_topic.rsplit('/', 1)[-1]} reply within {timeout:g} s"
                 got = self._await_first_reply(ex, timeout) if first else self._await_reply(ex, timeout)
                 if got:
                     self._rtt.append(time.monotonic() - self._t_pub_wall)

@@ -4,7 +4,8 @@ No ROS here. A plant node (or any other host: a test, a different middleware) ow
 :class:`Supervisor` and calls it at the points of its loop:
 
 - per sample: :meth:`Supervisor.begin_sample` when it publishes state k, then
-  :meth:`Supervisor.offer` for each ``torque_cmd`` reply (value [N m], writer id);
+  :meth:`Supervisor.offer` for each command reply (value, writer id): a ``torque_cmd`` [N m], or
+  in speed mode a ``speed_ref`` [rad/s] (see below);
 - per step: one of :meth:`lockstep_command` (closed lock-step loop),
   :meth:`paced_command` (lock-step paced at real time on the fallback) or
   :meth:`realtime_command` (real-time timer) picks the torque, then :meth:`step`;
@@ -19,6 +20,20 @@ whose magnitude exceeds ``max_torque_cmd_nm`` (default 1e7 N m: twice what the p
 ideal, unlimited stiff drive commands when spinning up to 400 rpm): it is counted in ``implausible_commands`` too, whether or not a torque
 limit is set. A good command beyond the drive's ``torque_limit_nm`` is clamped to it
 (``clamped_commands``).
+
+**Speed mode** (``SupervisorSettings(command="speed")``, the plant's ``top_drive_mode: speed``):
+the commands are top-drive speed references [rad/s] on ``top_drive/speed_ref`` and :meth:`step`
+moves node 0 to each (:meth:`~drill_twin.core.plant.TwinPlant.step_speed`: a prescribed motion
+through the one compiled step, reaching the reference at the end of the period). Everything
+above and below holds with "reference" for "torque", except: a reference that is not finite or
+whose magnitude exceeds ``max_speed_ref_rad_s`` (default 100 rad/s, 955 rpm) is rejected and
+counted (``implausible_commands`` for the latter); there is no torque-limit clamp (the motion is
+prescribed; the torque it takes is what ``top_drive/torque`` reports); the fallback for a lost
+reference is ``hold`` / ``internal``: hold the last applied reference (in speed mode the drive's
+own speed loop is what follows it), or ``zero``: ramp the reference to standstill at
+``max(omega_set, 1 rad/s) / SPEED_FALLBACK_STOP_S`` per second (a controlled stop, from the set
+speed in 5 s); and the real-time hand-over on a growing speed error (a trigger for an unstable
+external torque loop) does not apply.
 
 **Watchdog and fallback.** :meth:`trip` (no reply in time, or a conflict) switches to the
 fallback torque: ``hold`` (last applied), ``zero``, or ``internal`` (the drive's own PI
@@ -57,12 +72,14 @@ from ..config import ControllerConfig, TwinConfig
 from ..core.controllers import PIController, bumpless_integral
 from ..core.plant import TwinPlant, make_plant
 from ..errors import BlowUpError, ConfigError
-from ..topics import TORQUE_CMD
+from ..topics import SPEED_REF, TORQUE_CMD
 
-__all__ = ["FALLBACKS", "DEFAULT_MAX_TORQUE_CMD_NM", "SEVERITY_BOUND", "CONFLICT_TEXT", "SupervisorSettings",
-           "Supervisor", "write_summary", "REBUILD_PARAMS"]
+__all__ = ["FALLBACKS", "COMMANDS", "DEFAULT_MAX_TORQUE_CMD_NM", "DEFAULT_MAX_SPEED_REF_RAD_S", "SEVERITY_BOUND",
+           "CONFLICT_TEXT", "SPEED_FALLBACK_STOP_S", "SupervisorSettings", "Supervisor", "write_summary",
+           "REBUILD_PARAMS", "conflict_text", "command_topic"]
 
 FALLBACKS = ("internal", "hold", "zero")
+COMMANDS = ("torque", "speed")  # what the command input carries: a top torque [N m] or a top speed reference [rad/s]
 # [N m] plausibility bound of a torque command: twice the largest the paper's ideal stiff drive
 # commands (KP Omega = 5.0 MN m when spinning up to 400 rpm, the top of set_speed_rpm's range;
 # 1.5 MN m at 120 rpm), yet far below a garbage value (1e12 N m).
@@ -70,6 +87,20 @@ DEFAULT_MAX_TORQUE_CMD_NM = 1e7
 # The core faults when a speed exceeds 100x the set speed, so SSS = (max - min) / (2 Omega) <= 100.
 SEVERITY_BOUND = 100.0
 CONFLICT_TEXT = f"more than one publisher on {TORQUE_CMD}"
+# [rad/s] plausibility bound of a speed reference: 955 rpm, over twice the top of set_speed_rpm's range (400 rpm)
+DEFAULT_MAX_SPEED_REF_RAD_S = 100.0
+# speed mode, fallback 'zero': the reference ramps to standstill from the set speed in this long [s]
+SPEED_FALLBACK_STOP_S = 5.0
+
+
+def command_topic(command: str) -> str:
+    """The command input's topic for ``command`` (torque | speed)."""
+    return SPEED_REF if command == "speed" else TORQUE_CMD
+
+
+def conflict_text(command: str = "torque") -> str:
+    """The conflict's text for the command input of ``command``: "more than one publisher on TOPIC"."""
+    return f"more than one publisher on {command_topic(command)}"
 # parameters whose change needs a new bit-rock law (same state)
 REBUILD_PARAMS = frozenset({"a0", "a1", "a2", "a3", "stochastic", "nu1", "nu2", "a0m"})
 
@@ -82,7 +113,9 @@ class SupervisorSettings:
 
     ``fallback``: internal | hold | zero. ``max_torque_cmd_nm`` [N m]: commands beyond it
     are rejected. ``severity_window_s`` [s]: severity over the last window of the run.
-    ``sync_to_resume``: replies in a row before lock-step resumes after a trip.
+    ``sync_to_resume``: replies in a row before lock-step resumes after a trip. ``command``:
+    torque (replies are torques [N m]) | speed (speed references [rad/s]); ``max_speed_ref_rad_s``
+    [rad/s]: speed references beyond it are rejected.
     """
 
     fallback: str = "internal"
@@ -91,8 +124,15 @@ class SupervisorSettings:
     sync_to_resume: int = 3
     degrade_late_fraction: float = 0.2
     degrade_window_s: float = 1.0
+    command: str = "torque"
+    max_speed_ref_rad_s: float = DEFAULT_MAX_SPEED_REF_RAD_S
 
     def __post_init__(self) -> None:
+        if self.command not in COMMANDS:
+            raise ConfigError(f"top_drive_mode '{self.command}': choose one of {', '.join(COMMANDS)}")
+        if not (math.isfinite(self.max_speed_ref_rad_s) and self.max_speed_ref_rad_s > 0):
+            raise ConfigError(f"max_speed_ref_rad_s must be a positive finite speed [rad/s], got "
+                              f"{self.max_speed_ref_rad_s}")
         if self.fallback not in FALLBACKS:
             raise ConfigError(f"fallback '{self.fallback}': choose one of {', '.join(FALLBACKS)}")
         if not (math.isfinite(self.max_torque_cmd_nm) and self.max_torque_cmd_nm > 0):
@@ -121,6 +161,9 @@ class Supervisor:
         self.log = log or _nolog
         self.twin = TwinPlant(cfg, period_s)
         self.period_s = self.twin.period_s
+        self.speed_mode = self.settings.command == "speed"
+        self.command_topic = command_topic(self.settings.command)
+        self.conflict_text = conflict_text(self.settings.command)
         # health counters
         self.watchdog_trips = 0
         self.rejected_commands = 0
@@ -211,8 +254,21 @@ class Supervisor:
         self._sample_idx = self.twin.steps
 
     def check_command(self, value: Any) -> float | None:
-        """A commanded torque [N m] if acceptable, else None (rejected and counted)."""
+        """A commanded torque [N m] (speed mode: a speed reference [rad/s]) if acceptable, else None
+        (rejected and counted)."""
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if self.speed_mode:
+            if not ok:
+                self.rejected_commands += 1
+                self.log("warning", f"rejected non-finite speed_ref {value!r} (held the last good reference)")
+                return None
+            if abs(value) > self.settings.max_speed_ref_rad_s:
+                self.rejected_commands += 1
+                self.implausible_commands += 1
+                self.log("warning", f"rejected implausible speed_ref {value:.6g} rad/s (beyond max_speed_ref_rad_s = "
+                                    f"{self.settings.max_speed_ref_rad_s:g} rad/s; held the last good reference)")
+                return None
+            return float(value)
         if not ok:
             self.rejected_commands += 1
             self.log("warning", f"rejected non-finite torque_cmd {value!r} (held the last good command)")
@@ -244,7 +300,7 @@ class Supervisor:
         """Start (or keep) a conflict: more than one controller publishes torque commands."""
         if self.conflict is None:
             self.conflicts += 1
-            self.conflict = f"{CONFLICT_TEXT} ({detail}): refusing its commands until one publisher is left"
+            self.conflict = f"{self.conflict_text} ({detail}): refusing its commands until one publisher is left"
             self.log("error", f"{self.conflict} at t = {self.twin.t:.3f} s (step {self.twin.steps})")
 
     def clear_conflict(self) -> bool:
@@ -256,7 +312,7 @@ class Supervisor:
         self._sync = 0
         self.replies = []
         self._writers = set()
-        self.log("info", f"one publisher on {TORQUE_CMD} again at t = {self.twin.t:.3f} s")
+        self.log("info", f"one publisher on {self.command_topic} again at t = {self.twin.t:.3f} s")
         return True
 
     def _lock(self) -> None:
@@ -288,9 +344,13 @@ class Supervisor:
         self.log("info", f"controller answers again: closed loop resumed at t = {self.twin.t:.3f} s")
 
     def fallback_torque(self, kind: str | None = None) -> float:
-        """The fallback's torque for the next period [N m] (``kind``: default the ``fallback`` setting)."""
+        """The fallback's torque for the next period [N m] (``kind``: default the ``fallback`` setting).
+
+        Speed mode: the fallback's speed reference [rad/s] (:meth:`fallback_reference`)."""
         kind = kind or self.fallback
         tw = self.twin
+        if self.speed_mode:
+            return self.fallback_reference(kind)
         if kind == "zero":
             self._internal_live = False
             return 0.0
@@ -309,6 +369,17 @@ class Supervisor:
                                                  self.period_s)
             self._internal_live = True
         return self._internal.update(tw.top_speed, self.period_s)
+
+    def fallback_reference(self, kind: str | None = None) -> float:
+        """Speed mode: the fallback's reference for the next period [rad/s]. ``hold`` and ``internal``
+        hold the last applied reference; ``zero`` ramps it to 0 at ``max(omega_set, 1) / SPEED_FALLBACK_STOP_S``
+        rad/s per second (never past 0)."""
+        kind = kind or self.fallback
+        last = self.twin.speed_ref
+        if kind != "zero":
+            return last
+        dv = max(abs(self.cfg.omega_set), 1.0) / SPEED_FALLBACK_STOP_S * self.period_s
+        return math.copysign(max(0.0, abs(last) - dv), last) if last != 0.0 else 0.0
 
     # ------------------------------------------------------------------ choosing the torque
     def lockstep_command(self, answered: bool, why: str = "no torque_cmd reply") -> float:
@@ -407,7 +478,7 @@ class Supervisor:
                 self.log("warning", f"hand-over to the internal speed loop: {self.degraded} at t = {self.twin.t:.3f} s;"
                                     f" hand-back after {self.settings.degrade_window_s:g} s answered in time")
                 return self._hand_over()
-        if not self.fallback_active and self.degraded is None and self._growing():
+        if not self.fallback_active and self.degraded is None and not self.speed_mode and self._growing():
             self.handovers += 1
             self.degraded = ("the top-speed error more than doubled within 0.05 s, beyond 20 % of the set speed "
                              "(an unstable loop: more command delay than KP dt / Ir allows?)")
@@ -449,12 +520,16 @@ class Supervisor:
 
     # ------------------------------------------------------------------ stepping
     def step(self, torque: float) -> bool:
-        """Advance one period with ``torque`` (clamped); False (and ``fault`` set) on a blow-up."""
+        """Advance one period with ``torque`` (clamped; speed mode: to the speed reference ``torque`` [rad/s],
+        no clamp); False (and ``fault`` set) on a blow-up."""
         self._w_last = self.twin.top_speed
         if self.fallback_active:
             self.fallback_steps += 1
         try:
-            self.twin.step(self.limit(torque))
+            if self.speed_mode:
+                self.twin.step_speed(torque)
+            else:
+                self.twin.step(self.limit(torque))
         except BlowUpError as err:
             self.set_fault(str(err))
             return False
@@ -518,6 +593,8 @@ class Supervisor:
             "degraded_s": self.degraded_steps * self.period_s,
             "fallback_s": self.fallback_steps * self.period_s,
             "max_torque_cmd_nm": self.settings.max_torque_cmd_nm,
+            "top_drive_mode": self.settings.command,
+            "command_topic": self.command_topic,
             **self.counters(),
             "complete": self.finished,
             "conflict": self.conflict,

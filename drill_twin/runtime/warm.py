@@ -41,13 +41,14 @@ def kernel_signatures() -> int:
 
 def warm_twin(cfg: TwinConfig, period_s: float) -> float:
     """Run one period of a throwaway :class:`~drill_twin.core.plant.TwinPlant` of ``cfg`` (the plant
-    node's kernels: the held step, the torque on bit, the internal speed loop); seconds it took."""
+    node's kernels: the held and the prescribed step, the torque on bit, the internal speed loop); seconds it took."""
     from ..core.plant import TwinPlant
     from ..core.simulate import make_controller
 
     t0 = time.perf_counter()
     twin = TwinPlant(cfg, period_s)
     twin.step(make_controller(cfg).update(twin.top_speed, twin.period_s))
+    twin.step_speed(twin.top_speed)  # the prescribed step (top_drive_mode: speed)
     _ = twin.tob
     return time.perf_counter() - t0
 

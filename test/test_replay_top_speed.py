@@ -105,6 +105,19 @@ def test_top_speed_grid_refuses_bad_logs() -> None:
         top_speed_grid(np.array([0.0, 1.0, 2.0]), np.ones(3), 1e-3, duration_s=5.0)
 
 
+
+def test_validation_refuses_a_bit_speed_log_with_repeated_stamps() -> None:
+    """A bag whose bit-speed stamps collapsed (a recorder that lost its clock) has no sample rate:
+    a clear error, not a ZeroDivisionError."""
+    from drill_twin.core.replay import validate_replay
+    from drill_twin.errors import ConfigError
+
+    t = np.arange(2001) * 1e-3
+    t_bit = np.repeat(t[::50], 50)[: t.size]  # every stamp 50 times over
+    with pytest.raises(ConfigError, match="time stamps repeat"):
+        validate_replay(rig_cfg(), t, np.full(t.size, 3.0), t_bit, np.full(t.size, 3.0), wob_n=700.0, window_s=1.0)
+
+
 # --------------------------------------------------------------------------- the CLI
 @pytest.fixture(scope="module")
 def twin_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:

@@ -254,9 +254,13 @@ def validate_replay(cfg: TwinConfig, t_s: FloatArray, w_top_rad_s: FloatArray, t
     if m_log.sum() < 16:
         raise ConfigError(f"the log's bit speed has {int(m_log.sum())} samples in the last {window:g} s of the replay: "
                           "too few to compare")
+    spacing = float(np.median(np.diff(rel[m_log])))
+    if not spacing > 0:
+        raise ConfigError(f"the log's bit-speed time stamps repeat (median spacing {spacing:g} s over the last "
+                          f"{window:g} s): its sample rate is unknown, so its statistics cannot be compared")
     m_twin = res.t >= end - window - 1e-9
     omega = res.omega_set
-    log_stats = bit_speed_stats(wb[m_log], omega, float(np.median(np.diff(rel[m_log]))))
+    log_stats = bit_speed_stats(wb[m_log], omega, spacing)
     twin_stats = bit_speed_stats(res.w_bit[m_twin], omega, float(res.t[1] - res.t[0]))
     rows = tuple(compare_stats(log_stats, twin_stats, omega * 30 / math.pi, stick_slip=sticks(wb[m_log], omega)))
     return ReplayValidation(result=res, window_s=window, log_stats=log_stats, twin_stats=twin_stats, rows=rows)

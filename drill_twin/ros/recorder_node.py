@@ -64,7 +64,8 @@ KNOWN_TYPES: dict[str, str] = {
     T.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 _CLOCK_HISTORY = 200_000  # /clock ticks kept to stamp late messages
-_WAIT_MAX_S = 0.3  # a message waits at most this long [s, wall] for the /clock after it
+_WAIT_MAX_S = 0.3  # once /clock has been quiet this long [s, wall], a waiting message takes the last one
+_WAIT_CAP_S = 10.0  # and while /clock flows (behind a loaded executor), at most this long
 _ACTIVE_S = 1.0  # a topic that gave a message within this [s, wall] may still give older-stamped ones
 
 
@@ -171,6 +172,8 @@ class RecorderNode(Node):
         self._clock_src: list[int] = []
         self._clock_sim: list[int] = []
         self._waiting: deque[tuple[int, int, bytes, float]] = deque()
+        self._clock_seen = time.monotonic()  # when the last /clock came [monotonic s]
+        self.stamped_late = 0  # messages stamped without the /clock after them (waited past _WAIT_CAP_S)
         self._channels: dict[str, int] = {}
         self._types: dict[str, str] = {}
         self._schemas: dict[str, tuple[str, str]] = {}
@@ -299,6 +302,7 @@ class RecorderNode(Node):
         src = int(info.get("source_timestamp", 0) or 0) if isinstance(info, dict) else 0
         if name == T.CLOCK and self.sim_time:
             sim = _clock_ns(raw)
+            self._clock_seen = time.monotonic()
             if sim is not None and src > 0:
                 self._clock_src.append(src)
                 self._clock_sim.append(sim)
@@ -344,7 +348,16 @@ class RecorderNode(Node):
     def _flush_tick(self) -> None:
         if not self._closed:
             try:
-                self._release(-1, older_than_s=_WAIT_MAX_S)
+                # a message's own /clock may still be queued behind the executor while /clock flows:
+                # it waits for a later one (exact); only a quiet /clock (the twin stopped or paused)
+                # means there is none coming, and then the last one is its stamp
+                quiet = time.monotonic() - self._clock_seen >= _WAIT_MAX_S
+                n = len(self._waiting)
+                self._release(-1, older_than_s=_WAIT_MAX_S if quiet else _WAIT_CAP_S)
+                if not quiet and len(self._waiting) < n:
+                    self.stamped_late += n - len(self._waiting)
+                    self.get_logger().warning(f"{self.stamped_late} messages stamped without the /clock after them "
+                                              f"(it lagged {_WAIT_CAP_S:g} s behind)", throttle_duration_sec=5.0)
                 self._flush()
             except (OSError, DrillTwinError, ValueError) as err:
                 self.get_logger().error(f"cannot write to the bag: {err}", throttle_duration_sec=5.0)

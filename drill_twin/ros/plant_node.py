@@ -81,6 +81,7 @@ from ..params import PARAMS
 from ..runtime.warm import kernel_signatures, warm_twin
 from ..runtime.supervisor import (COMMANDS, DEFAULT_MAX_SPEED_REF_RAD_S, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS,
                                   Supervisor, SupervisorSettings, command_topic, write_summary)
+from .compat import drive_own_ros_time
 from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, MONITOR_QOS, OK, WARN, NodeParam,
                      PeriodStats, accept, build_config, declare_node_params, declare_schema_params, diag_array,
                      diag_status, live_values, reject, run_node, spin_once)
@@ -166,7 +167,7 @@ class PlantNode(Node):
         if self.mode == "lockstep" and not g("use_sim_time"):
             # The plant IS the clock: it drives its own ROS clock from the sim time it publishes
             # (rather than subscribing to its own /clock, which costs a third of the step).
-            self.get_clock()._set_ros_time_is_active(True)
+            drive_own_ros_time(self)
             self._own_clock = True
         else:
             self._own_clock = False

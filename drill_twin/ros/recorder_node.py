@@ -54,6 +54,7 @@ from ..errors import DrillTwinError
 from ..io.mcapwrite import BagDirWriter, msgdef_for
 from .args import add_record_args
 from .common import run_node, spin_once
+from .compat import take_message
 
 __all__ = ["RecorderNode", "DEFAULT_TOPICS", "KNOWN_TYPES", "main", "build_arg_parser", "msgdef_from_class"]
 
@@ -403,7 +404,7 @@ class RecorderNode(Node):
             for _ in range(10 * self.queue_depth):
                 try:
                     with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                        got = take_message(sub, sub.raw)
                 except Exception:  # noqa: BLE001 - a destroyed handle or context: nothing more to take
                     break
                 if got is None:

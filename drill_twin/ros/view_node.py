@@ -69,6 +69,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray
 
 from ..cli.view import add_view_args
+from .compat import drop_parameter_event_publisher, take_message
 from ..errors import ConfigError, DrillTwinError
 from ..view.cdr import CdrError, clock_ns, float64_data
 from ..view.state import StatusRecord, TwinView, split_estimate, split_topic
@@ -170,7 +171,7 @@ class ViewNode(Node):
             try:
                 with sub.handle:
                     while True:
-                        got = sub.handle.take_message(sub.msg_type, True)
+                        got = take_message(sub, True)
                         if got is None:
                             break
                         handle(got[0], got[1])
@@ -340,9 +341,7 @@ def _never(*_: Any) -> None:  # the reader node is never spun
 
 def _no_publisher(node: Node) -> None:
     """Read-only: rclpy always creates a /parameter_events publisher; the view has none."""
-    if node._parameter_event_publisher is not None:
-        node.destroy_publisher(node._parameter_event_publisher)
-        node._parameter_event_publisher = None
+    drop_parameter_event_publisher(node)
 
 
 def _ns_of(name: str) -> str:

@@ -25,7 +25,11 @@ if os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] != "LOCALHOST":
         f"it is {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']!r}"
     )
 # private domain per run (0..101 are safe for Fast DDS ports; avoid 0, the default)
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("DRILL_TWIN_TEST_DOMAIN_ID", str(1 + os.getpid() % 100))
+# (pytest-xdist workers gw0, gw1, ... take consecutive domains from the run's own)
+_worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")
+_base = int(os.environ.get("DRILL_TWIN_TEST_DOMAIN_ID", str(1 + os.getppid() % 90 if _worker.isdigit() and
+                                                          "PYTEST_XDIST_WORKER" in os.environ else 1 + os.getpid() % 90)))
+os.environ["ROS_DOMAIN_ID"] = str(_base + (int(_worker) if _worker.isdigit() else 0))
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="drill_twin_roslog_"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 

@@ -27,9 +27,10 @@ from drill_twin.config import TABLE3, twin_config
 from drill_twin.core.estimation import EnsembleEstimator, EstimatorConfig, running_severity
 from drill_twin.core.severity import severity
 from drill_twin.core.simulate import simulate
+from drill_twin.core.step import HELD, advance
 from drill_twin.errors import ConfigError
 
-pytestmark = pytest.mark.numerics  # the compiled step over 90 s of 64 members per case
+pytestmark = pytest.mark.numerics  # the compiled step over 90 s of 128 members per case
 
 TRUTH_S = 110.0  # the severity window (60 s) after the judged start
 JOIN_S = 20.0
@@ -97,19 +98,21 @@ def test_weaker_rock_the_filter_passes_the_bar():
     assert s["rock_factor"] < 0.9, s  # it found the rock weaker
 
 
-def test_stronger_rock_the_filter_tracks_the_stick_slip():
-    """Rock x 1.2: severe stick-slip. The coverage and severity bars hold; the RMS error does not
-    reach the issue's 1.5 rad/s (measured 1.73-1.87 rad/s over three filter seeds on this CPU:
-    the slip onsets are seen at the surface only a wave travel time later), so it is held to
-    2.5 rad/s here and to less than half the open-loop forecast's (measured 6.3 rad/s)."""
+def test_stronger_rock_the_filter_passes_the_bar():
+    """Rock x 1.2: severe stick-slip. Measured RMS 1.41-1.49 rad/s over filter seeds 0-3 (seed 0, this
+    test: 1.48), 95-96 % within 2 std, severity within 0.011; the open-loop forecast 6.5 rad/s. Most of
+    what remains is one stick of the truth's that lasts 1 s longer than the members' (a strong-rock
+    excursion of the coupled process just before it sticks, seen at the surface a wave travel time later)."""
     s = follow(truth(1.2))
     o = follow(truth(1.2), open_loop=True)
     assert s["true_severity"] > 0.8
+    assert s["rms"] <= RMS_MAX, s
     assert s["cover"] >= COVER_MIN, s
     assert s["severity_error"] <= SEVERITY_TOL, s
-    assert s["rms"] <= 2.5, s
     assert s["rms"] <= 0.5 * o["rms"], (s, o)
-    assert s["rock_factor"] > 1.1, s  # it found the rock stronger
+    # it found the rock stronger, near the truth's 1.2 (a correction of the offset once per period, not
+    # per integrator step, found 1.32: the law saw the nominal rock through the slips)
+    assert 1.1 < s["rock_factor"] < 1.35, s
 
 
 def test_real_surface_sensors_weaker_rock():
@@ -184,10 +187,37 @@ def test_running_severity():
 
 @pytest.mark.parametrize("field, value, words", [
     ("members", 1, "members"), ("speed_noise_rad_s", 0.0, "speed_noise_rad_s"), ("inflation", 0.5, "inflation"),
+    ("torque_noise_nm", 0.0, "torque_noise_nm"), ("torque_noise_nm", float("nan"), "torque_noise_nm"),
     ("rock_bound", float("nan"), "rock_bound"), ("seed", -1, "seed")])
 def test_bad_settings_are_named(field, value, words):
     with pytest.raises(ConfigError, match=words):
         EstimatorConfig(**{field: value})
+
+
+def test_the_forecast_steps_like_the_twin_when_the_rock_is_nominal():
+    """The forecast calls the step once per integrator step (the rock offset's correction after each);
+    with no offset it is the twin's own period, bit for bit: the noise streams' positions carry on."""
+    est = EnsembleEstimator(model_config(), EstimatorConfig(members=8, seed=2, prior_spinup_s=5.0), PERIOD_S)
+    est.b[:] = 0.0
+    est._walk = 0.0
+    x, streams, ctrl = est.x.copy(), est.streams.copy(), est.ctrl.copy()
+    ctrl[3] = 12e3
+    for _ in range(3):
+        est.forecast(12e3)
+    advance(est.cm, x, est.cfg.wob_n, 3, mode=HELD, ctrl=ctrl, streams=streams, w_bound=est.w_bound)
+    np.testing.assert_array_equal(est.x, x)
+    np.testing.assert_array_equal(est.streams, streams)
+
+
+def test_the_torque_balance_update_can_be_left_out():
+    """torque_noise_nm = inf: the top speed alone updates (the first sample has no previous speed: the same)."""
+    cfg = model_config()
+    a = EnsembleEstimator(cfg, EstimatorConfig(members=8, seed=1, prior_spinup_s=5.0), PERIOD_S)
+    b = EnsembleEstimator(cfg, EstimatorConfig(members=8, seed=1, prior_spinup_s=5.0, torque_noise_nm=math.inf),
+                          PERIOD_S)
+    assert a.step(10e3, 12.5) == b.step(10e3, 12.5)
+    ea, eb = a.step(10e3, 12.6), b.step(10e3, 12.6)
+    assert math.isfinite(eb.bit_speed_rad_s) and ea != eb
 
 
 def test_a_deterministic_model_is_refused():

@@ -38,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stochastic", default=None, metavar="table3|table4|FILE",
                    help="the coupled process (the filter's process noise); default: the config's, else table3")
     p.add_argument("--start-s", type=float, default=0.0, metavar="S", help="join the log this far in [s] (default 0)")
-    p.add_argument("--members", type=int, default=64, help="ensemble members (default 64)")
+    p.add_argument("--members", type=int, default=128, help="ensemble members (default 128, EstimatorConfig's)")
     p.add_argument("--seed", type=int, default=None, help="members' noise and prior seed (default: the config's)")
     p.add_argument("--rpm", type=float, default=None, help="set speed of the prior's model run [rpm] (default: config)")
     p.add_argument("--wob-kn", type=float, default=None, help="weight on bit [kN] (default: the config's)")

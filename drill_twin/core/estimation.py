@@ -4,8 +4,10 @@ The members are realizations of the stochastic twin (mechanics, the coupled proc
 advanced together by the one compiled step (:func:`~drill_twin.core.step.advance`, mode HELD)
 holding the measured top torque over each control period; their Wiener increments come from
 seeded counter-based streams drawn inside the step, so the coupled process (CP-SDE) is the
-filter's process noise. At every surface sample the measured top speed updates the members
-(a serial ensemble square-root update, Whitaker & Hamill 2002, for the scalar observation).
+filter's process noise. At every surface sample two scalar observations update the members
+(serial ensemble square-root updates, Whitaker & Hamill 2002): the top-drive torque balance
+(the string's torque on the top drive over the period, measured torque - Ir x the measured top
+speed's change / period, against each member's: the top element's twist) and the top speed.
 
 The rock's strength is an augmented state: each member carries an offset ``b`` of the coupled
 process's mean, so its bit-rock magnitude is ``a0m (h + b + H')^2`` (Eq. 14-18 with H' the
@@ -13,8 +15,12 @@ zero-mean coupled process). ``b`` is a slow random walk (``rock_walk_per_sqrt_s`
 the filter like the rest of the state; ``rock_factor = ((h + b) / h)^2`` is the strength relative
 to the model's (1.2: the rock is 20 % stronger). The step integrates H = b + H' with the coupled
 process's drift towards 0; the estimator adds back ``b (1 - exp(-nu1 int w_b^2 dt))`` after each
-period, so that H relaxes towards ``b`` instead (the exact mean of the process over the period
-at a bit speed linear within it). The law itself and the step are not copied here.
+integrator step (the step is called once per integrator step, not once per period), so that H
+relaxes towards ``b`` instead (the exact mean of the process over the step at a bit speed linear
+within it). Per step, not per period: at 30 rad/s the process relaxes in 3.4 ms (nu1 w_b^2 =
+290/s), so a correction once per 10 ms period left the law seeing H near 0, the nominal rock,
+through the slips, and the filter compensated with a rock 1.32 x for a 1.2 x truth. The law
+itself and the step are not copied here.
 
 The update works on physical coordinates: the element twists (phi[e-1] - phi[e]), the node
 speeds, H and b; each member's top angle is kept (absolute angles are unobservable and differ
@@ -37,7 +43,7 @@ from ..config import ControllerConfig, TwinConfig
 from ..errors import ConfigError
 from .bitrock import bit_torque, burn_in_h
 from .normals import NormalStream
-from .step import HELD, SAMPLED, advance, compile_twin, controller_coeffs, speed_bound
+from .step import HELD, SAMPLED, advance, compile_model, compile_twin, controller_coeffs, speed_bound
 
 __all__ = ["EstimatorConfig", "Estimate", "EnsembleEstimator", "prior_snapshots", "running_severity", "can_join"]
 
@@ -52,10 +58,13 @@ class EstimatorConfig:
     """The filter's own settings (the twin's are a :class:`~drill_twin.config.TwinConfig`).
 
     ``members``: ensemble size (a multiple of 8 uses the step's vectors fully);
+    ``torque_noise_nm``: std of the torque-balance observation's error [N m] (``inf``: top speed
+    only; see docs/estimation.md);
     ``speed_noise_rad_s``: std of the top-speed observation error [rad/s], mostly model error:
     the update runs at every surface sample (100 Hz), and a value near a sensor's noise collapses
     the ensemble onto a wrong state (measured: 0.02 rad/s diverges, 1-10 rad/s track; see
-    docs/estimation.md); ``inflation``: factor on the anomalies before each update [-];
+    docs/estimation.md); ``inflation``: factor on the anomalies before each sample's updates [-]
+    (1.001 a sample, 100 times a second: it keeps the stick-slip's spread; 1.002 already did worse);
     ``rock_walk_per_sqrt_s``: std of the rock-strength offset's random walk [1/sqrt(s)];
     ``rock_prior_std``: std of the members' initial offsets [-]; ``rock_bound``: |b| limit [-];
     ``min_bit_speed_rad_s``: the members' bit speed is clipped from below here [rad/s];
@@ -64,9 +73,10 @@ class EstimatorConfig:
     ``seed``: the members' noise streams, the prior's run and the offsets' draws.
     """
 
-    members: int = 64
-    speed_noise_rad_s: float = 6.0
-    inflation: float = 1.0
+    members: int = 128
+    torque_noise_nm: float = 500.0
+    speed_noise_rad_s: float = 3.0
+    inflation: float = 1.001
     rock_walk_per_sqrt_s: float = 0.003
     rock_prior_factor: float = 1.0
     rock_prior_std: float = 0.08
@@ -85,6 +95,9 @@ class EstimatorConfig:
                            ("severity_window_s", "s"),
                            ("prior_spinup_s", "s"), ("prior_spacing_s", "s")):
             _pos(name, getattr(self, name), unit)
+        if not (isinstance(self.torque_noise_nm, (int, float)) and self.torque_noise_nm > 0):  # inf: off
+            raise ConfigError(f"estimator.torque_noise_nm must be a number > 0 [N m] (inf: no torque-balance "
+                              f"update), got {self.torque_noise_nm!r}")
         if not (math.isfinite(self.inflation) and 1.0 <= self.inflation <= 2.0):
             raise ConfigError(f"estimator.inflation must be in [1, 2], got {self.inflation!r}")
         if not math.isfinite(self.min_bit_speed_rad_s):
@@ -169,6 +182,18 @@ def running_severity(w: NDArray[np.float64], omega: float) -> float:
     return float((np.max(w) - np.min(w)) / (2.0 * omega))
 
 
+def _serial_update(m: NDArray[np.float64], A: NDArray[np.float64], hA: NDArray[np.float64], innov: float,
+                   r: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """One scalar observation's ensemble square-root update (Whitaker & Hamill 2002): the mean ``m`` (K,)
+    and anomalies ``A`` (K, N) given the observation's anomalies ``hA`` (N,), the innovation (observed
+    - predicted mean) and the error variance ``r``."""
+    N = A.shape[1]
+    s = float(hA @ hA) / (N - 1) + r
+    K = (A @ hA) / ((N - 1) * s)
+    alpha = 1.0 / (1.0 + math.sqrt(r / s))
+    return m + K * innov, A - alpha * np.outer(K, hA)
+
+
 class EnsembleEstimator:
     """The ensemble of stochastic twins and its update; one :meth:`step` per surface sample.
 
@@ -183,6 +208,11 @@ class EnsembleEstimator:
         self.ecfg = ecfg
         self.cm = compile_twin(cfg, period_s)
         self.period_s = self.cm.period_s
+        # the same step, one integrator step per call: the rock offset's correction after each
+        self._cm1 = compile_model(self.cm.model, cfg.bitrock, cfg.stochastic, cfg.dt_s, cfg.dt_s)
+        if self._cm1.n_sub != 1 or abs(self._cm1.period_s * self.cm.n_sub - self.period_s) > 1e-12 * self.period_s:
+            raise ConfigError(f"the estimator needs a surface period that is a whole number of integrator steps "
+                              f"(dt_s {cfg.dt_s!r}, period {period_s!r})")
         lay = self.cm.layout
         self.lay = lay
         n = lay.n
@@ -216,6 +246,9 @@ class EnsembleEstimator:
         self._hist_top: deque[float] = deque(maxlen=nwin)
         self._walk = ecfg.rock_walk_per_sqrt_s * math.sqrt(self.period_s)
         self._r_obs = ecfg.speed_noise_rad_s ** 2
+        self._r_torque = ecfg.torque_noise_nm ** 2
+        self._top_prev = np.zeros(N)  # the members' top speeds at the previous sample (after its update)
+        self._y_prev: float | None = None  # the top speed measured at the previous sample
         self._n = n
 
     # ------------------------------------------------------------------ the filter
@@ -223,13 +256,17 @@ class EnsembleEstimator:
         """Advance every member one period holding ``torque_nm`` [N m] at the top (no update)."""
         lay = self.lay
         x = self.x
-        w0 = x[lay.bit_w].copy()
+        self._top_prev[:] = x[lay.top_w]
         self.ctrl[3] = float(torque_nm)
-        advance(self.cm, x, self.cfg.wob_n, 1, mode=HELD, ctrl=self.ctrl, streams=self.streams, w_bound=self.w_bound,
-                blow=self.blow, wmax=self._wmax, wmin=self._wmin, rec0=self.samples)
-        w1 = x[lay.bit_w]
-        lam = self._sp.nu1 * self.period_s * 0.5 * (w0 * w0 + w1 * w1)
-        x[lay.h] += self.b * -np.expm1(-lam)
+        cm1 = self._cm1
+        nu1dt = self._sp.nu1 * cm1.period_s * 0.5
+        w0 = x[lay.bit_w].copy()
+        for k in range(self.cm.n_sub):
+            advance(cm1, x, self.cfg.wob_n, 1, mode=HELD, ctrl=self.ctrl, streams=self.streams, w_bound=self.w_bound,
+                    blow=self.blow, wmax=self._wmax, wmin=self._wmin, rec0=self.samples * self.cm.n_sub + k)
+            w1 = x[lay.bit_w]
+            x[lay.h] += self.b * -np.expm1(-nu1dt * (w0 * w0 + w1 * w1))
+            w0[:] = w1
         if self._walk > 0:
             db = self._rng.normal(0.0, self._walk, self.b.size)
             self.b += db
@@ -249,10 +286,12 @@ class EnsembleEstimator:
         src = self._rng.choice(good, size=int(bad.sum()))
         self.x[:, bad] = self.x[:, src]
         self.b[bad] = self.b[src]
+        self._top_prev[bad] = self._top_prev[src]
         self.blow[bad] = -1
 
     def update(self, top_speed_rad_s: float) -> None:
-        """Serial ensemble square-root update with the measured top speed [rad/s]."""
+        """Serial ensemble square-root updates: the top-drive torque balance (when the previous sample
+        was measured too), then the measured top speed [rad/s]."""
         lay = self.lay
         n = self._n
         x = self.x
@@ -263,17 +302,18 @@ class EnsembleEstimator:
         z[n - 1: 2 * n - 1] = x[lay.w]
         z[2 * n - 1] = x[lay.h] - self.b
         z[2 * n] = self.b
-        m = z.mean(axis=1, keepdims=True)
-        A = (z - m) * self.ecfg.inflation
+        m = z.mean(axis=1)
+        A = (z - m[:, None]) * self.ecfg.inflation
         iy = n - 1  # the top speed's row in z
-        hA = A[iy]
-        var = float(hA @ hA) / (N - 1)
-        s = var + self._r_obs
-        K = (A @ hA) / ((N - 1) * s)
-        innov = float(top_speed_rad_s) - float(m[iy, 0])
-        alpha = 1.0 / (1.0 + math.sqrt(self._r_obs / s))
-        m = m[:, 0] + K * innov
-        A = A - alpha * np.outer(K, hA)
+        y = float(top_speed_rad_s)
+        if self._y_prev is not None and math.isfinite(self._r_torque):
+            # the string's torque on the top drive over the period: T - Ir dw_top/dt (T, held by the
+            # members as measured, cancels in the innovation)
+            g = -self.cm.model.ir / self.period_s
+            hx = g * (m[iy] + A[iy] - self._top_prev)
+            hm = float(hx.mean())
+            m, A = _serial_update(m, A, hx - hm, g * (y - self._y_prev) - hm, self._r_torque)
+        m, A = _serial_update(m, A, A[iy].copy(), y - float(m[iy]), self._r_obs)
         z = m[:, None] + A
         # back to the state
         b = np.clip(z[2 * n], -self.ecfg.rock_bound, self.ecfg.rock_bound)
@@ -292,6 +332,7 @@ class EnsembleEstimator:
         if top_speed_rad_s is not None:
             self.update(top_speed_rad_s)
             self._hist_top.append(float(top_speed_rad_s))
+        self._y_prev = None if top_speed_rad_s is None else float(top_speed_rad_s)
         est = self.estimate()
         self._hist_w.append(est.bit_speed_rad_s)
         return replace(est, severity=self.severity())

@@ -50,7 +50,7 @@ ESTIMATOR_SCHEMA_PARAMS: tuple[str, ...] = (
 )
 _D = EstimatorConfig()
 ESTIMATOR_NODE_PARAMS: tuple[NodeParam, ...] = (
-    NodeParam("members", _D.members, "ensemble members (all advanced in one call of the step)", "", 2, 4096,
+    NodeParam("members", _D.members, "ensemble members (all advanced together by the compiled step)", "", 2, 4096,
               read_only=True),
     NodeParam("speed_noise_rad_s", _D.speed_noise_rad_s, "std of the top-speed observation error (mostly model "
               "error)", "rad/s", 1e-6, 1e3, read_only=True),

@@ -62,7 +62,10 @@ def test_bad_parameters_rejected_with_a_reason_nodes_survive(ros_env):
     with RosProbe() as probe:
         top = probe.collect("top_drive/speed", depth=100000)
         cmd = probe.collect("top_drive/torque_cmd", depth=100000)
-        with start_plant({"wob_kn": 191.0}) as plant, start_controller({"wob_kn": 191.0}) as ctrl:
+        # not a watchdog test: a reply later than 0.5 s of wall time (a loaded machine) must not put the
+        # plant on its fallback (which holds the plant's own 120 rpm) while the drive is to follow 90 rpm
+        with start_plant({"wob_kn": 191.0, "reply_timeout_s": 10.0}) as plant, \
+                start_controller({"wob_kn": 191.0}) as ctrl:
             probe.spin_until(lambda: len(top) > 10, 60.0, "the closed loop to run")
             (r,) = probe.set_params("/plant_node", {"stochastic": True})  # rock turns stochastic while running
             assert r.successful, r.reason

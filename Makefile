@@ -7,7 +7,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv browser demo test test-fast bench clean
+.PHONY: venv browser demo test test-fast test-parallel bench clean
 
 venv: $(STAMP)
 
@@ -43,9 +43,14 @@ test: venv browser
 	NUMBA_CPU_NAME=generic $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
 	NUMBA_CPU_NAME=haswell NUMBA_CPU_FEATURES=$(HASWELL_FEATURES) $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
 
-# unit and numerics tests that are not marked slow: no DDS, no browser (about 2 minutes)
+# unit and numerics tests that are not marked slow: no DDS, no browser; on two worker processes
 test-fast: venv
-	$(PY) -m pytest -q -p no:cacheprovider -m "(unit or numerics) and not slow" test
+	$(PY) -m pytest -q -p no:cacheprovider -n 2 -m "(unit or numerics) and not slow" test
+
+# the whole suite on two worker processes, a test file each at a time, each worker in a ROS
+# domain of its own (docs/testing.md): faster, and a busier machine; CI runs `make test`
+test-parallel: venv browser
+	$(PY) -m pytest -q -p no:cacheprovider -n 2 --dist loadfile test
 
 bench: venv
 	$(PY) benchmarks/bench_core.py

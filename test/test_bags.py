@@ -701,3 +701,23 @@ def test_recorded_twin_bag_is_in_time_order_across_topics(tmp_path: Path, ros_en
     counts = {t: sum(1 for topic, _ in rows if topic == t) for t in ("/clock", "/dmm/bit_speed", "/dmm/tob",
                                                                        "/top_drive/torque")}
     assert counts == {"/clock": 301, "/dmm/bit_speed": 151, "/dmm/tob": 151, "/top_drive/torque": 301}, counts
+
+
+@pytest.mark.parametrize("fmt", ["rosbag2/mcap", "rosbag2/sqlite3", "mcap", "ros1"])
+def test_writer_table_round_trips_through_the_reader_table(tmp_path: Path, fmt: str) -> None:
+    """Each of io.WRITERS writes what the reader table finds as that very format, values unchanged."""
+    from drill_twin.io.bagformats import READERS, locate
+    from drill_twin.io.bags import WRITERS, read_float_series, write_series
+
+    assert set(WRITERS) <= set(READERS)
+    t = np.arange(5, dtype=np.int64) * 10_000_000 + 1_000
+    series = {"top_drive/speed": (t, np.array([1.0, 2.5, -3.0, 1e-300, 4.0])), "dmm/wob": (t[:3], np.ones(3))}
+    out = tmp_path / {"mcap": "x.mcap", "ros1": "x.bag"}.get(fmt, "x")
+    assert write_series(out, series, fmt) == out
+    assert locate(out).kind == fmt
+    got = read_float_series(out, ["top_drive/speed", "dmm/wob"])
+    for name, (tt, vv) in series.items():
+        np.testing.assert_array_equal(got[name].t_ns, tt)
+        np.testing.assert_array_equal(got[name].values, vv)
+    with pytest.raises(BagError, match="unknown bag format"):
+        write_series(tmp_path / "y", series, "hdf5")

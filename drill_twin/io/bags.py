@@ -29,7 +29,7 @@ from .bagformats import FORMATS, READERS, BagReader, locate
 from .bagmodel import BagInfo, FloatSeries, RawMessages, RawTopic, RepairResult, TopicInfo, match_topic
 from .bagread import bag_info, format_info, read_float_series, read_raw
 from .bagrepair import repair_bag
-from .bagwrite import write_float_bag, write_float_bag1, write_float_mcap
+from .bagwrite import WRITERS, write_float_bag, write_float_bag1, write_float_mcap, write_series
 
 __all__ = [
     "FloatSeries",
@@ -42,6 +42,8 @@ __all__ = [
     "write_float_bag",
     "write_float_mcap",
     "write_float_bag1",
+    "WRITERS",
+    "write_series",
     "repair_bag",
     "match_topic",
     "read_raw",

@@ -2,14 +2,17 @@
 
 Used by the sample-log generator, the tests and users who turn their own arrays into
 bags. Times are int nanoseconds; values are written as given (no unit conversion).
-Topics are stored absolute (``/`` + name). No rclpy here.
+Topics are stored absolute (``/`` + name). No rclpy here. :data:`WRITERS` maps each
+format to its writer, as :data:`~drill_twin.io.bagformats.READERS` does for the readers (the
+keys are the formats :func:`~drill_twin.io.bagformats.locate` finds); :func:`write_series`
+dispatches on it.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +23,7 @@ from ..errors import BagError
 from .mcapwrite import McapStreamWriter, msgdef_for
 from .numeric import data_field_kind, encode_scalar_only
 
-__all__ = ["write_float_bag", "write_float_mcap", "write_float_bag1"]
+__all__ = ["write_float_bag", "write_float_mcap", "write_float_bag1", "WRITERS", "write_series"]
 
 
 def _prepare(series: Mapping[str, tuple[Any, Any]], msgtype: str) -> tuple[str, list[tuple[str, NDArray[np.int64], NDArray[Any]]]]:
@@ -143,3 +146,31 @@ def write_float_bag1(out: str | os.PathLike[str], series: Mapping[str, tuple[Any
         out.unlink(missing_ok=True)
         raise BagError(f"cannot write ROS 1 bag {out}: {err}") from err
     return out
+
+
+def _rosbag2_mcap(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]], **kw: Any) -> Path:
+    return write_float_bag(out, series, storage="mcap", **kw)
+
+
+def _rosbag2_sqlite3(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]], **kw: Any) -> Path:
+    return write_float_bag(out, series, storage="sqlite3", **kw)
+
+
+#: format -> its writer ``(out, series, *, msgtype=..., custom_data=...)``; the format a reader
+#: finds in what it wrote is the key (``test_bags.py`` writes and reads each).
+WRITERS: dict[str, Callable[..., Path]] = {
+    "rosbag2/mcap": _rosbag2_mcap,
+    "rosbag2/sqlite3": _rosbag2_sqlite3,
+    "mcap": write_float_mcap,
+    "ros1": write_float_bag1,
+}
+
+
+def write_series(out: str | os.PathLike[str], series: Mapping[str, tuple[Any, Any]], fmt: str = "rosbag2/mcap",
+                 **kw: Any) -> Path:
+    """Write ``series`` (topic -> (t_ns, values)) as a bag of format ``fmt`` (a key of :data:`WRITERS`)."""
+    if fmt not in WRITERS:
+        raise BagError(f"unknown bag format {fmt!r} (use {', '.join(WRITERS)})")
+    if fmt == "ros1" and kw.pop("custom_data", None):
+        raise BagError("a ROS 1 bag has no place for custom data (the topics' units): write rosbag2 or mcap")
+    return WRITERS[fmt](out, series, **kw)

@@ -339,7 +339,9 @@ def test_failure_leaves_existing_output_untouched(good: dict, tmp_path: Path, ca
 @pytest.mark.parametrize("argv, match", [
     (("--rpm", "-5"), "--rpm"), (("--wob-kn", "1", "2", "3"), "--wob-kn"), (("--skip-s", "-1"), "--skip-s"),
     (("--bit-speed-unit", "deg/s"), "invalid choice"), (("--sample-rate-hz", "0"), "--sample-rate-hz"),
-    (("--report", __file__), "not a directory")])
+    (("--report", __file__), "not a directory"), (("--min-samples", "50"), "--min-samples: must be >= 100"),
+    (("--max-rms", "0"), "--max-rms"), (("--validate-runs", "1.5"), "not an integer"),
+    (("--identify-lowpass-hz", "-1"), "--identify-lowpass-hz"), (("--skip-s", "nan"), "--skip-s")])
 def test_bad_options(argv: tuple[str, ...], match: str, good: dict, tmp_path: Path,
                      capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "c.yaml"

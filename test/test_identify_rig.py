@@ -42,7 +42,10 @@ def _generator():
 def run_cli(*argv: str) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
+        try:
+            rc = main(list(argv))
+        except SystemExit as e:  # argparse's errors (a flag's type): one line, exit 2
+            rc = e.code
     return rc, out.getvalue(), err.getvalue()
 
 

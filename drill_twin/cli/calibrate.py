@@ -29,7 +29,7 @@ from ..core.calibration import (MAX_RMS, MIN_SAMPLES, CalibrationResult, LogData
                                 validation_runs)
 from ..errors import BagError, CalibrationError, ConfigError
 from ..io.units import UNITS  # unit name -> exact factor to SI, per quantity (the table of docs/calibration.md)
-from .common import check_out_file
+from .common import check_out_file, number_type
 
 __all__ = ["register", "run", "read_log", "resolve_rig", "write_params_file", "read_calibration", "UNITS", "RIG_KEYS",
            "META_NODE"]
@@ -57,17 +57,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="simulate the calibrated twin of your rig at the logs' operating points and compare")
     p.add_argument("--law", choices=(*LAWS, "auto"), default="eq5",
                    help="bit-rock law to fit: eq5 (the paper's, default), stribeck, linear, or auto (all, best BIC)")
-    p.add_argument("--max-rms", type=float, default=100 * MAX_RMS, metavar="PCT",
+    p.add_argument("--max-rms", type=number_type("a positive percentage"), default=100 * MAX_RMS, metavar="PCT",
                    help=f"largest relative RMS residual of an accepted fit [%%] (default {100 * MAX_RMS:g})")
     p.add_argument("--accept", action="store_true",
                    help="write a fit that ends on a search bound or misses --max-rms anyway (with warnings)")
-    p.add_argument("--decimate-hz", type=float, default=None, metavar="F",
+    p.add_argument("--decimate-hz", type=number_type("a positive rate [Hz]"), default=None, metavar="F",
                    help="fit nu1, nu2 on the steady log subsampled to about F Hz")
     p.add_argument("--sign", choices=("auto", "+1", "-1"), default="auto",
                    help="multiply bit speed and TOB by this (auto: -1 for a log whose speed is mostly negative)")
     p.add_argument("--tob-sign", choices=("+1", "-1"), default="+1",
                    help="multiply the TOB alone by this (a torque sensor that counts the other way)")
-    p.add_argument("--bit-radius-m", type=float, default=None, metavar="R",
+    p.add_argument("--bit-radius-m", type=number_type("a positive radius [m]"), default=None, metavar="R",
                    help="bit radius [m] (default: the string file's bit_radius_m)")
     p.add_argument("--string", default=None, metavar="FILE",
                    help="your string or rig: a string YAML (sections, bit, bit_radius_m; see config/drill_string.yaml) "
@@ -77,32 +77,32 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tob-topic", default=topics.TOB, metavar="T", help=f"default {topics.TOB}")
     wob = p.add_mutually_exclusive_group()
     wob.add_argument("--wob-topic", default=None, metavar="T", help=f"WOB topic (default {topics.WOB})")
-    wob.add_argument("--wob-kn", type=float, nargs="+", default=None, metavar="X",
+    wob.add_argument("--wob-kn", type=number_type("a positive WOB [kN]"), nargs="+", default=None, metavar="X",
                      help="WOB [kN] when it was not logged: one value for both logs, or two (stick-slip, steady)")
     for flag, q, si in (("--bit-speed-unit", "bit speed", "rad/s"), ("--tob-unit", "TOB", "N.m"),
                         ("--wob-unit", "WOB", "N")):
         p.add_argument(flag, choices=tuple(UNITS[q]), default=None,
                        help=f"unit of the {q} topic (default: the unit the bag records for it, else {si}; a flag "
                             "that contradicts a recorded unit is an error)")
-    p.add_argument("--rpm", type=float, default=None, metavar="NOMINAL",
+    p.add_argument("--rpm", type=number_type("a positive speed [rpm]"), default=None, metavar="NOMINAL",
                    help="nominal top-drive speed [rpm] (default: the steady log's mean bit speed)")
     p.add_argument("--nan", choices=("refuse", "skip"), default="refuse",
                    help="NaN/inf samples: refuse the log (default) or drop them")
-    p.add_argument("--sample-rate-hz", type=float, default=None, metavar="HZ",
+    p.add_argument("--sample-rate-hz", type=number_type("a positive rate [Hz]"), default=None, metavar="HZ",
                    help="the sensor's fixed sample rate: pair bit speed and TOB by index at this rate instead of "
                         "trusting the bag's log (receive) times (default: the stamps, or the mean rate when they "
                         "jitter)")
-    p.add_argument("--skip-s", type=float, default=0.0, metavar="S",
+    p.add_argument("--skip-s", type=number_type(">= 0 seconds", lo_open=False), default=0.0, metavar="S",
                    help="ignore the first S seconds of each log (start-up transients; default 0)")
     p.add_argument("--config", default=None, metavar="FILE",
                    help="twin params file for the validation runs (string, inertia, gains; default config/twin.yaml)")
-    p.add_argument("--min-samples", type=int, default=MIN_SAMPLES, help=f"fewest samples per log (default {MIN_SAMPLES})")
-    p.add_argument("--max-iterations", type=int, default=50, help="h iterations of the stochastic step (default 50)")
-    p.add_argument("--max-nfev", type=int, default=2000,
+    p.add_argument("--min-samples", type=number_type(">= 100", 100, lo_open=False, integer=True), default=MIN_SAMPLES, help=f"fewest samples per log (default {MIN_SAMPLES})")
+    p.add_argument("--max-iterations", type=number_type(">= 1", 1, lo_open=False, integer=True), default=50, help="h iterations of the stochastic step (default 50)")
+    p.add_argument("--max-nfev", type=number_type(">= 1", 1, lo_open=False, integer=True), default=2000,
                    help="effort of the global law search: generations = max(20, N/50) (default 2000)")
-    p.add_argument("--validate-duration", type=float, default=None, metavar="S",
+    p.add_argument("--validate-duration", type=number_type("a positive time [s]"), default=None, metavar="S",
                    help="simulated time of each validation run [s] (default: the log's duration, at most 600)")
-    p.add_argument("--validate-runs", type=int, default=3, metavar="N",
+    p.add_argument("--validate-runs", type=number_type(">= 1", 1, lo_open=False, integer=True), default=3, metavar="N",
                    help="stochastic realizations per validation point (default 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of the law search and first seed of the validation runs")
     g = p.add_argument_group("string identification (the rig's string from its logs, docs/calibration.md)")
@@ -114,7 +114,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--top-torque-topic", default=None, metavar="T", help="the top drive's torque topic (optional)")
     g.add_argument("--top-torque-unit", choices=("N.m", "kN.m", "ft.lbf", "kft.lbf"), default="N.m",
                    help="default N.m")
-    g.add_argument("--identify-lowpass-hz", type=float, default=None, metavar="F",
+    g.add_argument("--identify-lowpass-hz", type=number_type("a positive frequency [Hz]"), default=None, metavar="F",
                    help="the zero-phase low-pass every column goes through (default: twice the bit speed's spectral "
                         "peak, at most a tenth of the log's rate)")
     p.set_defaults(func=run)
@@ -371,33 +371,11 @@ def _validation_text(runs: Any, string_file: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.rpm is not None and not (math.isfinite(args.rpm) and args.rpm > 0):
-        raise ConfigError(f"--rpm must be a positive speed [rpm], got {args.rpm}")
     wob_ss = wob_st = None
     if args.wob_kn is not None:
         if len(args.wob_kn) > 2:
             raise ConfigError(f"--wob-kn takes one value (both logs) or two (stick-slip, steady), got {len(args.wob_kn)}")
-        if not all(math.isfinite(x) and x > 0 for x in args.wob_kn):
-            raise ConfigError(f"--wob-kn must be positive [kN], got {' '.join(map(str, args.wob_kn))}")
         wob_ss, wob_st = args.wob_kn[0], args.wob_kn[-1]
-    if args.sample_rate_hz is not None and not (math.isfinite(args.sample_rate_hz) and args.sample_rate_hz > 0):
-        raise ConfigError(f"--sample-rate-hz must be positive [Hz], got {args.sample_rate_hz}")
-    if not (math.isfinite(args.skip_s) and args.skip_s >= 0):
-        raise ConfigError(f"--skip-s must be >= 0 seconds, got {args.skip_s}")
-    if args.min_samples < 100:
-        raise ConfigError(f"--min-samples must be >= 100, got {args.min_samples}")
-    if args.max_iterations < 1 or args.max_nfev < 1:
-        raise ConfigError("--max-iterations and --max-nfev must be >= 1")
-    if args.validate_runs < 1:
-        raise ConfigError(f"--validate-runs must be >= 1, got {args.validate_runs}")
-    if args.validate_duration is not None and not (math.isfinite(args.validate_duration) and args.validate_duration > 0):
-        raise ConfigError(f"--validate-duration must be positive [s], got {args.validate_duration}")
-    if not (math.isfinite(args.max_rms) and args.max_rms > 0):
-        raise ConfigError(f"--max-rms must be a positive percentage, got {args.max_rms}")
-    if args.bit_radius_m is not None and not (math.isfinite(args.bit_radius_m) and args.bit_radius_m > 0):
-        raise ConfigError(f"--bit-radius-m must be a positive radius [m], got {args.bit_radius_m}")
-    if args.decimate_hz is not None and not (math.isfinite(args.decimate_hz) and args.decimate_hz > 0):
-        raise ConfigError(f"--decimate-hz must be a positive rate [Hz], got {args.decimate_hz}")
     w_ss = parse_window(args.stick_slip_window, "--stick-slip-window")
     w_st = parse_window(args.steady_window, "--steady-window")
     out = check_out_file(args.out, "--out", (".yaml", ".yml"))
@@ -412,9 +390,6 @@ def run(args: argparse.Namespace) -> int:
     if args.identify_string and not args.top_speed_topic:
         raise ConfigError("--identify-string needs the top drive's logged speed: give --top-speed-topic T (and "
                           "--top-speed-unit rpm|rad/s); the string is identified from the top and bit speeds and TOB")
-    if args.identify_lowpass_hz is not None and not (math.isfinite(args.identify_lowpass_hz)
-                                                     and args.identify_lowpass_hz > 0):
-        raise ConfigError(f"--identify-lowpass-hz must be a positive frequency [Hz], got {args.identify_lowpass_hz}")
     if args.bit_radius_m is not None and not math.isclose(args.bit_radius_m, r_string, rel_tol=1e-9) \
             and not args.identify_string:
         derived = out.with_name(out.stem + ".string.yaml")

@@ -17,13 +17,30 @@ from ..config import TwinConfig, check_params, config_dir, load_params, load_sto
 from ..errors import ConfigError
 from ..params import PARAMS_BY_NAME, STRATEGIES
 
-__all__ = ["add_case_args", "case_config", "operating_point_params", "parse_ros_style", "check_number", "check_param_flag",
+__all__ = ["add_case_args", "case_config", "operating_point_params", "parse_ros_style", "check_number", "number_type", "check_param_flag",
            "check_out_file", "write_sim_csv", "PLOT_SUFFIXES", "MAX_DURATION_S"]
 
 #: Figure formats matplotlib's Agg canvas writes.
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".svgz", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
 #: Longest simulated time one offline run accepts [s] (its trajectory is held in memory).
 MAX_DURATION_S = 1e5
+
+
+def number_type(what: str, lo: float = 0.0, *, lo_open: bool = True, integer: bool = False) -> Any:
+    """An argparse ``type``: a finite number above ``lo`` (``lo_open``) or at least ``lo``, as int
+    when ``integer``; a bad value is argparse's one-line error, ``argument --flag: must be WHAT``."""
+    def parse(text: str) -> float | int:
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if integer else 'a number'}; "
+                                             f"it must be {what}") from None
+        if not (math.isfinite(v) and (v > lo if lo_open else v >= lo)):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return v
+
+    parse.__name__ = "integer" if integer else "number"
+    return parse
 
 
 def check_number(flag: str, value: float | int, lo: float | None = None, hi: float | None = None, unit: str = "",

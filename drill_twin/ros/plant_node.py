@@ -79,6 +79,7 @@ from ..core.controllers import check_sampled_stability
 from ..errors import ConfigError
 from ..params import PARAMS
 from ..runtime.warm import kernel_signatures, warm_twin
+from ..runtime.pacing import MAX_CATCH_UP, MonitorBatcher, RealtimePacer
 from ..runtime.supervisor import (COMMANDS, DEFAULT_MAX_SPEED_REF_RAD_S, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS,
                                   Supervisor, SupervisorSettings, command_topic, write_summary)
 from .compat import drive_own_ros_time
@@ -149,7 +150,6 @@ def monitor_message(flat: list[float]) -> Float64MultiArray:
     return m
 
 
-_MAX_CATCH_UP = 5  # real time: periods stepped in one late tick before sim time is let slip
 FIRST_RESEND_S = 3.0  # lock-step: sample 0 again after this long without a reply (> the controller's 2 s hold)
 
 
@@ -199,9 +199,7 @@ class PlantNode(Node):
         self.monitor_period_s = float(g("monitor_period_s"))
         self.pub_monitor = (self.create_publisher(Float64MultiArray, topics.MONITOR, MONITOR_QOS)
                             if self.monitor_period_s > 0 else None)
-        self._mon: list[float] = []  # rows of MONITOR_COLUMNS since the last batch, flat
-        self._mon_on = self.pub_monitor is not None  # buffering (until the first batch finds no reader)
-        self._mon_next = 0.0
+        self._mon = MonitorBatcher(self.monitor_period_s)  # rows of MONITOR_COLUMNS since the last batch
         self.top_drive_mode: str = g("top_drive_mode")
         self.sub_cmd = self.create_subscription(Float64, command_topic(self.top_drive_mode), self._on_cmd,
                                                 CONTROL_QOS)
@@ -223,8 +221,7 @@ class PlantNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = None
         self._hold_timer = None
-        self._rt_t0 = 0.0
-        self._rt_step0 = 0
+        self._pacer = RealtimePacer(self.period_s, MAX_CATCH_UP)
         self.unacked_topics: list[str] = []
         self.controller_matched: bool | None = None  # None: the handshake has not ended yet
 
@@ -343,21 +340,15 @@ class PlantNode(Node):
     def _monitor(self, wall: float, dmm: bool, final: bool) -> None:
         """Buffer this step for twin/monitor; publish the batch every monitor_period_s [wall] or at the end."""
         now = time.monotonic()
-        if not self._mon_next:  # the first step: a viewer matched in the handshake gets the run from step 0
-            self._mon_next = now + self.monitor_period_s
-        if self._mon_on:
-            tw = self.twin
-            nan = math.nan
-            self._mon.extend((tw.t, wall, tw.top_speed, tw.torque_nm,
-                              tw.bit_speed if dmm else nan, tw.tob if dmm else nan, tw.wob_n if dmm else nan))
-        if now < self._mon_next and not final:
+        tw, nan = self.twin, math.nan
+        self._mon.add(now, (tw.t, wall, tw.top_speed, tw.torque_nm,
+                            tw.bit_speed if dmm else nan, tw.tob if dmm else nan, tw.wob_n if dmm else nan))
+        if not self._mon.due(now, final):
             return
-        self._mon_next = now + self.monitor_period_s
         assert self.pub_monitor is not None
-        self._mon_on = self.pub_monitor.get_subscription_count() > 0
-        if self._mon and self._mon_on:
-            self.pub_monitor.publish(monitor_message(self._mon))
-        self._mon = []
+        batch = self._mon.take(now, self.pub_monitor.get_subscription_count() > 0)
+        if batch is not None:
+            self.pub_monitor.publish(monitor_message(batch))
 
     def _send_sample(self) -> None:
         """Publish top_drive/speed of the current state (a new sample: earlier replies no longer count)."""
@@ -696,8 +687,8 @@ class PlantNode(Node):
                 self.get_logger().warning(f"no reply to the first top_drive/speed sample within {t:g} s: starting anyway")
         # the clock starts when the controller has answered once, as a drive is enabled
         self._last_cmd_wall = time.monotonic()
-        self._rt_t0, self._rt_step0 = time.monotonic(), 0  # wall time of state 0 of this time base
-        self._wall0 = self._rt_t0
+        self._pacer.start(time.monotonic(), 0)  # wall time of state 0 of this time base
+        self._wall0 = self._pacer.t0
         self._timer = self.create_timer(self.period_s, self._tick, clock=self._steady)
         self._spin_until(ex, lambda: self.finished or self.fault is not None, None, 0.1)
         if self.fault is not None and not self.finished:
@@ -707,7 +698,7 @@ class PlantNode(Node):
         return 1 if self.fault is not None else 0
 
     def _tick(self) -> None:
-        """Step as many periods as wall time says are due (catching up at most ``_MAX_CATCH_UP``)."""
+        """Step as many periods as wall time says are due (catching up at most ``MAX_CATCH_UP``: runtime.pacing)."""
         sup = self.sup
         if self.finished or self.fault is not None:
             return
@@ -715,16 +706,12 @@ class PlantNode(Node):
         self.tick_stats.mark(now)
         if sup.conflict is not None and self._cmd_publishers() <= 1:
             self._clear_conflict()
-        due = self._rt_step0 + int((now - self._rt_t0) / self.period_s + 0.05) - self.twin.steps
-        if due < 1:
+        due = self._pacer.tick(now, self.twin.steps)  # too far behind: sim time slips rather than races
+        if due.steps < 1:
             return
-        if due > 1:
-            sup.deadline_misses += 1
-        if due > _MAX_CATCH_UP:  # too far behind: let sim time slip rather than race
-            sup.slipped_periods += due - 1
-            self._rt_t0, self._rt_step0 = now, self.twin.steps + 1
-            due = 1
-        for i in range(due):
+        sup.deadline_misses += due.missed
+        sup.slipped_periods += due.slipped
+        for i in range(due.steps):
             was = sup.fallback_active, sup.degraded
             torque = sup.realtime_command(now - self._last_cmd_wall, self.get_parameter("watchdog_timeout_s").value,
                                           first=i == 0)

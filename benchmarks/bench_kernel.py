@@ -8,7 +8,7 @@ machine the CPU-time figure is the steadier one.
 
 (a) LSODA (``scipy.integrate.solve_ivp``, rtol 1e-6, atol 1e-9) on the same drift, one
     deterministic trajectory (LSODA cannot take the Wiener increments);
-(b) the baseline: ``benchmarks/baseline_kernel.py``, the kernel before issue 11, frozen, as it
+(b) the baseline: ``benchmarks/baseline_kernel.py``, the kernel before the SIMD rewrite, frozen, as it
     shipped: its normals drawn by NumPy (``default_rng([seed, g, r])``, PCG64) per realization;
 (c) the step: :func:`drill_twin.core.batch.run_batch` (the one step every path runs: explicit
     AVX-512 vectors with fused multiply-adds, its counter-based normals drawn in the step);

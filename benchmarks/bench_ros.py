@@ -309,7 +309,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs of each tree (alternated) (default 1)")
     ap.add_argument("--hogs", type=int, default=0, help="CPU hogs (busy processes) running during the measurements")
     ap.add_argument("--soak", type=int, default=0, metavar="RUNS",
-                    help="RUNS real-time runs of --seconds each (issue 16: 20 x 60 s with --hogs 1, then 2, on a quiet "
+                    help="RUNS real-time runs of --seconds each (e.g. 20 x 60 s with --hogs 1, then 2, on a quiet "
                          "machine): faults, rejected commands, watchdog trips, DMM p99 against the floor")
     ap.add_argument("--pingpong", type=int, default=3000, help="round trips of the DDS floor (default 3000)")
     a = ap.parse_args()

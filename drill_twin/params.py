@@ -95,8 +95,8 @@ NODE_ONLY_PARAMS = ROS_PARAMS | frozenset({
     "mode", "reply_timeout_s", "watchdog_timeout_s", "fallback", "duration_s", "startup_timeout_s",
     "min_dmm_subscribers", "await_subscriber", "summary_path", "severity_window_s", "diagnostics_period_s",
     "flush_period_s", "discovery_period_s", "discovery_warn_s", "queue_depth",
-    "max_torque_cmd_nm", "ack_timeout_s",  # plant_node (helper G, issue 9)
+    "max_torque_cmd_nm", "ack_timeout_s",  # plant_node
     "top_drive_mode", "max_speed_ref_rad_s",  # plant_node: torque or speed commands, the speed reference's bound
-    "plugin",  # controller_node's plug-in law (issue 11)
-    "monitor_period_s",  # plant_node: the batched twin/monitor stream for viewers (issue 10)
+    "plugin",  # controller_node's plug-in law
+    "monitor_period_s",  # plant_node: the batched twin/monitor stream for viewers
 })

@@ -1,4 +1,4 @@
-"""The live twin offline: the ensemble Kalman filter must earn its keep (issue 17, part 4).
+"""The live twin offline: the ensemble Kalman filter must earn its keep.
 
 Figures (the same cases): ``.venv/bin/python benchmarks/bench_estimator.py --accuracy``.
 

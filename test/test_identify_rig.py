@@ -1,4 +1,4 @@
-"""The rig's string identified from its logs (issue 17, part 1).
+"""The rig's string identified from its logs.
 
 The log is made by ``bags/make_rig_log.py``'s surface variant, a lab-rig simulator that uses
 nothing of drill_twin (Karnopp stick/slip on a Stribeck pad, coloured 3 Hz friction noise,

@@ -1,5 +1,5 @@
 """The kernel benchmark compares like with like: with the same normals the one step's severities are within
-1e-6 of the frozen baseline kernel's (issue 11's accuracy bar; the step fuses multiply-adds, so the bits
+1e-6 of the frozen baseline kernel's (the accuracy bar; the step fuses multiply-adds, so the bits
 differ), and benchmarks/bench_kernel.py runs (tiny sizes; it reports speed, tests never check wall-clock)."""
 
 from __future__ import annotations

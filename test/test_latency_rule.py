@@ -1,7 +1,7 @@
 """The latency rule, the spin-up bound and the hand-over trigger, as behaviour (no DDS, no timing).
 
 The plant's supervisor is driven the way plant_node drives it, with a controller that answers
-late on purpose; the offline step's delay line is the reference (issue 16).
+late on purpose; the offline step's delay line is the reference.
 """
 
 from __future__ import annotations

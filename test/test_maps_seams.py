@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "drill_twin"
-SCOPE = ("drill_twin.io", "drill_twin.maps", "drill_twin.mapplot")
+SCOPE = ("drill_twin.io", "drill_twin.maps")
 
 
 def _module_name(path: Path) -> str:
@@ -122,10 +122,10 @@ def test_bag_repair_uses_no_private_names_of_other_modules():
     assert private == []
 
 
-@pytest.mark.parametrize("first", ["drill_twin.io.maparray", "drill_twin.mapplot", "drill_twin.maps.result",
+@pytest.mark.parametrize("first", ["drill_twin.io.maparray", "drill_twin.maps.plot", "drill_twin.maps.result",
                                    "drill_twin.maps", "drill_twin.io.bagrepair", "drill_twin.io.bags"])
 def test_any_import_order_works(first):
-    code = f"import {first}; import drill_twin.maps, drill_twin.io.bags, drill_twin.io.bagrepair, drill_twin.mapplot"
+    code = f"import {first}; import drill_twin.maps, drill_twin.io.bags, drill_twin.io.bagrepair, drill_twin.maps.plot"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
 
@@ -156,3 +156,18 @@ def test_executors_are_generic():
     tasks = [(k, 10) for k in range(5)]
     assert sorted(run_tasks(divmod, tasks)) == [divmod(k, 10) for k in range(5)]
     assert sorted(run_tasks(divmod, tasks, workers=2)) == [divmod(k, 10) for k in range(5)]
+
+
+def test_the_layers_point_down():
+    """The CLI is the top layer: nothing under ros/, core/, io/, maps/, view/ or runtime/ imports
+    drill_twin.cli; the core imports no ROS, I/O or maps module; the map store draws no figure."""
+    bad = []
+    for sub in ("ros", "core", "io", "maps", "view", "runtime"):
+        for path in sorted((PKG / sub).rglob("*.py")):
+            mod = _module_name(path)
+            for t in _imports(path):
+                if t.startswith("drill_twin.cli") or (sub == "core" and t.split(".")[1] in ("ros", "io", "maps", "view")):
+                    bad.append(f"{mod} -> {t}")
+    assert bad == []
+    store = _imports(PKG / "maps" / "store.py")
+    assert "drill_twin.maps.plot" not in store and "matplotlib" not in (PKG / "maps" / "store.py").read_text()

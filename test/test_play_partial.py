@@ -1,4 +1,4 @@
-"""`play` to a subscriber of only some topics (issue 16, part 8): that subscriber gets its topics from the
+"""`play` to a subscriber of only some topics: that subscriber gets its topics from the
 first message, and the player says what went out to no one."""
 
 from __future__ import annotations

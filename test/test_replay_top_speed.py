@@ -1,4 +1,4 @@
-"""Replaying a logged top-drive speed: node 0 as a prescribed motion of the one compiled step (issue 17, part 2)."""
+"""Replaying a logged top-drive speed: node 0 as a prescribed motion of the one compiled step."""
 
 from __future__ import annotations
 

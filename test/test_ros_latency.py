@@ -1,4 +1,4 @@
-"""The latency rule over DDS (issue 16): a controller that answers late on purpose, the spin-up bound
+"""The latency rule over DDS: a controller that answers late on purpose, the spin-up bound
 of a default real-time run, a second sim-time twin in one domain. Behaviour, not timing."""
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ def test_a_second_sim_time_twin_in_one_domain_refuses_to_start(tmp_path, ros_env
 @pytest.mark.timeout(900)  # two cold compiles of every kernel on 2 cores: minutes on a loaded machine
 def test_a_realtime_run_from_a_cold_kernel_cache_compiles_before_its_clock_starts(tmp_path, ros_env):
     """A fresh numba cache (NUMBA_CACHE_DIR empty): every kernel is compiled before the handshake, none
-    inside the run, so the first period is not a minute late (issue 16, part 9)."""
+    inside the run, so the first period is not a minute late."""
     cache = tmp_path / "numba_cache"
     cache.mkdir()
     env = {"NUMBA_CACHE_DIR": str(cache)}

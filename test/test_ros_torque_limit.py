@@ -1,4 +1,4 @@
-"""controller_node: a torque_limit_nm changed while running takes effect from the next sample (issue 16).
+"""controller_node: a torque_limit_nm changed while running takes effect from the next sample.
 
 Before the fix only the controller's dataclass changed, not its compiled coefficients, so the
 reply stayed unclamped.

@@ -1,4 +1,4 @@
-"""`drill-twin up` edge cases a hostile run found (issue 16, part 8)."""
+"""`drill-twin up` edge cases a hostile run found."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Gain tuning (drill_twin/tune.py, ``drill-twin tune``): never worse than the start, reproducible, usable output."""
+"""Gain tuning (drill_twin/maps/tune.py, ``drill-twin tune``): never worse than the start, reproducible, usable output."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from drill_twin.cli import main as cli_main
 from drill_twin.config import TABLE3, load_twin_config
 from drill_twin.errors import ConfigError
 from drill_twin.maps import MapSpec
-from drill_twin.tune import Score, evaluate, score_map, tune
+from drill_twin.maps.tune import Score, evaluate, score_map, tune
 
 GRID = dict(rpm=(60.0, 120.0), wob_kn=(191.0, 245.0), duration_s=12.0, window_s=6.0, control_rate_hz=100.0)
 

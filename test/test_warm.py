@@ -1,4 +1,4 @@
-"""`drill-twin warm` and the warm-up helpers (issue 16, part 9)."""
+"""`drill-twin warm` and the warm-up helpers."""
 
 from __future__ import annotations
 

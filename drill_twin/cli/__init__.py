@@ -12,19 +12,12 @@ import importlib
 import sys
 
 from ..errors import DrillTwinError
+from ..ros.args import OneLineParser
 
 __all__ = ["main", "OneLineParser"]
 
 _MODULES = ("demo", "simulate", "severity_map", "up", "record", "play", "bag", "calibrate", "view", "tune", "warm",
             "estimate")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line on stderr and exit 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"error: {message} (see '{self.prog} --help')\n")
-        raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:

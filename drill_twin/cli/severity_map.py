@@ -127,7 +127,7 @@ def _compare(args: argparse.Namespace) -> int:
         raise ConfigError("usage: drill-twin severity-map compare A B [--out PNG]")
     out = check_out_file(args.out or "severity_compare.png", "--out", PLOT_SUFFIXES)
     from ..maps import read_map
-    from ..mapplot import plot_compare
+    from ..maps.plot import plot_compare
 
     a, b = read_map(args.compare[1]), read_map(args.compare[2])
     try:

@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _bounds(text: str | None, flag: str, start: float) -> tuple[float, float]:
-    from ..tune import default_bounds
+    from ..maps.tune import default_bounds
 
     if text is None:
         return default_bounds(start)
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"cannot create --out {out}: {err.strerror}") from err
     workers = args.workers or _cores()
 
-    from ..tune import tune, write_outputs
+    from ..maps.tune import tune, write_outputs
 
     def report(ev) -> None:  # noqa: ANN001
         if not args.no_progress:

@@ -35,7 +35,6 @@ __all__ = [
     "ctrl_coeffs",
     "pi_law",
     "pi_sample",
-    "paper_gains",
     "design_softspeed",
     "SoftSpeedDesign",
     "reflection_coefficient",
@@ -44,11 +43,6 @@ __all__ = [
     "check_sampled_stability",
     "bumpless_integral",
 ]
-
-
-def paper_gains(strategy: str) -> tuple[float, float]:
-    """(KP [N m s/rad], KI [N m/rad]) published by the paper (ZTorque: the stiff PI)."""
-    return {"stiff": (120e3, 120e3), "softspeed": (1860.0, 611.0), "ztorque": (120e3, 120e3)}[strategy]
 
 
 class CtrlCoeffs(NamedTuple):
@@ -320,8 +314,3 @@ def bumpless_integral(kp: float, ki: float, torque_nm: float, e_prev: float, dt:
     if ki <= 0:
         return 0.0
     return (float(torque_nm) - kp * float(e_prev)) / ki + float(dt) * float(e_prev)
-
-
-def with_paper_gains(cfg: ControllerConfig) -> ControllerConfig:
-    kp, ki = paper_gains(cfg.strategy)
-    return replace(cfg, kp=kp, ki=ki)

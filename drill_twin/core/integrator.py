@@ -106,11 +106,6 @@ class Plant:
         return float(bit_torque(float(x[self.layout.bit_w]), wob_n, self.model.bit_radius_m, self.bitrock,
                                 H=float(x[self.layout.h]), stochastic=self.stochastic))
 
-    def top_string_torque(self, x: NDArray[np.float64]) -> float:
-        """Torque the string exerts back on the top drive, (K phi + C w)[0] [N m]."""
-        n = self.n
-        return float(-self.model.inertia[0] * (self.model.A[n] @ np.asarray(x, dtype=float)[: 2 * n]))
-
     # ------------------------------------------------------------------ the step
     def advance(self, x: NDArray[np.float64], wob_n: float, dW: NDArray[np.float64], torque: float,
                 w_bound: float = math.inf) -> NDArray[np.float64]:

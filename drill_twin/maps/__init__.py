@@ -83,7 +83,7 @@ def run_map(spec: MapSpec, out_dir: str | os.PathLike, *, workers: int = 1, sche
                 close()
     except KeyboardInterrupt:
         log.close()
-        write_outputs(assemble(spec, done.values()), out, plot=False)
+        write_outputs(assemble(spec, done.values()), out)  # the points so far, no figure
         unlock_dir(out)
         raise
     except BaseException:
@@ -94,6 +94,9 @@ def run_map(spec: MapSpec, out_dir: str | os.PathLike, *, workers: int = 1, sche
     try:
         result = assemble(spec, done.values())
         write_outputs(result, out)
+        from .plot import plot_map  # matplotlib only where a figure is drawn
+
+        plot_map(result, Path(out) / "severity.png")
     finally:
         unlock_dir(out)
     return result

@@ -1,7 +1,7 @@
 """A severity map in memory: arrays over (rpm, WOB[, realization]) and their statistics.
 
 A leaf module (numpy and the severity threshold only): the file formats
-(:mod:`drill_twin.io.maparray`) and the figures (:mod:`drill_twin.mapplot`) use it
+(:mod:`drill_twin.io.maparray`) and the figures (:mod:`drill_twin.maps.plot`) use it
 without importing the rest of the maps package.
 """
 

@@ -3,7 +3,7 @@
 ``DIR/settings.json`` (fingerprint + settings, guards ``--resume``), ``DIR/points.jsonl``
 (one line per finished point, fsynced), ``DIR/.lock`` (one run per directory), and the
 outputs ``severity.csv``, ``severity.nc`` (:mod:`drill_twin.io.maparray`) and
-``severity.png`` (:mod:`drill_twin.mapplot`).
+``severity.png`` is drawn beside it by :func:`drill_twin.maps.run_map` (:mod:`drill_twin.maps.plot`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..io.maparray import read_arrays, write_csv, write_netcdf
-from ..mapplot import plot_map
 from .point import PointResult
 from .result import MapResult
 from .spec import MapSpec
@@ -119,13 +118,11 @@ class PointLog:
         self.fh.close()
 
 
-def write_outputs(res: MapResult, out_dir: str | os.PathLike, plot: bool = True) -> None:
-    """``severity.csv``, ``severity.nc`` and (when ``plot``) ``severity.png`` in ``out_dir``."""
+def write_outputs(res: MapResult, out_dir: str | os.PathLike) -> None:
+    """``severity.csv`` and ``severity.nc`` in ``out_dir`` (the figure: :func:`drill_twin.maps.plot.plot_map`)."""
     d = Path(out_dir)
     write_csv(res, d / "severity.csv")
     write_netcdf(res, d / "severity.nc")
-    if plot:
-        plot_map(res, d / "severity.png")
 
 
 def read_map(path: str | os.PathLike) -> MapResult:

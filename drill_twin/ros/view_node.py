@@ -68,7 +68,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray
 
-from ..cli.view import add_view_args
+from .args import OneLineParser, add_view_args
 from .compat import drop_parameter_event_publisher, take_message
 from ..errors import ConfigError, DrillTwinError
 from ..view.cdr import CdrError, clock_ns, float64_data
@@ -451,7 +451,6 @@ def main(args: list[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
     cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     own, ros_args = argv[1:cut], argv[cut:]
-    from ..cli import OneLineParser
 
     p = OneLineParser(prog="view_node", description="live view of the running twin (Foxglove + dashboard)")
     add_view_args(p)

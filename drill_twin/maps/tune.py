@@ -25,11 +25,11 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .config import TwinConfig
-from .core.severity import SEVERE
-from .errors import ConfigError
-from .maps import MapSpec, assemble, compute_point
-from .maps.executors import run_tasks
+from ..config import TwinConfig
+from ..core.severity import SEVERE
+from ..errors import ConfigError
+from . import MapSpec, assemble, compute_point
+from .executors import run_tasks
 
 __all__ = ["Score", "Evaluation", "TuneResult", "score_map", "evaluate", "tune", "METHODS", "GAINS"]
 
@@ -197,7 +197,7 @@ def tune(spec: MapSpec, *, start: tuple[float, float] | None = None,
 
 def params_yaml(res: TuneResult, controller: str) -> str:
     """A ROS-style params file with the tuned gains (``--config`` / ``--params-file``)."""
-    from .core.plugin import base_strategy, is_plugin
+    from ..core.plugin import base_strategy, is_plugin
 
     strat = base_strategy(controller)
     kp, ki = res.best.gains

@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from .core.severity import SEVERE
+from ..core.severity import SEVERE
 
 if TYPE_CHECKING:  # pragma: no cover - a type only: the maps package imports this module
-    from .maps.result import MapResult
+    from .result import MapResult
 
 __all__ = ["plot_map", "plot_compare", "LEVELS"]
 

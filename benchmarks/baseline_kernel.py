@@ -24,7 +24,7 @@ Differences to the plain path are floating-point only:
   (no Python ZeroDivisionError checks, which would stop vectorisation; no divisor here
   can be zero).
 - The random numbers are drawn by NumPy, per realization, in exactly the order
-  :class:`TwinPlant` draws them (one ``standard_normal()`` for the H burn-in, then
+  :class:`SteppedTwin` draws them (one ``standard_normal()`` for the H burn-in, then
   ``sqrt(dt) * standard_normal(n_sub)`` per chunk), and handed to the kernel.
 
 Memory does not grow with simulated time: the kernel keeps the running max/min of the
@@ -301,7 +301,7 @@ def _kernel(p, cphi, cw, x, z, sqdt, n_chunks, n_sub, rec0, i_win, ctrl, wmax, w
     """Run :func:`_kernel_block` on cache-sized blocks of realizations.
 
     ``z`` (R, >= n_chunks * n_sub) holds each realization's standard normals in draw
-    order; the Wiener increments are ``sqdt * z`` (the product TwinPlant.draw forms).
+    order; the Wiener increments are ``sqdt * z`` (the product SteppedTwin.draw forms).
     """
     R = x.shape[1]
     steps = n_chunks * n_sub
@@ -463,7 +463,7 @@ def run_batch(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64],
     x[:] = x0.reshape(S, -1) if x0.ndim == 1 else x0
     if stochastic and burn_in:
         sp = cfg.stochastic
-        for r, g in enumerate(rngs):  # TwinPlant: burn in only when H is exactly 0
+        for r, g in enumerate(rngs):  # SteppedTwin: burn in only when H is exactly 0
             if x[2 * ks.n, r] == 0.0:
                 x[2 * ks.n, r] = burn_in_h(g, cfg.omega_set, sp)
     n_rec = int(round(duration_s / ks.period_s))

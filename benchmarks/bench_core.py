@@ -21,7 +21,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from drill_twin.config import load_twin_config
-from drill_twin.core.plant import make_plant
+from drill_twin.core.plant import make_dynamics
 from drill_twin.core.simulate import simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -38,7 +38,7 @@ def main() -> None:
     rows = []
     t_core, ref = best_of(lambda: simulate(cfg, T), a.repeat)
     rows.append(("simulate: the one step (Heun dt=1 ms, recorded)", t_core, 0.0, ref.severity))
-    p = make_plant(cfg)
+    p = make_dynamics(cfg)
     for label, kw in (("scipy LSODA (default rtol=1e-3)", {}), ("scipy LSODA (rtol=atol=1e-8)", {"rtol": 1e-8, "atol": 1e-8})):
         el, sol = best_of(lambda kw=kw: solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n), (0, T), p.rest_state(),
                                                 method="LSODA", t_eval=ref.t, **kw), a.repeat)

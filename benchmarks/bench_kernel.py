@@ -43,7 +43,7 @@ import baseline_kernel as old  # noqa: E402
 from drill_twin.config import TABLE3, load_twin_config  # noqa: E402
 from drill_twin.core import step  # noqa: E402
 from drill_twin.core.batch import deterministic_run, drive_mode, realization_rng, run_batch  # noqa: E402
-from drill_twin.core.plant import make_plant  # noqa: E402
+from drill_twin.core.plant import make_dynamics  # noqa: E402
 
 PAPER_TRAJ_S = 17 * 21 * 401 * 150.0
 
@@ -69,7 +69,7 @@ def bench_lsoda(seconds: float) -> tuple[float, float]:
     from scipy.integrate import solve_ivp
 
     cfg = _cfg(True)
-    plant = make_plant(cfg)
+    plant = make_dynamics(cfg)
     x0 = plant.rest_state()
 
     def go():

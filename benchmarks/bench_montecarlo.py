@@ -32,7 +32,7 @@ import numpy as np
 from drill_twin.config import TABLE3, TABLE4, load_twin_config
 from drill_twin.core.batch import deterministic_run, realization_rng, run_batch
 from drill_twin.core.simulate import simulate
-from drill_twin.core.plant import make_plant
+from drill_twin.core.plant import make_dynamics
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from timing import cpu_description  # noqa: E402
@@ -53,7 +53,7 @@ def bench_lsoda(seconds: float) -> tuple[float, float]:
     from scipy.integrate import solve_ivp
 
     cfg = _cfg()
-    plant = make_plant(cfg)
+    plant = make_dynamics(cfg)
     x0 = plant.rest_state()
 
     def go():

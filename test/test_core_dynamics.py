@@ -17,7 +17,7 @@ from drill_twin.config import (TABLE3, TABLE4, BitRockParams, ControllerConfig, 
 from drill_twin.core.bitrock import bit_torque, ou_exact_step
 from drill_twin.core.controllers import (PIController, check_sampled_stability, design_softspeed,
                                          reflection_coefficient)
-from drill_twin.core.integrator import Plant
+from drill_twin.core.integrator import StringDynamics
 from drill_twin.core.simulate import simulate
 from drill_twin.core.string import build_model
 from drill_twin.errors import BlowUpError, ConfigError
@@ -51,11 +51,11 @@ def test_stochastic_parameter_checks():
 
 
 # ------------------------------------------------------------------ the H update
-def _frozen_bit_plant(sp: StochasticParams, dt: float) -> Plant:
+def _frozen_bit_plant(sp: StochasticParams, dt: float) -> StringDynamics:
     """A string whose bit is so heavy that its speed cannot change: H sees a frozen w_b."""
     s = load_string_config(n_pipe_elements=3)
     s = replace(s, bit=replace(s.bit, length_m=1e12), rayleigh_alpha_per_s=0.0)  # alpha M drags every node
-    return Plant(build_model(s), BitRockParams(), sp, dt)
+    return StringDynamics(build_model(s), BitRockParams(), sp, dt)
 
 
 def test_h_update_matches_exact_ou_transition_density():
@@ -94,10 +94,10 @@ def test_h_frozen_while_bit_sticks():
 
 
 # ------------------------------------------------------------------ convergence order
-def _linear_case(dt: float) -> tuple[Plant, np.ndarray]:
+def _linear_case(dt: float) -> tuple[StringDynamics, np.ndarray]:
     """WOB = 0 and a held top torque: a linear system with an exact solution (expm)."""
     cfg = load_twin_config(continuous=True)
-    return Plant(build_model(cfg.string), cfg.bitrock, None, dt), None
+    return StringDynamics(build_model(cfg.string), cfg.bitrock, None, dt), None
 
 
 def test_heun_is_second_order_on_an_exact_linear_problem():

@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from drill_twin.config import load_twin_config
-from drill_twin.core.plant import make_plant
+from drill_twin.core.plant import make_dynamics
 from drill_twin.core.simulate import simulate
 
 
@@ -63,7 +63,7 @@ def test_fixed_step_matches_solve_ivp(strategy, wob_kn):
     cfg = load_twin_config(continuous=True, overrides={"strategy": strategy, "wob_kn": wob_kn})
     T = 30.0
     r = simulate(cfg, T)
-    p = make_plant(cfg)
+    p = make_dynamics(cfg)
     sol = solve_ivp(lambda t, x: p.rhs(x, cfg.wob_n), (0, T), p.rest_state(), method="DOP853",
                     t_eval=r.t, rtol=1e-10, atol=1e-10)
     assert sol.success

@@ -13,7 +13,7 @@ import pytest
 
 from drill_twin.config import ControllerConfig, load_twin_config
 from drill_twin.core.controllers import check_sampled_stability, delay_stability_limit
-from drill_twin.core.plant import TwinPlant
+from drill_twin.core.plant import SteppedTwin
 from drill_twin.core.simulate import make_controller, simulate
 from drill_twin.errors import BlowUpError, ConfigError
 from drill_twin.runtime.supervisor import DEFAULT_MAX_TORQUE_CMD_NM, Supervisor, SupervisorSettings
@@ -99,7 +99,7 @@ def test_spin_up_catch_up_never_holds_a_stale_command():
     (KP dt / Ir = 1.33: each held period overshoots by a third). Under the rule those periods are bridged."""
     cfg = load_twin_config()
     # the cause, shown with the core alone: the spin-up command held over 5 periods, then the PI answers
-    twin, ctrl = TwinPlant(cfg, cfg.controller.control_period_s), make_controller(cfg)
+    twin, ctrl = SteppedTwin(cfg, cfg.controller.control_period_s), make_controller(cfg)
     u = ctrl.update(twin.top_speed, twin.period_s)
     for _ in range(5):
         twin.step(u)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from drill_twin.config import load_twin_config
-from drill_twin.core.plant import TwinPlant
+from drill_twin.core.plant import SteppedTwin
 from drill_twin.core.simulate import make_controller, simulate
 from rosutil import ExternalController, RosProbe, finite, start_controller, start_plant
 
@@ -131,8 +131,8 @@ def test_external_controller_in_the_controller_slot_nan_and_implausible_rejected
 
 
 def _offline_with_wob_schedule(cfg, n_steps, changes):
-    """TwinPlant + the sampled PI, WOB changed before the step of each (step, wob_kn) in ``changes``."""
-    tw = TwinPlant(cfg, cfg.controller.control_period_s)
+    """SteppedTwin + the sampled PI, WOB changed before the step of each (step, wob_kn) in ``changes``."""
+    tw = SteppedTwin(cfg, cfg.controller.control_period_s)
     ctrl = make_controller(cfg)
     sched = dict(changes)
     w = [tw.bit_speed]

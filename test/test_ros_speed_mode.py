@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from drill_twin.config import load_twin_config
-from drill_twin.core.plant import TwinPlant
+from drill_twin.core.plant import SteppedTwin
 from drill_twin.core.replay import replay_lanes
 from drill_twin.core.step import compile_twin, speed_bound
 from rosutil import RosProbe, start_plant
@@ -98,7 +98,7 @@ def test_speed_mode_lockstep_reproduces_the_offline_replay_and_rejects_bad_refer
     assert len(bit) == n // 2 + 1 and len(torque) == n + 1
 
     # offline: the plant's start state and stream, node 0 along the same references (a rejected one: the last good held)
-    tw = TwinPlant(cfg, cfg.controller.control_period_s)
+    tw = SteppedTwin(cfg, cfg.controller.control_period_s)
     held, last = [], None
     for v in sent:
         last = v if (math.isfinite(v) and abs(v) <= 100.0) else last

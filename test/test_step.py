@@ -19,7 +19,7 @@ import pytest
 from drill_twin.config import TABLE3, TABLE4, BitRockParams, load_twin_config
 from drill_twin.core.batch import deterministic_run, realization_rng, run_batch, window_start_index
 from drill_twin.core.bitrock import bit_torque, tanh_array
-from drill_twin.core.plant import TwinPlant, make_plant
+from drill_twin.core.plant import SteppedTwin, make_dynamics
 from drill_twin.core.severity import severity
 from drill_twin.core.simulate import make_controller, simulate
 from drill_twin.core.state import StateLayout
@@ -103,10 +103,10 @@ def test_bit_torque_is_the_oracles_law(law):
 
 
 def test_ros_path_equals_the_offline_sampled_run_bit_for_bit():
-    """TwinPlant.step + PIController.update (what plant_node and controller_node run) == simulate()."""
+    """SteppedTwin.step + PIController.update (what plant_node and controller_node run) == simulate()."""
     cfg = replace(_cfg("ztorque", rate_hz=100.0), stochastic=TABLE3, seed=5)
     ref = simulate(cfg, 5.0, start="spinup")
-    twin = TwinPlant(cfg, cfg.controller.control_period_s)
+    twin = SteppedTwin(cfg, cfg.controller.control_period_s)
     ctrl = make_controller(cfg)
     w = [twin.bit_speed]
     for _ in range(500):
@@ -126,7 +126,7 @@ def test_realizations_are_independent_of_batch_composition():
 
 def test_blowup_is_flagged_per_realization():
     cfg = replace(_cfg("stiff"), stochastic=TABLE3)
-    lay = StateLayout(make_plant(cfg).n)
+    lay = StateLayout(make_dynamics(cfg).n)
     x0 = np.repeat(deterministic_run(cfg, 5.0).x_final, 4, axis=1)
     x0[lay.bit_w, 1] = np.nan  # realization 1 starts non-finite
     x0[lay.top_w, 3] = 1e4  # realization 3 spins beyond 100x the set speed
@@ -145,7 +145,7 @@ def test_unstable_control_is_a_blow_up_not_a_huge_severity():
 
 def test_twin_plant_reports_a_blow_up_and_keeps_its_state():
     cfg = _cfg("stiff", rate_hz=100.0)
-    twin = TwinPlant(cfg, 0.01)
+    twin = SteppedTwin(cfg, 0.01)
     twin.step(0.0)
     before = twin.x.copy()
     with pytest.raises(BlowUpError, match="blow-up"):

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from drill_twin.config import load_twin_config
-from drill_twin.core.plant import TwinPlant
+from drill_twin.core.plant import SteppedTwin
 from drill_twin.core.simulate import make_controller, simulate
 from drill_twin.errors import ConfigError
 from drill_twin.runtime.supervisor import (CONFLICT_TEXT, SEVERITY_BOUND, Supervisor, SupervisorSettings,
@@ -262,7 +262,7 @@ def test_parameter_change_takes_effect_at_the_next_step_boundary():
         sup.offer(ctrl.update(sup.twin.top_speed, sup.period_s), "A")
         sup.step(sup.lockstep_command(True))
     # the offline twin with the change before step 100 gives the same state, bit for bit
-    tw = TwinPlant(load_twin_config(overrides={"wob_kn": 191.0}), sup.period_s)
+    tw = SteppedTwin(load_twin_config(overrides={"wob_kn": 191.0}), sup.period_s)
     c2 = make_controller(tw.cfg)
     for k in range(200):
         u = c2.update(tw.top_speed, tw.period_s)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from drill_twin.config import load_twin_config
-from drill_twin.core.plant import TwinPlant
+from drill_twin.core.plant import SteppedTwin
 from drill_twin.core.replay import replay_lanes, replay_top_speed
 from drill_twin.core.step import compile_twin, speed_bound
 from drill_twin.errors import BlowUpError, ConfigError
@@ -38,8 +38,8 @@ def _series(n, omega):
 
 
 def _offline(cfg, refs, central_torque=False):
-    """replay_lanes from a fresh TwinPlant's start state and stream along [w_top(0), refs...]."""
-    tw = TwinPlant(cfg, cfg.controller.control_period_s)
+    """replay_lanes from a fresh SteppedTwin's start state and stream along [w_top(0), refs...]."""
+    tw = SteppedTwin(cfg, cfg.controller.control_period_s)
     x = tw.x.reshape(-1, 1).copy()
     rec, blow = replay_lanes(compile_twin(cfg, tw.period_s), x, np.concatenate([[tw.top_speed], refs]), cfg.wob_n,
                              streams=np.array([tw.rng.words()], dtype=np.uint64), w_bound=speed_bound(cfg.omega_set),
@@ -180,7 +180,7 @@ def test_a_blow_up_in_speed_mode_is_a_fault_and_the_state_is_kept():
     sup.offer(5e3, "A")  # 100x the set speed is the core's physical bound
     assert not sup.step(sup.lockstep_command(answered=True))
     assert sup.fault is not None and np.array_equal(sup.twin.x, x) and sup.twin.steps == 0
-    tw = TwinPlant(sup.cfg, sup.period_s)
+    tw = SteppedTwin(sup.cfg, sup.period_s)
     with pytest.raises(BlowUpError):
         tw.step_speed(5e3)
 

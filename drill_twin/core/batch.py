@@ -3,7 +3,7 @@
 :func:`run` is the driver every offline path uses: :func:`~drill_twin.core.simulate.simulate`
 (R = 1, with recording) and the Monte Carlo (:func:`run_batch`, R realizations, running
 extrema only). Each realization's normals come from its stream in exactly the order
-:class:`~drill_twin.core.plant.TwinPlant` draws them (one ``standard_normal()`` for the H
+:class:`~drill_twin.core.plant.SteppedTwin` draws them (one ``standard_normal()`` for the H
 burn-in, then the step's normals in draw order): counter-based streams
 (:class:`~drill_twin.core.normals.NormalStream`) are drawn by the step itself, other generators
 (numpy's) ``time_chunk_s`` at a time here, so memory stays bounded and realization r gives the
@@ -26,7 +26,7 @@ from ..config import TwinConfig
 from ..errors import ConfigError
 from .bitrock import burn_in_h
 from .normals import NormalStream
-from .plant import make_plant
+from .plant import make_dynamics
 from .severity import severity_from_extrema
 from .simd import LANES
 from .step import (CONTINUOUS, HELD, REC_COLUMNS, SAMPLED, CompiledModel, advance, compile_twin, controller_coeffs,
@@ -121,7 +121,7 @@ def run(cfg: TwinConfig, duration_s: float, x0: NDArray[np.float64], rngs: Seque
     x = np.empty((S, R))
     x[:] = x0.reshape(S, -1) if x0.ndim == 1 else x0
     if stochastic and burn_in:
-        for r, g in enumerate(rngs):  # TwinPlant: burn in only when H is exactly 0
+        for r, g in enumerate(rngs):  # SteppedTwin: burn in only when H is exactly 0
             if x[lay.h, r] == 0.0:
                 x[lay.h, r] = burn_in_h(g, cfg.omega_set, cfg.stochastic)
     n_rec = int(round(duration_s / cm.period_s))
@@ -250,6 +250,6 @@ def deterministic_run(cfg: TwinConfig, duration_s: float, *, window_s: float = 6
     """The deterministic spin-up run (from rest unless ``x0``) of ``cfg`` without noise (``law``: see :func:`run`)."""
     det = replace(cfg, stochastic=None)
     if x0 is None:
-        x0 = make_plant(det).rest_state()
+        x0 = make_dynamics(det).rest_state()
     return run_batch(det, duration_s, x0, None, window_s=window_s, record_period_s=record_period_s, law=law)
 

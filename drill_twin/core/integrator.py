@@ -1,7 +1,7 @@
-"""One drill string under the one step: :class:`Plant`, a single-realization view of :mod:`.step`.
+"""One drill string under the one step: :class:`StringDynamics`, a single-realization view of :mod:`.step`.
 
-:meth:`Plant.advance` runs ``len(dW)`` steps of the compiled stochastic Heun step under a held
-top torque (zero-order hold: the ROS plant and the sampled simulation); :meth:`Plant.rhs` is
+:meth:`StringDynamics.advance` runs ``len(dW)`` steps of the compiled stochastic Heun step under a held
+top torque (zero-order hold: the ROS plant and the sampled simulation); :meth:`StringDynamics.rhs` is
 the same compiled drift for scipy references. The state layout is
 :class:`~drill_twin.core.state.StateLayout` (``plant.layout``).
 """
@@ -20,7 +20,7 @@ from .state import StateLayout
 from .step import HELD, PRESCRIBED, REC_COLUMNS, advance, compile_model, drift
 from .string import StringModel
 
-__all__ = ["Plant", "blowup_error", "check_step_stability"]
+__all__ = ["StringDynamics", "blowup_error", "check_step_stability"]
 
 
 def check_step_stability(cfg) -> str | None:  # noqa: ANN001  (TwinConfig)
@@ -56,7 +56,7 @@ def blowup_error(x: NDArray[np.float64], layout: StateLayout, w_bound: float, t_
                        f"the parameters and commands")
 
 
-class Plant:
+class StringDynamics:
     """Right-hand side and Heun step of the torsional model with its bit-rock law, one realization.
 
     ``controller`` (with ``omega_set`` [rad/s]) is only needed for :meth:`rhs` under the
@@ -160,7 +160,7 @@ class Plant:
     def rhs(self, x: NDArray[np.float64], wob_n: float, torque: float | None = None) -> NDArray[np.float64]:
         """Deterministic right-hand side dx/dt: held ``torque``, else the continuous PI (needs ``controller``)."""
         if torque is None and self._cc is None:
-            raise ValueError("Plant.rhs without a torque needs the Plant built with a controller")
+            raise ValueError("StringDynamics.rhs without a torque needs the StringDynamics built with a controller")
         return drift(self.compiled, x, wob_n, torque=torque, cc=self._cc)
 
     # ------------------------------------------------------------------ initial states

@@ -10,7 +10,7 @@ Dask and resumed runs give the same numbers byte for byte: a realization's j-th 
 depend on which process, block, lane or chunk computes it.
 
 :class:`NormalStream` is the Python handle (what :func:`~drill_twin.core.batch.realization_rng`
-returns and what :class:`~drill_twin.core.plant.TwinPlant` draws from): a position in one stream,
+returns and what :class:`~drill_twin.core.plant.SteppedTwin` draws from): a position in one stream,
 with numpy's ``standard_normal`` call shape. The log and cosine are polynomials on the lanes
 (:mod:`.simd`), no libm: every path gets the same bits.
 """

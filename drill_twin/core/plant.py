@@ -1,6 +1,6 @@
 """The stateful twin: what ``plant_node`` wraps and the sampled simulation drives.
 
-:class:`TwinPlant` owns the state vector, the random stream and the operating inputs
+:class:`SteppedTwin` owns the state vector, the random stream and the operating inputs
 (WOB) and advances exactly one control period per :meth:`step` with a held top torque, or per
 :meth:`step_speed` with node 0 moved to a speed reference (the top drive in speed mode).
 """
@@ -15,23 +15,23 @@ from numpy.typing import NDArray
 from ..config import TwinConfig
 from ..errors import BlowUpError
 from .bitrock import burn_in_h
-from .integrator import Plant
+from .integrator import StringDynamics
 from .normals import NormalStream
 from .step import speed_bound, substeps
 from .string import build_model
 
-__all__ = ["TwinPlant", "make_plant", "substeps_per_period"]
+__all__ = ["SteppedTwin", "make_dynamics", "substeps_per_period"]
 
 
-def make_plant(cfg: TwinConfig) -> Plant:
-    """The :class:`Plant` of ``cfg`` (its string, law, noise, step and continuous PI)."""
-    return Plant(build_model(cfg.string), cfg.bitrock, cfg.stochastic, cfg.dt_s, cfg.controller, cfg.omega_set)
+def make_dynamics(cfg: TwinConfig) -> StringDynamics:
+    """The :class:`StringDynamics` of ``cfg`` (its string, law, noise, step and continuous PI)."""
+    return StringDynamics(build_model(cfg.string), cfg.bitrock, cfg.stochastic, cfg.dt_s, cfg.controller, cfg.omega_set)
 
 
 substeps_per_period = substeps
 
 
-class TwinPlant:
+class SteppedTwin:
     """One drill string, advanced one control period at a time.
 
     ``x0`` is the initial state (default: at rest). When stochastic, H starts from a
@@ -42,20 +42,20 @@ class TwinPlant:
     def __init__(self, cfg: TwinConfig, period_s: float, x0: NDArray[np.float64] | None = None,
                  rng: NormalStream | np.random.Generator | None = None, burn_in: bool = True) -> None:
         self.cfg = cfg
-        self.plant = make_plant(cfg)
+        self.dynamics = make_dynamics(cfg)
         self.n_sub = substeps_per_period(period_s, cfg.dt_s)
         self.period_s = self.n_sub * cfg.dt_s
         self.rng = rng if rng is not None else NormalStream(cfg.seed)
-        self.x = self.plant.rest_state() if x0 is None else np.array(x0, dtype=float)
+        self.x = self.dynamics.rest_state() if x0 is None else np.array(x0, dtype=float)
         self.wob_n = cfg.wob_n
         self.t = 0.0
         self.steps = 0
         self.torque_nm = 0.0
         # speed mode (:meth:`step_speed`): the reference node 0 reached at the end of the last period
-        self.speed_ref = float(self.x[self.plant.i_top_w])
+        self.speed_ref = float(self.x[self.dynamics.i_top_w])
         sp = cfg.stochastic
-        if sp is not None and burn_in and self.x[self.plant.i_h] == 0.0:
-            self.x[self.plant.i_h] = burn_in_h(self.rng, cfg.omega_set, sp)
+        if sp is not None and burn_in and self.x[self.dynamics.i_h] == 0.0:
+            self.x[self.dynamics.i_h] = burn_in_h(self.rng, cfg.omega_set, sp)
         self._sqdt = math.sqrt(cfg.dt_s)
 
     def draw(self) -> NDArray[np.float64]:
@@ -72,7 +72,7 @@ class TwinPlant:
         """
         self.torque_nm = float(torque_nm)
         try:
-            self.x = self.plant.advance(self.x, self.wob_n, self.draw(), self.torque_nm,
+            self.x = self.dynamics.advance(self.x, self.wob_n, self.draw(), self.torque_nm,
                                         w_bound=speed_bound(self.cfg.omega_set))
         except BlowUpError as err:
             raise BlowUpError(f"{err} (step {self.steps}, t = {self.t:.3f} s)") from None
@@ -93,7 +93,7 @@ class TwinPlant:
         ref = float(ref_rad_s)
         acc = (ref - self.speed_ref) / self.period_s
         try:
-            self.x, torque = self.plant.advance_prescribed(self.x, self.wob_n, self.draw(), acc,
+            self.x, torque = self.dynamics.advance_prescribed(self.x, self.wob_n, self.draw(), acc,
                                                            w_bound=speed_bound(self.cfg.omega_set))
         except BlowUpError as err:
             raise BlowUpError(f"{err} (step {self.steps}, t = {self.t:.3f} s)") from None
@@ -105,17 +105,17 @@ class TwinPlant:
     # --- measurements (SI)
     @property
     def top_speed(self) -> float:
-        return float(self.x[self.plant.i_top_w])
+        return float(self.x[self.dynamics.i_top_w])
 
     @property
     def bit_speed(self) -> float:
-        return float(self.x[self.plant.i_bit_w])
+        return float(self.x[self.dynamics.i_bit_w])
 
     @property
     def tob(self) -> float:
         """Torque on bit [N m]."""
-        return self.plant.bit_torque(self.x, self.wob_n)
+        return self.dynamics.bit_torque(self.x, self.wob_n)
 
     @property
     def H(self) -> float:
-        return float(self.x[self.plant.i_h])
+        return float(self.x[self.dynamics.i_h])

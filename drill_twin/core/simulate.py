@@ -19,7 +19,7 @@ from .batch import run
 from .controllers import PIController
 from .integrator import blowup_error
 from .normals import NormalStream, stream_for
-from .plant import make_plant
+from .plant import make_dynamics
 from .severity import severity
 from .step import speed_bound
 
@@ -94,7 +94,7 @@ def simulate(cfg: TwinConfig, duration_s: float = 150.0, *, start: Start | None 
     law = law_for(controller, cfg) if controller is not None else None
     if start is None:
         start = "deterministic" if cfg.stochastic is not None else "spinup"
-    plant = make_plant(cfg)
+    plant = make_dynamics(cfg)
     if x0 is None:
         if start == "equilibrium":
             x0 = plant.equilibrium_state(cfg.omega_set, cfg.wob_n, cfg.controller.ki)

@@ -1,6 +1,6 @@
 """THE integrator step of the twin, compiled once, for one realization or many.
 
-Every path runs this code: the ROS plant and :class:`~drill_twin.core.plant.TwinPlant`
+Every path runs this code: the ROS plant and :class:`~drill_twin.core.plant.SteppedTwin`
 (held torque, R = 1), :func:`~drill_twin.core.simulate.simulate` (R = 1) and the Monte Carlo
 (:mod:`~drill_twin.core.batch`, R realizations). The state is a ``(S, R)`` array
 (:class:`~drill_twin.core.state.StateLayout`, S = 2 n + 3). The step takes it LANES = 8

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from ..config import TwinConfig
 from ..core.batch import deterministic_run, realization_rng, run_batch
-from ..core.plant import make_plant
+from ..core.plant import make_dynamics
 from ..core.plugin import law_for
 from .result import MapResult
 from .spec import MapSpec
@@ -61,7 +61,7 @@ class PointResult:
 
 
 def _det_start(spec: MapSpec, cfg: TwinConfig) -> NDArray[np.float64]:
-    plant = make_plant(cfg)
+    plant = make_dynamics(cfg)
     if spec.start == "equilibrium":
         return plant.equilibrium_state(cfg.omega_set, cfg.wob_n, cfg.controller.ki)
     return plant.rest_state()

@@ -1,7 +1,7 @@
 """``plant_node``: the drill string on the ROS 2 graph.
 
 Wraps exactly one :class:`drill_twin.runtime.supervisor.Supervisor` (which owns the one
-:class:`drill_twin.core.plant.TwinPlant`) and talks std_msgs/Float64 in SI units on
+:class:`drill_twin.core.plant.SteppedTwin`) and talks std_msgs/Float64 in SI units on
 relative topics (``-r __ns:=/rig1`` namespaces a twin):
 
 - out ``dmm/bit_speed`` [rad/s], ``dmm/tob`` [N m], ``dmm/wob`` [N] every

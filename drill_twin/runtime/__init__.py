@@ -1,4 +1,4 @@
-"""The twin's runtime, free of ROS: supervision of one :class:`~drill_twin.core.plant.TwinPlant`.
+"""The twin's runtime, free of ROS: supervision of one :class:`~drill_twin.core.plant.SteppedTwin`.
 
 :mod:`drill_twin.runtime.supervisor` holds everything a plant node does besides moving
 messages and keeping time: the watchdog / fallback state machine (with the bumpless

@@ -23,7 +23,7 @@ limit is set. A good command beyond the drive's ``torque_limit_nm`` is clamped t
 
 **Speed mode** (``SupervisorSettings(command="speed")``, the plant's ``top_drive_mode: speed``):
 the commands are top-drive speed references [rad/s] on ``top_drive/speed_ref`` and :meth:`step`
-moves node 0 to each (:meth:`~drill_twin.core.plant.TwinPlant.step_speed`: a prescribed motion
+moves node 0 to each (:meth:`~drill_twin.core.plant.SteppedTwin.step_speed`: a prescribed motion
 through the one compiled step, reaching the reference at the end of the period). Everything
 above and below holds with "reference" for "torque", except: a reference that is not finite or
 whose magnitude exceeds ``max_speed_ref_rad_s`` (default 100 rad/s, 955 rpm) is rejected and
@@ -70,7 +70,7 @@ import numpy as np
 
 from ..config import ControllerConfig, TwinConfig
 from ..core.controllers import PIController, bumpless_integral
-from ..core.plant import TwinPlant, make_plant
+from ..core.plant import SteppedTwin, make_dynamics
 from ..errors import BlowUpError, ConfigError
 from ..topics import SPEED_REF, TORQUE_CMD
 
@@ -152,14 +152,14 @@ def _nolog(level: str, text: str) -> None:
 
 
 class Supervisor:
-    """Supervises one :class:`TwinPlant` (built here from ``cfg`` at ``period_s``)."""
+    """Supervises one :class:`SteppedTwin` (built here from ``cfg`` at ``period_s``)."""
 
     def __init__(self, cfg: TwinConfig, period_s: float, settings: SupervisorSettings | None = None,
                  log: Log | None = None) -> None:
         self.cfg = cfg
         self.settings = settings or SupervisorSettings()
         self.log = log or _nolog
-        self.twin = TwinPlant(cfg, period_s)
+        self.twin = SteppedTwin(cfg, period_s)
         self.period_s = self.twin.period_s
         self.speed_mode = self.settings.command == "speed"
         self.command_topic = command_topic(self.settings.command)
@@ -237,7 +237,7 @@ class Supervisor:
         if "wob_kn" in names:
             tw.wob_n = cfg.wob_n
         if names & REBUILD_PARAMS:
-            tw.plant = make_plant(cfg)  # same state, new bit-rock law
+            tw.dynamics = make_dynamics(cfg)  # same state, new bit-rock law
         tw.cfg = cfg
         self.cfg = cfg
         self._internal = None  # rebuilt (bumplessly) when next needed

@@ -40,13 +40,13 @@ def kernel_signatures() -> int:
 
 
 def warm_twin(cfg: TwinConfig, period_s: float) -> float:
-    """Run one period of a throwaway :class:`~drill_twin.core.plant.TwinPlant` of ``cfg`` (the plant
+    """Run one period of a throwaway :class:`~drill_twin.core.plant.SteppedTwin` of ``cfg`` (the plant
     node's kernels: the held and the prescribed step, the torque on bit, the internal speed loop); seconds it took."""
-    from ..core.plant import TwinPlant
+    from ..core.plant import SteppedTwin
     from ..core.simulate import make_controller
 
     t0 = time.perf_counter()
-    twin = TwinPlant(cfg, period_s)
+    twin = SteppedTwin(cfg, period_s)
     twin.step(make_controller(cfg).update(twin.top_speed, twin.period_s))
     twin.step_speed(twin.top_speed)  # the prescribed step (top_drive_mode: speed)
     _ = twin.tob
@@ -70,7 +70,7 @@ def warm_all(cfg: TwinConfig) -> dict[str, float]:
     from ..config import TABLE3
     from ..core.batch import run
     from ..core.normals import stream_for
-    from ..core.plant import make_plant
+    from ..core.plant import make_dynamics
     from ..core.simulate import simulate
 
     sampled = cfg.controller if cfg.controller.sampled else replace(cfg.controller, control_period_s=0.01)
@@ -85,7 +85,7 @@ def warm_all(cfg: TwinConfig) -> dict[str, float]:
     out["simulate (continuous, sampled)"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     st = replace(sc, stochastic=cfg.stochastic or TABLE3)
-    x0 = make_plant(st).rest_state()
+    x0 = make_dynamics(st).rest_state()
     run(st, 0.02, x0, [stream_for([0, 0, r]) for r in range(2)], window_s=0.01)
     out["Monte Carlo batch"] = time.perf_counter() - t0
     return out

@@ -4,9 +4,11 @@ Split along its seams; every name is importable from here as before:
 
 * :mod:`.conditioning`: check, align, window and sign-condition one log, unit-slip checks,
   bit-speed statistics and the spectral stick-slip period;
-* :mod:`.fits`: the bit-rock law fit (Eq. 19 binning; Eq. 5, Stribeck or linear law by a
-  seeded global search; AIC/BIC comparison; honest-fit checks) and the coupled-process fit
-  (Eq. 20-32, exact-discretisation OU estimate, decimation and autocorrelation checks);
+* :mod:`.bitrock_fit`: the bit-rock law fit (Eq. 19 binning; Eq. 5, Stribeck or linear law by a
+  seeded global search; AIC/BIC comparison; honest-fit checks);
+* :mod:`.ou_fit`: the coupled-process fit (Eq. 20-32, exact-discretisation OU estimate,
+  decimation and autocorrelation checks);
+* :mod:`.identify`: the rig's string (stiffness, inertias, damping) from its logs;
 * :mod:`.pipeline`: both steps, plausibility warnings, :class:`CalibrationResult`;
 * :mod:`.validation`: the calibrated twin of the user's rig simulated next to the logs.
 
@@ -20,9 +22,9 @@ from __future__ import annotations
 from .conditioning import (MIN_SAMPLES, STICK_FRACTION, LogData, NanPolicy, Sign, align_to, apply_sign,
                            bit_speed_stats, fmt_force, fmt_torque, log_severity, parse_window, prepare_log,
                            stick_slip_period_s, sticks)
-from .fits import (EQ19_BOUNDS, LEVEL_COEFFS, MAX_RMS, BinnedCurve, DeterministicFit, LawFit, OUCheck, OUEstimate,
-                   StochasticFit, acf, bin_tob, fit_bitrock, fit_law, fit_stochastic, ou_mle, scale_level, select_law,
-                   torque_ratio)
+from .bitrock_fit import (EQ19_BOUNDS, LEVEL_COEFFS, MAX_RMS, BinnedCurve, DeterministicFit, LawFit, bin_tob,
+                          fit_bitrock, fit_law, scale_level, select_law)
+from .ou_fit import OUCheck, OUEstimate, StochasticFit, acf, fit_stochastic, ou_mle, torque_ratio
 from .pipeline import MU_RANGE, RPM_RANGE, CalibrationResult, calibrate
 from .validation import TOLERANCES, ValidationRun, compare_stats, validation_runs
 

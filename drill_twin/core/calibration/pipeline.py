@@ -10,7 +10,8 @@ import numpy as np
 from ...errors import CalibrationError
 from ..bitrock import LAW_COEFFS
 from .conditioning import STICK_FRACTION, LogData, fmt_force, log_severity, sticks
-from .fits import MAX_RMS, DeterministicFit, StochasticFit, bin_tob, fit_bitrock, fit_stochastic, scale_level
+from .bitrock_fit import MAX_RMS, DeterministicFit, bin_tob, fit_bitrock, scale_level
+from .ou_fit import StochasticFit, fit_stochastic
 
 __all__ = ["CalibrationResult", "calibrate", "RPM_RANGE", "MU_RANGE", "STEADY_SEVERITY_MAX"]
 

@@ -115,21 +115,7 @@ class StringDynamics:
         a deterministic run. Raises :class:`BlowUpError` when the state stops being finite or
         a node speed exceeds ``w_bound`` [rad/s].
         """
-        dW = np.asarray(dW, dtype=float)
-        steps = dW.size
-        cm = self._cm_cache.get(steps)
-        if cm is None:
-            cm = compile_model(self.model, self.bitrock, self.stochastic, self.dt, steps * self.dt)
-            self._cm_cache[steps] = cm
-        xs = np.array(x, dtype=float).reshape(-1, 1)
-        ctrl = np.zeros((4, 1))
-        ctrl[3, 0] = torque
-        blow = np.full(1, -1, dtype=np.int64)
-        normals = dW.reshape(1, -1) if self.stochastic is not None else None
-        advance(cm, xs, wob_n, 1, mode=HELD, ctrl=ctrl, normals=normals, sqdt=1.0, w_bound=w_bound, blow=blow)
-        if blow[0] >= 0:
-            raise blowup_error(xs[:, 0], self.layout, w_bound)
-        return xs[:, 0]
+        return self._advance_one(x, wob_n, dW, torque, HELD, w_bound)[0]
 
     def advance_prescribed(self, x: NDArray[np.float64], wob_n: float, dW: NDArray[np.float64], acc: float,
                            w_bound: float = math.inf) -> tuple[NDArray[np.float64], float]:
@@ -139,6 +125,13 @@ class StringDynamics:
         Returns (the new state, the drive torque the motion takes at its end [N m]: the step's
         record ``Ir (acc - (A x)_top)``). Raises :class:`BlowUpError` as :meth:`advance` does.
         """
+        xs, rec = self._advance_one(x, wob_n, dW, acc, PRESCRIBED, w_bound, record=True)
+        return xs, float(rec[1, REC_COLUMNS.index("torque_top"), 0])
+
+    def _advance_one(self, x: NDArray[np.float64], wob_n: float, dW: NDArray[np.float64], held: float, mode: int,
+                     w_bound: float, record: bool = False) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+        """One lane of the step for ``len(dW)`` steps, ``held`` the torque (HELD) or node 0's
+        acceleration (PRESCRIBED); the new state and, with ``record``, the step's record."""
         dW = np.asarray(dW, dtype=float)
         steps = dW.size
         cm = self._cm_cache.get(steps)
@@ -147,15 +140,14 @@ class StringDynamics:
             self._cm_cache[steps] = cm
         xs = np.array(x, dtype=float).reshape(-1, 1)
         ctrl = np.zeros((4, 1))
-        ctrl[3, 0] = acc
+        ctrl[3, 0] = held
         blow = np.full(1, -1, dtype=np.int64)
-        rec = np.zeros((2, len(REC_COLUMNS), 1))
+        rec = np.zeros((2, len(REC_COLUMNS), 1)) if record else None
         normals = dW.reshape(1, -1) if self.stochastic is not None else None
-        advance(cm, xs, wob_n, 1, mode=PRESCRIBED, ctrl=ctrl, normals=normals, sqdt=1.0, w_bound=w_bound, blow=blow,
-                rec=rec)
+        advance(cm, xs, wob_n, 1, mode=mode, ctrl=ctrl, normals=normals, sqdt=1.0, w_bound=w_bound, blow=blow, rec=rec)
         if blow[0] >= 0:
             raise blowup_error(xs[:, 0], self.layout, w_bound)
-        return xs[:, 0], float(rec[1, REC_COLUMNS.index("torque_top"), 0])
+        return xs[:, 0], rec
 
     def rhs(self, x: NDArray[np.float64], wob_n: float, torque: float | None = None) -> NDArray[np.float64]:
         """Deterministic right-hand side dx/dt: held ``torque``, else the continuous PI (needs ``controller``)."""

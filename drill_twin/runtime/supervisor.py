@@ -256,28 +256,21 @@ class Supervisor:
     def check_command(self, value: Any) -> float | None:
         """A commanded torque [N m] (speed mode: a speed reference [rad/s]) if acceptable, else None
         (rejected and counted)."""
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
         if self.speed_mode:
-            if not ok:
-                self.rejected_commands += 1
-                self.log("warning", f"rejected non-finite speed_ref {value!r} (held the last good reference)")
-                return None
-            if abs(value) > self.settings.max_speed_ref_rad_s:
-                self.rejected_commands += 1
-                self.implausible_commands += 1
-                self.log("warning", f"rejected implausible speed_ref {value:.6g} rad/s (beyond max_speed_ref_rad_s = "
-                                    f"{self.settings.max_speed_ref_rad_s:g} rad/s; held the last good reference)")
-                return None
-            return float(value)
-        if not ok:
+            name, unit, bound_name, bound, held = ("speed_ref", "rad/s", "max_speed_ref_rad_s",
+                                                   self.settings.max_speed_ref_rad_s, "reference")
+        else:
+            name, unit, bound_name, bound, held = ("torque_cmd", "N m", "max_torque_cmd_nm",
+                                                   self.settings.max_torque_cmd_nm, "command")
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)):
             self.rejected_commands += 1
-            self.log("warning", f"rejected non-finite torque_cmd {value!r} (held the last good command)")
+            self.log("warning", f"rejected non-finite {name} {value!r} (held the last good {held})")
             return None
-        if abs(value) > self.settings.max_torque_cmd_nm:
+        if abs(value) > bound:
             self.rejected_commands += 1
             self.implausible_commands += 1
-            self.log("warning", f"rejected implausible torque_cmd {value:.6g} N m (beyond max_torque_cmd_nm = "
-                                f"{self.settings.max_torque_cmd_nm:g} N m; held the last good command)")
+            self.log("warning", f"rejected implausible {name} {value:.6g} {unit} (beyond {bound_name} = "
+                                f"{bound:g} {unit}; held the last good {held})")
             return None
         return float(value)
 

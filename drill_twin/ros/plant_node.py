@@ -14,8 +14,14 @@ relative topics (``-r __ns:=/rig1`` namespaces a twin):
   the offline replay ``drill-twin simulate --top-speed-from``); ``top_drive/torque`` is then the
   drive torque that motion takes at the end of the period.
 
-This module translates messages and paces the loop; watchdog, fallback, command checks,
-counters, severity and the report are the supervisor's (see its docstring).
+This module translates messages and paces the loop; the decisions are ROS-free state
+machines under :mod:`drill_twin.runtime`, each on an injected clock: watchdog, fallback,
+command checks, counters, severity and the report are the supervisor's (see its docstring);
+the start-up handshake is :mod:`~drill_twin.runtime.handshake`'s; the lock-step reply waits
+(the first sample's re-sends), the conflict hold and the end-of-run acknowledgement budget are
+:mod:`~drill_twin.runtime.lockstep`'s; the ``/diagnostics`` level is
+:mod:`~drill_twin.runtime.diagnostics`'s; the real-time pacer and the monitor batches are
+:mod:`~drill_twin.runtime.pacing`'s.
 
 Modes (parameter ``mode``, read-only):
 
@@ -78,16 +84,21 @@ from ..config import TwinConfig
 from ..core.controllers import check_sampled_stability
 from ..errors import ConfigError
 from ..params import PARAMS
+from ..runtime.diagnostics import PlantDiagnostics
+from ..runtime.handshake import Handshake, other_clock_fault
+from ..runtime.lockstep import (FIRST_RESEND_S, AckBudget, ConflictHold, Lockstep, ReplyEvent, ReplyWait,
+                                unsolicited)
 from ..runtime.warm import kernel_signatures, warm_twin
 from ..runtime.pacing import MAX_CATCH_UP, MonitorBatcher, RealtimePacer
 from ..runtime.supervisor import (COMMANDS, DEFAULT_MAX_SPEED_REF_RAD_S, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS,
                                   Supervisor, SupervisorSettings, command_topic, write_summary)
 from .compat import drive_own_ros_time
-from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, ERROR, MONITOR_QOS, OK, WARN, NodeParam,
-                     PeriodStats, accept, build_config, declare_node_params, declare_schema_params, diag_array,
-                     diag_status, live_values, reject, run_node, spin_once)
+from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_QOS, NodeParam, PeriodStats, accept,
+                     build_config, declare_node_params, declare_schema_params, diag_array, diag_status, live_values,
+                     reject, run_node, spin_once)
 
-__all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES", "main"]
+__all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES",
+           "FIRST_RESEND_S", "main"]
 
 MODES = ("lockstep", "realtime")
 
@@ -150,7 +161,31 @@ def monitor_message(flat: list[float]) -> Float64MultiArray:
     return m
 
 
-FIRST_RESEND_S = 3.0  # lock-step: sample 0 again after this long without a reply (> the controller's 2 s hold)
+class _Graph:
+    """What the handshake asks of the graph (runtime.handshake.GraphProbe), from the plant's endpoints."""
+
+    def __init__(self, node: "PlantNode") -> None:
+        self.node = node
+
+    def speed_matched(self) -> int:
+        return self.node.pub_speed.get_subscription_count()
+
+    def cmd_matched(self) -> int:
+        return self.node.sub_cmd.get_publisher_count()
+
+    def dmm_matched(self) -> int:
+        return self.node.pub_bit.get_subscription_count()
+
+    def writers(self, topic: str) -> list[tuple[str, str]]:
+        return [(i.node_namespace, i.node_name) for i in self.node.get_publishers_info_by_topic(topic)]
+
+    def readers(self, topic: str) -> list[tuple[str, str]]:
+        return [(i.node_namespace, i.node_name) for i in self.node.get_subscriptions_info_by_topic(topic)]
+
+    def outputs(self) -> list[tuple[str, int, int]]:
+        n = self.node
+        pubs = (*n._outputs, *((n.pub_monitor,) if n.pub_monitor is not None else ()))
+        return [(p.topic_name, p.get_subscription_count(), n.count_subscribers(p.topic_name)) for p in pubs]
 
 
 class PlantNode(Node):
@@ -187,7 +222,7 @@ class PlantNode(Node):
                               f"{1.0 / self.period_s:g} Hz (one DMM sample every whole number of control periods)")
         self.dmm_every = int(round(ratio))
         self.duration_steps = int(round(g("duration_s") / self.period_s)) if g("duration_s") > 0 else None
-        self.diag_every = max(1, int(round(g("diagnostics_period_s") / self.period_s)))
+        self._diag = PlantDiagnostics(self.period_s, g("diagnostics_period_s"), realtime=self.mode == "realtime")
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS) if self.mode == "lockstep" else None
         self.pub_speed = self.create_publisher(Float64, topics.TOP_SPEED, CONTROL_QOS)
@@ -209,8 +244,8 @@ class PlantNode(Node):
 
         self._t_pub_ns = 0
         self._t_pub_wall = 0.0
-        self._matched_since: float | None = None
-        self.first_resends = 0  # lock-step: copies of sample 0 sent again for want of a reply
+        self._lockstep = Lockstep(time.monotonic, g("startup_timeout_s"), self.sup.command_topic.rsplit("/", 1)[-1],
+                                  FIRST_RESEND_S, log=self._log)
         self._last_cmd_wall = 0.0
         self._conflict_reported = False
         self._rtt: deque[float] = deque(maxlen=5000)
@@ -252,6 +287,11 @@ class PlantNode(Node):
     def finished(self) -> bool:
         return self.sup.finished
 
+    @property
+    def first_resends(self) -> int:
+        """Lock-step: copies of sample 0 sent again for want of a reply."""
+        return self._lockstep.first_resends
+
     def _log(self, level: str, text: str) -> None:
         log = self.get_logger()
         if level == "error":
@@ -286,7 +326,7 @@ class PlantNode(Node):
     # ------------------------------------------------------------------ commands
     def _on_cmd(self, msg: Float64, info: Any) -> None:
         rx = int(info.get("received_timestamp", 0)) if isinstance(info, dict) else 0
-        if self.mode == "lockstep" and rx and rx < self._t_pub_ns:
+        if self.mode == "lockstep" and unsolicited(rx, self._t_pub_ns):
             self.sup.unsolicited_replies += 1  # answers no sample we are waiting on
             return
         gid = info.get("publisher_gid") if isinstance(info, dict) else None
@@ -332,7 +372,7 @@ class PlantNode(Node):
             self.pub_wob.publish(Float64(data=tw.wob_n))
             if self.mode == "realtime":  # wall-clock period statistics mean nothing in lock-step
                 self.dmm_stats.mark(time.monotonic())
-        if k and k % self.diag_every == 0:
+        if self._diag.due(k):
             self._publish_diagnostics()
         if self.pub_monitor is not None:
             self._monitor(wall, k % self.dmm_every == 0, final)
@@ -390,18 +430,7 @@ class PlantNode(Node):
 
     def _publish_diagnostics(self) -> None:
         r = self.report()
-        if self.fault:
-            level, message = ERROR, f"fault: {self.fault}"
-        elif self.sup.conflict:
-            level, message = ERROR, self.sup.conflict
-        elif self.sup.degraded is not None:
-            level, message = WARN, f"handed over to the internal speed loop: {self.sup.degraded}"
-        elif self.sup.fallback_active:
-            level, message = WARN, f"fallback '{r['fallback']}': controller silent"
-        elif self.mode == "realtime" and r["dmm_jitter_p99_ms"] > 2.0:
-            level, message = WARN, "DMM stream jitter p99 above 2 ms"
-        else:
-            level, message = OK, "running"
+        level, message = self._diag.level(r)  # the policy: runtime.diagnostics
         self.pub_diag.publish(diag_array(self, [diag_status(f"{self.get_name()}: plant", level, message, r,
                                                             hardware_id=f"drill_twin{self.get_namespace().rstrip('/')}")]))
 
@@ -429,40 +458,6 @@ class PlantNode(Node):
             spin_once(self, ex, step_s if rem is None else min(rem, step_s))
         return True
 
-    def _controller_matched(self) -> bool:
-        """The controller is matched both ways (and ``min_dmm_subscribers`` DMM readers).
-
-        Both ways means: a node that publishes torque_cmd (matched by our reader) also
-        subscribes to top_drive/speed, and our writer has matched every top_drive/speed reader
-        the graph knows of. Any reader of top_drive/speed (a view, a recorder) is not a
-        controller: counting it could send sample 0 before the controller's own reader is
-        matched, and the first reply would never come. (A controller split over two nodes, one
-        reading and one writing, or a graph with a reader that never matches, is accepted once
-        both ends have been matched for 2 s.)
-        """
-        if self.pub_speed.get_subscription_count() < 1 or self._cmd_publishers() < 1:
-            self._matched_since = None
-            return False
-        speed, cmd = self.pub_speed.topic_name, self.sub_cmd.topic_name
-        writers = {(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(cmd)}
-        infos = self.get_subscriptions_info_by_topic(speed)
-        readers = {(i.node_namespace, i.node_name) for i in infos}
-        if not writers & readers or self.pub_speed.get_subscription_count() < len(infos):
-            # not yet; after 2 s accepted anyway (a split controller, a reader of incompatible QoS
-            # that never matches: the handshake's unmatched-subscriber wait warns about that one)
-            now = time.monotonic()
-            self._matched_since = self._matched_since or now
-            if now - self._matched_since < 2.0:
-                return False
-        if self.pub_bit.get_subscription_count() < self.get_parameter("min_dmm_subscribers").value:
-            return False
-        if self._awaited:
-            for name, topic in self._awaited:
-                if name not in {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}:
-                    return False
-            return not self._unmatched()
-        return True
-
     def _parse_awaited(self, value: str) -> tuple[tuple[str, str], ...]:
         """``await_subscriber`` as (node name, fully qualified output topic) pairs.
 
@@ -482,47 +477,23 @@ class PlantNode(Node):
             out.append((name, fq))
         return tuple(out)
 
-    def _unmatched(self) -> list[str]:
-        """Outputs with subscribers on the graph that our writer has not matched yet."""
-        pubs = (*self._outputs, *((self.pub_monitor,) if self.pub_monitor is not None else ()))
-        return [p.topic_name for p in pubs if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
-
     def handshake(self, ex: Executor) -> bool:
         """Wait for a controller (matched both ways), then briefly for every subscriber on the graph.
 
         True when a controller is there; after ``startup_timeout_s`` without one, False (the
-        run starts on the fallback). A subscriber that stays unmatched for 2 s (incompatible
-        QoS, say) is warned about, not waited for. More than one matched torque_cmd
-        publisher at the end is a conflict.
+        run starts on the fallback). The decisions are :class:`~drill_twin.runtime.handshake.Handshake`'s;
+        this spins the executor between its looks at the graph.
         """
-        timeout = self.get_parameter("startup_timeout_s").value
-        deadline = time.monotonic() + timeout if timeout > 0 else None
-        t0 = time.monotonic()
-        next_log = t0 + 2.0
-
-        def ready() -> bool:
-            nonlocal next_log
-            if time.monotonic() > next_log:
-                self.get_logger().info(f"waiting for a controller on {self.sub_cmd.topic_name} "
-                                       f"(and subscribers of {self.pub_speed.topic_name})")
-                next_log += 10.0
-            return self._controller_matched()
-
-        ok = self._spin_until(ex, ready, deadline, 0.005)
-        if not ok:
-            self.get_logger().warning(f"no controller after {timeout:g} s: starting on the fallback")
-        # every subscriber the graph knows of gets matched, so the first samples reach it;
-        # polled twice a few ms apart so a subscriber discovered with the controller is seen too
-        self._spin_until(ex, lambda: False, time.monotonic() + 0.01, 0.005)
-        if not self._spin_until(ex, lambda: not self._unmatched(), time.monotonic() + 2.0, 0.005):
-            self.get_logger().warning(f"starting with unmatched subscribers on {', '.join(self._unmatched())} "
-                                      f"(incompatible QoS?)")
-        if ok:
-            self.get_logger().info(f"controller matched after {time.monotonic() - t0:.3f} s: starting")
-        if self._cmd_publishers() > 1:
-            self.sup.set_conflict(f"{self._cmd_publishers()} matched at the start")
+        hs = Handshake(time.monotonic, self.get_parameter("startup_timeout_s").value, self.pub_speed.topic_name,
+                       self.sub_cmd.topic_name, min_dmm_subscribers=self.get_parameter("min_dmm_subscribers").value,
+                       awaited=self._awaited, log=self._log)
+        graph = _Graph(self)
+        while (wait := hs.poll(graph)) is not None:
+            spin_once(self, ex, wait)
+        if hs.conflict is not None:
+            self.sup.set_conflict(hs.conflict)
         self._wall0 = time.monotonic()
-        return ok
+        return bool(hs.matched)
 
     def warm(self) -> float:
         """Compile or load every kernel the plant needs (on a throwaway twin); logged, in the report."""
@@ -548,13 +519,7 @@ class PlantNode(Node):
         """Lock-step: another publisher of our /clock (a second lock-step twin, a player with --clock)."""
         if self.pub_clock is None:
             return None
-        topic = self.pub_clock.topic_name
-        n = self.count_publishers(topic)
-        if n <= 1:
-            return None
-        return (f"another sim-time source publishes {topic} in this ROS domain ({n} publishers: a second lock-step "
-                f"twin, or a player with --clock); refusing to start, since every node would see both clocks: run "
-                f"each lock-step twin in its own ROS_DOMAIN_ID, or in real time (no /clock)")
+        return other_clock_fault(self.pub_clock.topic_name, self.count_publishers(self.pub_clock.topic_name))
 
     def _done(self) -> bool:
         return self.duration_steps is not None and self.twin.steps >= self.duration_steps
@@ -564,73 +529,45 @@ class PlantNode(Node):
         """Lock-step with more than one torque_cmd publisher: don't step, report, until one is left; re-send."""
         if not self._conflict_reported:
             self._report_conflict()
-        next_diag = time.monotonic() + 1.0
-        next_log = time.monotonic() + 10.0
-        while self._cmd_publishers() > 1:
-            spin_once(self, ex, 0.05)
-            now = time.monotonic()
-            if now >= next_diag:
+        hold = ConflictHold(time.monotonic, self.sup.conflict_text)
+        while hold.holding(self._cmd_publishers()):
+            spin_once(self, ex, hold.SPIN_S)
+            diag, log = hold.after_spin()
+            if diag:
                 self._publish_diagnostics()
-                next_diag = now + 1.0
-            if now >= next_log:
-                self.get_logger().error(f"{self.sup.conflict_text}: {self._cmd_publishers()} matched; still not "
-                                        "stepping")
-                next_log = now + 10.0
+            if log:
+                self.get_logger().error(hold.line(self._cmd_publishers()))
         self._clear_conflict()
         self._send_sample()  # the current sample again, for the one controller left
 
-    def _await_first_reply(self, ex: Executor, timeout: float | None) -> bool:
-        """The reply to sample 0, which is sent again every ``FIRST_RESEND_S`` while none comes.
-
-        A copy that went out before the controller's reader was matched is lost (discovery on a
-        loaded machine can outlast the handshake's 2 s grace), and without the re-send lock-step would
-        wait ``startup_timeout_s`` for nothing. The controller holds a sample at most 2 s for its own
-        writer to match and a re-sent copy replaces a held one, so its law still runs once.
-        """
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            wait = FIRST_RESEND_S if deadline is None else max(0.0, min(FIRST_RESEND_S, deadline - time.monotonic()))
-            if self._await_reply(ex, wait):
-                return True
-            if deadline is not None and time.monotonic() >= deadline:
-                return False
-            self.first_resends += 1
-            self.get_logger().warning(f"no reply to the first top_drive/speed sample within {FIRST_RESEND_S:g} s: "
-                                      "sending it again (it may have gone out before the controller's reader "
-                                      "was matched)")
-            self._send_sample()
-
-    def _await_reply(self, ex: Executor, timeout: float | None) -> bool:
-        """Wait for the reply to the current sample (None: forever); conflicts are held out first."""
+    def _await(self, ex: Executor, wait: ReplyWait, conflicts: bool = True) -> bool:
+        """Spin until ``wait`` (runtime.lockstep) is over; True when the reply came. It may ask for the
+        sample again (the first one) and, with ``conflicts``, for a conflict to be held out first."""
         sup = self.sup
-        deadline = None if timeout is None else time.monotonic() + timeout
         while True:
-            got = self._spin_until(ex, lambda: bool(sup.replies) or sup.conflict is not None, deadline, 0.1)
-            if sup.conflict is None:
-                return got
-            self._hold_conflict(ex)
-            deadline = None if timeout is None else time.monotonic() + timeout
+            ev = wait.poll(bool(sup.replies), conflicts and sup.conflict is not None)
+            if ev is ReplyEvent.SPIN:
+                spin_once(self, ex, wait.wait_s)
+            elif ev is ReplyEvent.RESEND:
+                self._send_sample()
+            elif ev is ReplyEvent.CONFLICT:
+                self._hold_conflict(ex)
+                wait.conflict_held()
+            else:
+                return ev is ReplyEvent.GOT
 
     def _run_lockstep(self, ex: Executor, matched: bool) -> int:
-        sup = self.sup
+        sup, ls = self.sup, self._lockstep
         if not matched:
             sup.fallback_active = True
-        first = True
         while not self._done():
             sup.apply_pending()
             self._publish_outputs()
-            if not sup.fallback_active:
-                if first:  # the first-reply handshake: one sample 0, waited on as long as a controller start
-                    t = self.get_parameter("startup_timeout_s").value
-                    timeout = None if t == 0 else max(t, self.get_parameter("reply_timeout_s").value)
-                    why = f"no reply to the first top_drive/speed sample within {t:g} s"
-                else:
-                    timeout = self.get_parameter("reply_timeout_s").value
-                    why = f"no {self.sup.command_topic.rsplit('/', 1)[-1]} reply within {timeout:g} s"
-                got = self._await_first_reply(ex, timeout) if first else self._await_reply(ex, timeout)
+            if not sup.fallback_active:  # (the first sample: the first-reply handshake, see runtime.lockstep)
+                got = self._await(ex, ls.await_reply(self.get_parameter("reply_timeout_s").value))
                 if got:
                     self._rtt.append(time.monotonic() - self._t_pub_wall)
-                torque = sup.lockstep_command(got, why)
+                torque = sup.lockstep_command(got, ls.why)
                 if not got:
                     self._publish_diagnostics()
             else:  # real-time pace: one control period per sample, newest reply wins
@@ -643,7 +580,7 @@ class PlantNode(Node):
                 torque = sup.paced_command()
                 if was and not sup.fallback_active:
                     self._publish_diagnostics()
-            first = False
+            ls.stepped()
             if not sup.step(torque):
                 self._on_fault()
                 return self._hold(ex)
@@ -667,23 +604,23 @@ class PlantNode(Node):
         Publication is asynchronous: a process that exits right after its last publish can
         take samples with it (a dropped one is repaired only while the writer lives).
         """
-        end = time.monotonic() + budget_s
+        acks = AckBudget(time.monotonic, budget_s)
         # (the monitor too: a viewer's last batch would otherwise go with this process's shared memory)
         for p in (*self._outputs, self.pub_diag, *((self.pub_monitor,) if self.pub_monitor is not None else ())):
-            rem = max(0.0, end - time.monotonic())
+            rem = acks.remaining()
             if p.get_subscription_count() and not p.wait_for_all_acked(RosDuration(nanoseconds=int(rem * 1e9))):
-                self.unacked_topics.append(p.topic_name)
-        if self.unacked_topics:
-            self.get_logger().warning(f"not every reader acknowledged the last samples within {budget_s:g} s "
-                                      f"(ack_timeout_s) on {', '.join(self.unacked_topics)}: they may have lost some")
+                acks.missed(p.topic_name)
+        self.unacked_topics.extend(acks.unacked)
+        warning = acks.warning()
+        if warning:
+            self.get_logger().warning(warning)
 
     # -- real time
     def _run_realtime(self, ex: Executor, matched: bool) -> int:
-        sup = self.sup
         self._publish_outputs()
         if matched:
             t = self.get_parameter("startup_timeout_s").value
-            if not self._spin_until(ex, lambda: bool(sup.replies), None if t == 0 else time.monotonic() + t, 0.1):
+            if not self._await(ex, ReplyWait(time.monotonic, None if t == 0 else t), conflicts=False):
                 self.get_logger().warning(f"no reply to the first top_drive/speed sample within {t:g} s: starting anyway")
         # the clock starts when the controller has answered once, as a drive is enabled
         self._last_cmd_wall = time.monotonic()
@@ -704,7 +641,7 @@ class PlantNode(Node):
             return
         now = time.monotonic()
         self.tick_stats.mark(now)
-        if sup.conflict is not None and self._cmd_publishers() <= 1:
+        if sup.conflict is not None and not ConflictHold.holding(self._cmd_publishers()):
             self._clear_conflict()
         due = self._pacer.tick(now, self.twin.steps)  # too far behind: sim time slips rather than races
         if due.steps < 1:

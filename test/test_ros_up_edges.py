@@ -11,12 +11,24 @@ from rosutil import PY
 pytestmark = pytest.mark.ros
 
 
-def test_up_with_no_controller_ever_matched_says_so_and_exits_non_zero(ros_env):
-    r = subprocess.run([PY, "-m", "drill_twin", "up", "--controller", "none", "--duration", "1",
-                        "-p", "startup_timeout_s:=1.0"], env=ros_env, capture_output=True, text=True, timeout=120)
+@pytest.mark.parametrize("timeout_args", [["-p", "startup_timeout_s:=1.0"], ["--startup-timeout", "1"]])
+def test_up_with_no_controller_ever_matched_says_so_and_exits_non_zero(ros_env, timeout_args):
+    """The plant waits the start-up timeout it is given (by -p or by up's own option, not up's 60 s
+    default), finds no controller, runs on its fallback, and up says so and exits 1."""
+    r = subprocess.run([PY, "-m", "drill_twin", "up", "--controller", "none", "--duration", "1", *timeout_args],
+                       env=ros_env, capture_output=True, text=True, timeout=120)
     out = r.stdout + r.stderr
     assert r.returncode == 1, out[-3000:]
+    assert "no controller after 1 s: starting on the fallback" in out, out[-3000:]
     assert "FAULT: no controller was ever matched" in out and "internal loop's, not the controller's" in out
+
+
+def test_up_startup_timeout_out_of_range_is_one_error_line(capsys):
+    from drill_twin.cli import main
+
+    assert main(["up", "--duration", "1", "--startup-timeout", "-1"]) == 2  # before any node starts
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: --startup-timeout") and "outside" in lines[0], lines
 
 
 def test_up_record_into_an_existing_directory_is_one_error_line(tmp_path, ros_env):

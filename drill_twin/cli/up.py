@@ -50,6 +50,8 @@ from ..topics import CONTROLLER_TOPICS, PLANT_TOPICS, TOP_SPEED
 RECORDED = PLANT_TOPICS + CONTROLLER_TOPICS  # the recorder's default topics that up waits on
 # the estimator's prior is snapshots of a running twin: it joins a run started from rest after the spin-up
 ESTIMATOR_JOIN_S = 20.0
+# how long the plant waits for a controller (and its first reply) before it starts on its fallback [s]
+STARTUP_TIMEOUT_S = 60.0
 
 __all__ = ["register", "run", "run_closed_loop", "closed_loop", "ClosedLoopResult", "CONTROLLERS", "MODES",
            "ros_value"]
@@ -248,18 +250,27 @@ def _wait_for_estimator(ns: str, proc: _Proc, env: dict[str, str], timeout_s: fl
         rclpy.try_shutdown(context=ctx)
 
 
-def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float = 10.0, timeout_s: float = 120.0) -> None:
-    """At the end of a bounded run: wait until estimator_node has published nothing for ``quiet_s``
-    (it may still be working through the plant's last samples on a loaded machine), at most ``timeout_s``."""
+def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], periods: int | None, quiet_s: float = 10.0,
+                     timeout_s: float = 120.0) -> None:
+    """At the end of a bounded run: wait until estimator_node has taken every surface sample.
+
+    It may still be working through the plant's last samples on a loaded machine. Done when its
+    ``/diagnostics`` report (once a second) counts ``periods`` surface samples (the plant's steps:
+    one per control period, a period's torque and the speed at its end; state 0 has no torque), so
+    every estimate it will make has been published. Without that count (no plant report), or when
+    it never gets there (a sample lost on the way), until the estimator has published nothing for
+    ``quiet_s``; at most ``timeout_s`` in all.
+    """
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
-    from ..ros.common import DMM_QOS
-    from ..topics import ESTIMATE_BIT_SPEED
+    from ..ros.common import DIAGNOSTICS_QOS, DMM_QOS
+    from ..topics import DIAGNOSTICS, ESTIMATE_BIT_SPEED
 
     ctx = Context()
     rclpy.init(context=ctx, args=[])
@@ -267,13 +278,26 @@ def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], quiet_s: float =
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     last = [time.monotonic()]
+    taken = [-1]  # the estimator's last reported count of surface samples (periods)
+    hardware_id = f"drill_twin{ns}"  # the estimator of this twin (another namespace's reports on /diagnostics too)
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "estimator_node: estimator" and st.hardware_id == hardware_id:
+                for kv in st.values:
+                    if kv.key == "samples" and kv.value.isdigit():
+                        taken[0] = int(kv.value)
+
     sub = node.create_subscription(Float64, f"{ns}/{ESTIMATE_BIT_SPEED}",
                                    lambda m: last.__setitem__(0, time.monotonic()), DMM_QOS)
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS, on_diagnostics, DIAGNOSTICS_QOS)
     try:
         deadline = time.monotonic() + timeout_s
         match_by = time.monotonic() + 15.0  # a late joiner's discovery: up to seconds on a loaded machine
         while time.monotonic() < deadline and proc.alive():
             ex.spin_once(timeout_sec=0.05)
+            if periods is not None and taken[0] >= periods:
+                return
             matched = sub.get_publisher_count() > 0
             if not matched and time.monotonic() > match_by:
                 return
@@ -290,7 +314,7 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                 record_dir: str | None = None, namespace: str | None = None,
                 record_topics: Sequence[str] | None = None, env: Mapping[str, str] | None = None,
                 stdout: IO[Any] | None = None, stderr: IO[Any] | None = None,
-                startup_timeout_s: float = 60.0, view_args: Sequence[str] | None = None,
+                startup_timeout_s: float | None = None, view_args: Sequence[str] | None = None,
                 estimator: bool = False) -> ClosedLoopResult:
     """Start plant (and controller, and recorder) processes, wait for the end, stop them in order.
 
@@ -301,6 +325,9 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
     ``view_args`` (a list, even empty) also starts the live view (``drill-twin view`` with them) first.
     ``estimator`` also starts ``estimator_node`` (the live twin on the surface topics, the same params),
     waited on until it reads them, before the plant; ``record_dir`` then records its topics too.
+    ``startup_timeout_s``: how long the plant waits for a controller and its first reply before it
+    starts on its fallback (0: forever); None takes the plant's ``startup_timeout_s`` from
+    ``overrides`` or ``params_file`` when given there, else :data:`STARTUP_TIMEOUT_S`.
     """
     if controller not in CONTROLLERS:
         raise ConfigError(f"unknown controller '{controller}': choose one of {', '.join(CONTROLLERS)}")
@@ -310,6 +337,11 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
         raise ConfigError(f"--duration must be a positive number of seconds, got {duration_s}")
     ov = _typed_overrides(dict(overrides or {}))
     _check_config(params_file, ov, controller)
+    if startup_timeout_s is None:  # the plant's own parameter, when given (-p, params file), is not overridden
+        given = ov.get("startup_timeout_s", load_params(params_file).get("startup_timeout_s") if params_file else None)
+        startup_timeout_s = STARTUP_TIMEOUT_S if given is None else float(given)
+    if not (math.isfinite(startup_timeout_s) and 0 <= startup_timeout_s <= 1e6):
+        raise ConfigError(f"startup_timeout_s must be in [0, 1e6] s (0 = forever), got {startup_timeout_s}")
     if record_dir is not None and importlib.util.find_spec("drill_twin.ros.recorder_node") is None:
         raise DrillTwinError("--record needs drill_twin.ros.recorder_node, which this install does not have yet")
     ns = _namespace(namespace)
@@ -409,7 +441,9 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
             rcs: dict[str, int | None] = {}
             if "estimator" in procs and not interrupted and not procs["plant"].alive():
-                _drain_estimator(ns, procs["estimator"], child_env)  # its last samples, before it is stopped
+                done = _read_report(summary)  # its last samples, before it is stopped: one per period
+                _drain_estimator(ns, procs["estimator"], child_env,
+                                 None if done is None or "steps" not in done else int(done["steps"]))
             for name, wait in (("plant", 30.0), ("controller", 30.0), ("estimator", 30.0), ("recorder", 60.0),
                                ("view", 5.0)):
                 if name in procs:
@@ -518,6 +552,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--namespace", default=None, help="run the twin under this namespace, e.g. /rig1")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="parameter for both nodes, e.g. -p wob_kn:=191.0 (repeatable)")
+    p.add_argument("--startup-timeout", type=float, default=None, metavar="S",
+                   help="wait this long [s, wall] for a controller and its first reply before the plant starts on "
+                        f"its fallback, 0 = forever (the plant's startup_timeout_s; default {STARTUP_TIMEOUT_S:g} "
+                        "s, or -p startup_timeout_s:=S)")
     p.add_argument("--estimator", action="store_true",
                    help="also run estimator_node: the live twin's estimate of the bit from the surface topics "
                         f"(estimate/*, from {ESTIMATOR_JOIN_S:g} s sim time on, after the spin-up; recorded with "
@@ -532,6 +570,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None:
         check_number("--duration", args.duration, 0.0, 1e9, "s", lo_open=True)
+    if args.startup_timeout is not None:
+        check_number("--startup-timeout", args.startup_timeout, 0.0, 1e6, "s")
     if args.namespace is not None:
         check_ros_name("--namespace", args.namespace, "namespace")
     for t in args.topics or ():
@@ -543,4 +583,5 @@ def run(args: argparse.Namespace) -> int:
                            params_file=args.params_file, overrides=parse_ros_style(args.params),
                            record_dir=args.record, namespace=args.namespace, record_topics=args.topics,
                            view_args=[] if getattr(args, "view", False) else None,
+                           startup_timeout_s=args.startup_timeout,
                            estimator=bool(getattr(args, "estimator", False)))

@@ -703,6 +703,20 @@ def test_recorded_twin_bag_is_in_time_order_across_topics(tmp_path: Path, ros_en
     assert counts == {"/clock": 301, "/dmm/bit_speed": 151, "/dmm/tob": 151, "/top_drive/torque": 301}, counts
 
 
+def test_the_recorders_default_topics_are_the_twins_topic_contract() -> None:
+    """Every output of the plant, the plant's command input in either top-drive mode (torque_cmd, or
+    speed_ref with top_drive_mode: speed), /clock and /diagnostics; each of a known type, so subscribed at
+    once (``up --record`` waits for the recorder's readers of all but the last two before the plant starts)."""
+    from drill_twin import topics as T
+    from drill_twin.cli.up import RECORDED
+    from drill_twin.ros.recorder_node import DEFAULT_TOPICS, KNOWN_TYPES
+
+    assert set(DEFAULT_TOPICS) == {T.BIT_SPEED, T.TOB, T.WOB, T.TOP_SPEED, T.TOP_TORQUE, T.TORQUE_CMD, T.SPEED_REF,
+                                   T.CLOCK, T.DIAGNOSTICS}
+    assert set(RECORDED) == set(DEFAULT_TOPICS) - {T.CLOCK, T.DIAGNOSTICS}
+    assert {t: KNOWN_TYPES[t] for t in RECORDED} == {t: T.FLOAT64 for t in RECORDED}
+
+
 @pytest.mark.parametrize("fmt", ["rosbag2/mcap", "rosbag2/sqlite3", "mcap", "ros1"])
 def test_writer_table_round_trips_through_the_reader_table(tmp_path: Path, fmt: str) -> None:
     """Each of io.WRITERS writes what the reader table finds as that very format, values unchanged."""

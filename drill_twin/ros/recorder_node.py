@@ -4,7 +4,8 @@
 (also the ``recorder_node`` console script and ``drill-twin record``).
 
 * Default topics: the plant's and controller's (:data:`drill_twin.topics.PLANT_TOPICS`,
-  :data:`~drill_twin.topics.CONTROLLER_TOPICS`), ``/clock`` and ``/diagnostics``. Names are
+  :data:`~drill_twin.topics.CONTROLLER_TOPICS`: the plant's command input in either top-drive
+  mode, ``top_drive/torque_cmd`` or ``top_drive/speed_ref``), ``/clock`` and ``/diagnostics``. Names are
   resolved in the node's namespace (``-r __ns:=/rig1`` records ``/rig1/dmm/tob``...).
   A topic enters the bag with its first message, so ``/clock`` appears only in lock-step.
 * Types: the twin's topics have known types and are subscribed at once. A topic given

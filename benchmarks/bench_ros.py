@@ -6,6 +6,7 @@
     # before/after, side by side in one run: the nodes of another tree (e.g. `git archive` of
     # the previous commit unpacked in /tmp/base) against this one, alternated --repeat times
     .venv/bin/python benchmarks/bench_ros.py --baseline /tmp/base --repeat 3 --seconds 20 --sim-seconds 30
+    .venv/bin/python benchmarks/bench_ros.py --only lockstep --repeat 5 --sim-seconds 30   # floor, run, alternated
 
 - realtime: plant_node (real-time mode) + controller_node as processes; a subscriber in a
   third process (this one) timestamps every ``dmm/bit_speed`` sample on arrival. Period
@@ -17,7 +18,12 @@
   the last step).
 - floors, measured in the same run: a bare Python loop sleeping to a 10 ms grid (lateness
   p50/p99/max; the real-time jitter is printed as a ratio to it) and two plain rclpy
-  processes ping-ponging a Float64 with spin_once (round trips/s; lock-step as a ratio to it).
+  processes ping-ponging a Float64 with spin_once (round trips/s; lock-step as a ratio to it,
+  at the twin's control QoS). ``--only lockstep --repeat N`` alternates floor and twin N times and
+  with ``--baseline`` each repeat measures its floor first and swaps the trees' order; every run
+  is divided by the floor measured next to it, and a step is split into the reply's round trip
+  (the controller's side plus DDS both ways) and the plant's own time between replies.
+  The CPU (model, vector extensions, numba target) is printed with the load.
 - ``--hogs N``: N busy processes run during the measurements; ``--soak RUNS``: RUNS default
   real-time runs of ``--seconds`` (faults, rejected commands, watchdog trips, hand-overs,
   DMM p99 against a floor measured before each run).
@@ -150,7 +156,7 @@ from std_msgs.msg import Float64
 role, n = sys.argv[1], int(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node("floor_" + role)
-qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)  # the twin's CONTROL_QOS
 out = node.create_publisher(Float64, "floor/" + ("ping" if role == "ping" else "pong"), qos)
 got = []
 node.create_subscription(Float64, "floor/" + ("pong" if role == "ping" else "ping"), lambda m: got.append(m.data), qos)
@@ -261,12 +267,50 @@ def bench_rates() -> list[dict]:
     return rows
 
 
+def _lockstep_line(ls: dict, pp: float | None) -> str:
+    """One lock-step run with the DDS floor of its repeat beside it, and where a step's time goes."""
+    if not ls.get("steps_per_wall_s"):
+        return f"lock-step FAILED: no steps (exit {ls['exit_code']})"
+    text = (f"lock-step {ls['sim_s_per_wall_s']:.2f}x real time, {ls['steps_per_wall_s']:.0f} steps/s, reply RTT "
+            f"p50/p99 {ls['reply_rtt_p50_ms']:.2f}/{ls['reply_rtt_p99_ms']:.2f} ms (exit {ls['exit_code']})")
+    if pp:
+        step_ms, trip_ms = 1e3 / ls["steps_per_wall_s"], 1e3 / pp
+        text += (f"; floor {pp:.0f} round trips/s ({trip_ms:.2f} ms): ratio {ls['steps_per_wall_s'] / pp:.2f}x; "
+                 f"a step {step_ms:.2f} ms = reply RTT p50 {ls['reply_rtt_p50_ms']:.2f} + plant between replies "
+                 f"{step_ms - ls['reply_rtt_p50_ms']:.2f}")
+    return text
+
+
+def _ratio_summary(label: str, rs: list[dict], floors: list[float]) -> str:
+    ok = [(r, f) for r, f in zip(rs, floors) if r["lockstep"].get("steps_per_wall_s")]
+    failed = f"; {len(rs) - len(ok)} run(s) FAILED" if len(ok) < len(rs) else ""
+    if not ok:
+        return f"  {label:6s} lock-step: every run FAILED"
+    rs, floors = [r for r, _ in ok], [f for _, f in ok]
+    ratios = [r["lockstep"]["steps_per_wall_s"] / f for r, f in zip(rs, floors)]
+    return (f"  {label:6s} lock-step {np.median([r['lockstep']['sim_s_per_wall_s'] for r in rs]):.2f}x real time, "
+            f"{np.median([r['lockstep']['steps_per_wall_s'] for r in rs]):.0f} steps/s, reply RTT p50 "
+            f"{np.median([r['lockstep']['reply_rtt_p50_ms'] for r in rs]):.2f} ms; ratio to the floor of its repeat: "
+            f"median {np.median(ratios):.2f}x (runs: {', '.join(f'{x:.2f}' for x in ratios)}; floor median "
+            f"{np.median(floors):.0f} round trips/s){failed}")
+
+
 def side_by_side(a: argparse.Namespace) -> int:
-    """Baseline tree and this tree, alternated ``--repeat`` times: lock-step speed and real-time jitter."""
+    """Baseline tree and this tree, alternated ``--repeat`` times: lock-step speed and real-time jitter.
+
+    Each repeat measures its own DDS floor first (the machine's load drifts) and swaps the order of
+    the two trees (before/after, then after/before), so neither always runs first."""
     trees = [("before", a.baseline.resolve()), ("after", ROOT)]
     rows: dict[str, list[dict]] = {"before": [], "after": []}
+    floors: list[float] = []
     for i in range(a.repeat):
-        for label, tree in trees:
+        pp = None
+        if a.only in (None, "lockstep"):
+            pp = floor_pingpong(a.pingpong)
+            floors.append(pp)
+            print(f"run {i + 1} floor: two plain rclpy processes ping-ponging a Float64 (spin_once): "
+                  f"{pp:.0f} round trips/s; load {os.getloadavg()[0]:.2f}", flush=True)
+        for label, tree in (trees if i % 2 == 0 else trees[::-1]):
             row: dict = {}
             if a.only in (None, "lockstep"):
                 row["lockstep"] = bench_lockstep(a.sim_seconds, tree)
@@ -276,7 +320,7 @@ def side_by_side(a: argparse.Namespace) -> int:
             ls, rt = row.get("lockstep"), row.get("realtime")
             parts = [f"run {i + 1} {label:6s} ({tree})"]
             if ls:
-                parts.append(f"lock-step {ls['sim_s_per_wall_s']:.1f}x real time (exit {ls['exit_code']})")
+                parts.append(_lockstep_line(ls, pp))
             if rt:
                 parts.append(f"50 Hz rx jitter p50/p99/max {rt['rx_jitter_p50_ms']:.2f}/{rt['rx_jitter_p99_ms']:.2f}/"
                              f"{rt['rx_jitter_max_ms']:.2f} ms, max gap {rt['rx_max_gap_periods']:.2f} periods, "
@@ -288,14 +332,32 @@ def side_by_side(a: argparse.Namespace) -> int:
     print("summary (median over runs):")
     for label, _ in trees:
         rs = rows[label]
-        line = [f"  {label:6s}"]
         if a.only in (None, "lockstep"):
-            line.append(f"lock-step {np.median([r['lockstep']['sim_s_per_wall_s'] for r in rs]):.1f}x real time")
+            print(_ratio_summary(label, rs, floors))
         if a.only in (None, "realtime"):
-            line.append(f"rx jitter p99 {np.median([r['realtime']['rx_jitter_p99_ms'] for r in rs]):.2f} ms, "
-                        f"max gap {np.median([r['realtime']['rx_max_gap_periods'] for r in rs]):.2f} periods")
-        print("; ".join(line))
-    print("  json:", json.dumps(rows))
+            print(f"  {label:6s} rx jitter p99 {np.median([r['realtime']['rx_jitter_p99_ms'] for r in rs]):.2f} ms, "
+                  f"max gap {np.median([r['realtime']['rx_max_gap_periods'] for r in rs]):.2f} periods")
+    print("  json:", json.dumps({"rows": rows, "pingpong_floors": floors}))
+    return 0
+
+
+def lockstep_repeated(a: argparse.Namespace) -> int:
+    """``--only lockstep --repeat N``: the DDS floor and a lock-step run alternated N times (the floor
+    first in odd repeats, second in even ones); each run's ratio is to the floor measured next to it."""
+    rows: list[dict] = []
+    floors: list[float] = []
+    for i in range(a.repeat):
+        order = ("floor", "twin") if i % 2 == 0 else ("twin", "floor")
+        for what in order:
+            if what == "floor":
+                floors.append(floor_pingpong(a.pingpong))
+            else:
+                rows.append({"lockstep": bench_lockstep(a.sim_seconds)})
+        print(f"run {i + 1}: {_lockstep_line(rows[-1]['lockstep'], floors[-1])}; load {os.getloadavg()[0]:.2f}",
+              flush=True)
+    print("summary (median over runs):")
+    print(_ratio_summary("this", rows, floors))
+    print("  json:", json.dumps({"rows": rows, "pingpong_floors": floors}))
     return 0
 
 
@@ -314,7 +376,9 @@ def main() -> int:
     ap.add_argument("--pingpong", type=int, default=3000, help="round trips of the DDS floor (default 3000)")
     a = ap.parse_args()
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()}, CPU hogs {a.hogs}")
+    from timing import cpu_description
+
+    print(f"machine: {cpu_description()}; load average {os.getloadavg()}, CPU hogs {a.hogs}")
     hogs = start_hogs(a.hogs)
     try:
         return _measure(a)
@@ -330,15 +394,17 @@ def _measure(a: argparse.Namespace) -> int:
               f"{r['median_ratio_to_floor']:.2f}x")
         print("  json:", json.dumps(r))
         return 0
-    if a.only in (None, "realtime", "lockstep"):
+    if a.only in (None, "realtime"):  # the grid floor is the real-time jitter's; lock-step has its own floor
         fl = floor_grid(0.01, min(20.0, a.seconds))
         print(f"floor: a bare Python loop sleeping to a 10 ms grid, lateness p50/p99/max {fl['floor_late_p50_ms']:.2f}/"
               f"{fl['floor_late_p99_ms']:.2f}/{fl['floor_late_max_ms']:.2f} ms")
+    if a.baseline is not None:
+        return side_by_side(a)
+    if a.only == "lockstep" and a.repeat > 1:
+        return lockstep_repeated(a)
     if a.only in (None, "lockstep"):
         pp = floor_pingpong(a.pingpong)
         print(f"floor: two plain rclpy processes ping-ponging a Float64 (spin_once): {pp:.0f} round trips/s")
-    if a.baseline is not None:
-        return side_by_side(a)
     if a.only in (None, "realtime"):
         r = bench_realtime(a.seconds)
         print(f"real-time, DMM 50 Hz over {r['seconds']:.1f} s ({r['samples']} samples), received in another process: "
@@ -358,6 +424,7 @@ def _measure(a: argparse.Namespace) -> int:
               f"{r['sim_s_per_wall_s']:.1f}x real time ({r['steps_per_wall_s']:.0f} round trips/s, reply RTT "
               f"p50/p99 {r['reply_rtt_p50_ms']:.2f}/{r['reply_rtt_p99_ms']:.2f} ms); load {r['loadavg_before']}")
         print(f"  lock-step round trips / DDS ping-pong floor = {r['steps_per_wall_s'] / pp:.2f}x")
+        print(f"  {_lockstep_line(r, pp)}")
         print("  json:", json.dumps(r))
     if a.only in (None, "rates"):
         print("control rate (stiff, spin-up, 150 s, SSS over the last 60 s):")

@@ -13,6 +13,11 @@ restarts the integral so the torque carries on), and the string's Ir and pipe im
 (read-only, ZTorque and the sampled-stability check need them). The node warns when
 the control period is too long for the gains (KP dt / Ir >= 1.5; unstable at 2).
 A non-finite speed sample is rejected and counted; the reply then holds the last torque.
+
+The node spins on rclpy's EventsExecutor (``rclpy.experimental``; the SingleThreadedExecutor where
+an rclpy has none): a sample's callback runs, and its reply goes out, as the sample arrives, with
+no wait set rebuilt for every message. Side by side in lock-step this halved the reply's round
+trip (``benchmarks/bench_ros.py --only lockstep --baseline DIR``).
 """
 
 from __future__ import annotations
@@ -300,9 +305,23 @@ class ControllerNode(Node):
                 sys.stderr.write(f"warning: [{self.get_name()}] not every reader acknowledged the last torque_cmd\n")
 
 
+def _events_executor(node: ControllerNode, ex: Any) -> Any:
+    """rclpy's EventsExecutor in place of ``ex`` (each sample's callback runs as its message arrives,
+    with no wait set rebuilt per message); ``ex`` itself when this rclpy has none."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return ex
+    ex.remove_node(node)
+    events = EventsExecutor(context=node.context)
+    events.add_node(node)
+    return events
+
+
 def _warm_then_spin(node: ControllerNode, ex: Any) -> None:
     node.warm_s = warm_controller(node.cfg, node.period_s)  # before the first sample is answered
     node.get_logger().info(f"kernels ready in {node.warm_s:.2f} s (compiled or loaded before the first sample)")
+    ex = _events_executor(node, ex)
     while True:
         spin_once(node, ex, 0.5)
 

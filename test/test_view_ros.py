@@ -220,6 +220,9 @@ def test_plant_monitor_has_every_step_and_the_view_reads_only_it(ros_env):
                 as plant:
             probe.spin_until(lambda: not plant.alive(), 120, "the bounded run to end", procs=[plant])
             assert plant.proc.returncode == 0, plant.output()
+            # it found both (the view keeps its dmm/bit_speed reader until the monitor's first batch), not a
+            # start-up timeout with a view that had dropped it on seeing the monitor
+            assert "controller matched after" in plant.output(), plant.output()
             probe.spin_until(lambda: len(bit.msgs) == 151 and sum(len(m.data) for m in mon.msgs) == 301 * 7,
                              30, "151 DMM samples and 301 monitor rows at the probe")
         _until(lambda: _state(http).get("samples") == 151, 30, "the view to have all 151 DMM samples from the monitor")
@@ -276,6 +279,7 @@ def test_foxglove_hands_back_to_the_topics_after_a_monitored_twin(tmp_path, ros_
         with start_controller(), start_plant({"duration_s": 1.0, "await_subscriber": "view_reader"}) as plant:
             _until(lambda: not plant.alive(), 120, "the bounded plant run to end")
             assert plant.proc.returncode == 0, plant.output()
+            assert "controller matched after" in plant.output(), plant.output()  # the view's reader found
         fg.wait_for(lambda: len(fg.messages.get("/dmm/bit_speed", [])) >= 51, 60, "the plant's 51 DMM samples")
         n_plant = len(fg.messages["/dmm/bit_speed"])
         assert n_plant == 51, n_plant  # from the monitor, none twice

@@ -25,7 +25,9 @@ single topics (``dmm/*``, ``top_drive/speed``, ``/clock`` as the time base), as 
 appear on the graph, in any namespace; the watched namespace's (``--namespace``, else the
 root) ``dmm/*`` and monitor are subscribed at start-up, before the twin exists, so that a
 plant started after the view matches them in its handshake and the view sees the run from
-step 0 (the single topics of a twin are dropped as soon as its monitor shows up). The
+step 0 (a twin's ``dmm/*`` readers are dropped once its monitor delivers its first batch: a
+plant has a monitor before its handshake and sends no batch before its first step, so a plant
+told to await ``view_reader`` (its reader of ``dmm/bit_speed``) finds it). The
 control-rate topics (``top_drive/speed``, ``/clock``) are read only for a twin seen without
 a monitor for a second: a reader added and dropped on a starting plant's round trip could
 make the plant take it for its controller's. Any other topic
@@ -49,6 +51,7 @@ from __future__ import annotations
 
 import argparse
 import ipaddress
+import math
 import os
 import struct
 import sys
@@ -58,7 +61,6 @@ from typing import Any, Callable, Sequence
 from numpy.typing import NDArray
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
@@ -147,6 +149,8 @@ class ViewNode(Node):
         self._fed: set[str] = set()  # namespaces whose monitor channels are advertised to Foxglove
         self._fed_at: dict[str, float] = {}  # namespace -> arrival of its last monitor batch [monotonic s]
         self._unmonitored_since: dict[str, float] = {}  # namespace -> when it was first seen without a monitor
+        self._monitored_since: dict[str, float] = {}  # namespace -> when its monitor was first seen [monotonic s]
+        self._batch_at: dict[str, float] = {}  # namespace -> arrival of its last monitor batch [monotonic s]
         self.bad_messages = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         base = namespace or ""
@@ -212,6 +216,13 @@ class ViewNode(Node):
                 self._unmonitored_since.pop(ns, None)
             else:
                 self._unmonitored_since.setdefault(ns, now)
+        for ns in self.monitored:
+            self._monitored_since.setdefault(ns, now)
+        for ns in set(self._monitored_since) - self.monitored:
+            del self._monitored_since[ns]
+        # a monitored twin whose monitor has delivered a batch since it appeared: its plant is stepping, the
+        # batches carry its dmm/* (until then a starting plant may be awaiting this view's dmm/bit_speed reader)
+        fed = {ns for ns, t0 in self._monitored_since.items() if self._batch_at.get(ns, -math.inf) >= t0}
         # a twin without a monitor for a whole second (its plant's monitor, discovered with its other
         # topics, would be known by then): only such a twin's control-rate topics (top_drive/speed,
         # /clock) are read, so that the view never adds and drops a reader on a starting plant's round trip
@@ -221,7 +232,10 @@ class ViewNode(Node):
                 want = True
             elif role == "float":
                 ns = _ns_of(name)
-                want = ns not in self.monitored and (not name.endswith("/" + topics.TOP_SPEED) or ns in settled)
+                if name.endswith("/" + topics.TOP_SPEED):
+                    want = ns not in self.monitored and ns in settled
+                else:
+                    want = ns not in fed
             elif role == "clock":
                 want = bool(settled) or self._client_wants(name)
             else:  # 'other': Foxglove only (top_drive/torque of a monitored twin comes from its batches)
@@ -286,6 +300,7 @@ class ViewNode(Node):
         a = monitor_rows(data)
         if not len(a):
             return
+        self._batch_at[ns] = now
         t, wall, top, torque, bit, tob, wob = a.T
         dmm = ~np.isnan(bit)
         # (the step's wall time last: the estimate, stamped by its own writer, is placed against it)

@@ -122,6 +122,16 @@ def private_domain(monkeypatch: pytest.MonkeyPatch) -> str:
     return domain
 
 
+@pytest.fixture
+def second_domain_env() -> dict[str, str]:
+    """The loopback environment with a ROS domain of this test's own, beside ``ros_env``'s (which it
+    leaves as it is): for a second twin run at the same time as one in ``ros_env``. Two lock-step twins
+    in one domain would each see the other's /clock (the plant refuses to start then)."""
+    env = require_loopback_env()
+    env["ROS_DOMAIN_ID"] = str(102 + (int(os.environ["ROS_DOMAIN_ID"]) + 7 * _private_count()) % 100)
+    return env
+
+
 _PRIVATE = [0]
 
 

@@ -28,6 +28,10 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -107,25 +111,45 @@ def test_shipped_bags_are_what_the_generator_makes(tmp_path: Path) -> None:
         np.testing.assert_allclose(shipped[topic].values, values, rtol=1e-6, atol=1e-6)
 
 
+def _recorded_run(out: Path, wob: float, seed: int, env: dict[str, str]) -> subprocess.Popen:
+    """``drill-twin up`` (plant_node + controller_node, lock-step, 90 s), recorded by the real recorder_node;
+    a patient plant (a reply waited for up to 5 s: the run is exact on a loaded machine too)."""
+    cmd = [sys.executable, "-m", "drill_twin", "up", "--duration", "90", "--record", str(out),
+           "--topics", "dmm/bit_speed", "dmm/tob", "dmm/wob", "-p", f"wob_kn:={wob!r}", "-p", "stochastic:=true",
+           "-p", f"seed:={seed}", "-p", "reply_timeout_s:=5.0"]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
 @pytest.mark.slow
 @pytest.mark.ros
-def test_recovery_through_the_real_recorder(tmp_path: Path, ros_env: dict[str, str]) -> None:
+def test_recovery_through_the_real_recorder(tmp_path: Path, ros_env: dict[str, str],
+                                            second_domain_env: dict[str, str]) -> None:
     """A real closed-loop run (plant_node + controller_node over DDS, lock-step, sampled
     100 Hz stiff controller) recorded by the real recorder_node, calibrated back.
     90 s each; the first 30 s (spin-up from rest) are skipped, leaving one minute, so the
-    nu tolerances (4 sigma) are about sqrt(3) wider than for the 3-minute sample bags."""
+    nu tolerances (4 sigma) are about sqrt(3) wider than for the 3-minute sample bags.
+    The two twins run at the same time, each in a ROS domain of its own (lock-step: their samples
+    and the bags do not depend on the wall clock, nor on what else runs)."""
     from drill_twin.cli.up import closed_loop
 
     bags = {}
     # Seeds 11 and 12 until the counter-based stream. Under it seed 11 stays out of stick-slip for the first
     # minute at 245 kN (1 seed in 12 does) and seed 12 falls into stick-slip at 191 kN (2 in 24), logs the
     # calibrator rightly refuses (measured with simulate over seeds 8-19 and 0-23). The stochastic twin does both.
-    for key, wob, seed in (("ss", 245.0, 13), ("st", 191.0, 14)):
-        d = tmp_path / key
-        res = closed_loop("stiff", "lockstep", 90.0, None, {"wob_kn": wob, "stochastic": True, "seed": seed}, str(d),
-                          record_topics=["dmm/bit_speed", "dmm/tob", "dmm/wob"], env=ros_env)
-        assert res.exit_code == 0, res
-        bags[key] = d
+    runs = {}
+    try:
+        for (key, wob, seed), env in zip((("ss", 245.0, 13), ("st", 191.0, 14)), (ros_env, second_domain_env)):
+            bags[key] = tmp_path / key
+            runs[key] = _recorded_run(bags[key], wob, seed, env)
+        for key, run in runs.items():
+            out, _ = run.communicate(timeout=600)
+            assert run.returncode == 0, f"{key}: {out[-3000:]}"
+    finally:
+        for run in runs.values():
+            if run.poll() is None:
+                os.killpg(run.pid, signal.SIGINT)
+                run.wait(60)
     # the recorder stamps receive (sim) time; the DMM samples at a fixed 50 Hz
     p = calibrate(tmp_path, bags["ss"], bags["st"], "--skip-s", "30", "--sample-rate-hz", "50", "--rpm", "120")
     check_recovery(p, a0_tol=0.03)

@@ -83,6 +83,17 @@ def follow(tr, *, open_loop: bool = False, torque=None, speed=None, **settings) 
     }
 
 
+@functools.lru_cache(maxsize=None)
+def _judged(rock: float, law: str, open_loop: bool) -> tuple[tuple[str, float], ...]:
+    return tuple(follow(truth(rock, law), open_loop=open_loop).items())
+
+
+def judged(rock: float, law: str = "eq5", *, open_loop: bool = False) -> dict[str, float]:
+    """:func:`follow` on the truth's own surface samples, run once per case for the module (the filter is
+    deterministic: ``test_same_seed_same_numbers``), so two tests that judge the same case share the run."""
+    return dict(_judged(rock, law, open_loop))
+
+
 def passes(s: dict[str, float]) -> bool:
     """The issue's test: all three bars."""
     return s["rms"] <= RMS_MAX and s["cover"] >= COVER_MIN and s["severity_error"] <= SEVERITY_TOL
@@ -90,7 +101,7 @@ def passes(s: dict[str, float]) -> bool:
 
 def test_weaker_rock_the_filter_passes_the_bar():
     """Rock x 0.8: the rig drills smoothly where the nominal model predicts stick-slip."""
-    s = follow(truth(0.8))
+    s = judged(0.8)
     assert s["true_severity"] < 0.8  # the case is what it claims: no stick-slip in the rig
     assert s["rms"] <= RMS_MAX, s
     assert s["cover"] >= COVER_MIN, s
@@ -103,8 +114,8 @@ def test_stronger_rock_the_filter_passes_the_bar():
     test: 1.48), 95-96 % within 2 std, severity within 0.011; the open-loop forecast 6.5 rad/s. Most of
     what remains is one stick of the truth's that lasts 1 s longer than the members' (a strong-rock
     excursion of the coupled process just before it sticks, seen at the surface a wave travel time later)."""
-    s = follow(truth(1.2))
-    o = follow(truth(1.2), open_loop=True)
+    s = judged(1.2)
+    o = judged(1.2, open_loop=True)
     assert s["true_severity"] > 0.8
     assert s["rms"] <= RMS_MAX, s
     assert s["cover"] >= COVER_MIN, s
@@ -138,15 +149,14 @@ def test_real_surface_sensors_weaker_rock():
 @pytest.mark.parametrize("rock", [0.8, 1.2])
 def test_the_open_loop_forecast_fails_the_same_test(rock):
     """The same members driven by the measured torque, no update: the test must reject it."""
-    o = follow(truth(rock), open_loop=True)
+    o = judged(rock, open_loop=True)
     assert not passes(o), o
     assert o["rms"] > 3 * RMS_MAX, o
 
 
 def test_a_wrong_law_degrades_without_diverging():
     """Stribeck truth (static friction, the largest torque at rest), Eq. 5 model."""
-    tr = truth(1.0, "stribeck")
-    s = follow(tr)
+    s = judged(1.0, "stribeck")
     assert s["true_severity"] > 0.8  # the Stribeck rig sticks and slips
     assert s["finite"], s
     assert s["max_estimate"] < 4 * model_config().omega_set, s

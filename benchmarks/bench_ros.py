@@ -58,28 +58,66 @@ def _tree_env(tree: Path | None) -> dict[str, str]:
     return {"PYTHONPATH": str(tree or ROOT)}
 
 
-def bench_realtime(seconds: float, tree: Path | None = None) -> dict:
+def set_rt_priority(pid: int, priority: int) -> int:
+    """SCHED_FIFO ``priority`` for every thread of process ``pid`` (its DDS threads too); threads set.
+
+    Raises PermissionError with what to do where the policy is not permitted."""
+    n = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+        except PermissionError as err:
+            raise PermissionError(f"SCHED_FIFO {priority} not permitted here ({err}): run as root, or give the "
+                                  "user an rtprio limit (/etc/security/limits.conf), or drop --rt-priority") from None
+        except ProcessLookupError:  # a thread that ended meanwhile
+            continue
+        n += 1
+    return n
+
+
+def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 0) -> dict:
     from rosutil import RosProbe, start_controller, start_plant
+    from std_msgs.msg import Float64
 
     summary = Path(tempfile.mkdtemp(prefix="bench_ros_")) / "summary.json"
     load0 = os.getloadavg()
     env = _tree_env(tree)
     with RosProbe("bench_probe") as probe:
         bit = probe.collect("dmm/bit_speed", depth=100000)
+        # the same samples stamped by DDS as they reach this process, before its executor wakes (the
+        # probe's own scheduling under a hog is then out of the figure)
+        dds_rx: list[int] = []
+        probe.node.create_subscription(Float64, "dmm/bit_speed",
+                                       lambda m, info: dds_rx.append(int(info["received_timestamp"])), 100000)
         with start_plant({"mode": "realtime", "summary_path": str(summary), "wob_kn": 191.0}, env=env) as plant, \
-                start_controller({"wob_kn": 191.0}, lockstep=False, env=env):
+                start_controller({"wob_kn": 191.0}, lockstep=False, env=env) as ctrl:
             probe.spin_until(lambda: len(bit) > 0, 60.0, "the DMM stream")
+            if rt_priority:  # the twin and its consumer here (the probe's DDS threads too), back after the run
+                for pid in (plant.proc.pid, ctrl.proc.pid, os.getpid()):
+                    set_rt_priority(pid, rt_priority)
             probe.spin_for(1.0)  # start-up transient of the processes
-            n0 = len(bit)
+            n0, d0 = len(bit), len(dds_rx)
             probe.spin_for(seconds)
             t = np.array(bit.t[n0:])
+            td = np.array(dds_rx[d0:d0 + len(t)], dtype=float) * 1e-9
             plant.stop(signal.SIGINT)
+    if rt_priority:
+        for tid in os.listdir(f"/proc/{os.getpid()}/task"):
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+            except ProcessLookupError:
+                pass
     rep = json.loads(summary.read_text())
     iv = np.diff(t)
     nominal = 0.02
     jit = np.abs(iv - nominal) * 1e3
+    jd = np.abs(np.diff(td) - nominal) * 1e3 if len(td) > 1 else np.zeros(1)
     gaps = iv / nominal
     return {
+        "rt_priority": rt_priority,
+        "dds_rx_jitter_p50_ms": float(np.percentile(jd, 50)),
+        "dds_rx_jitter_p99_ms": float(np.percentile(jd, 99)),
+        "dds_rx_jitter_max_ms": float(jd.max()),
         "seconds": float(t[-1] - t[0]),
         "samples": int(len(t)),
         "rx_jitter_p50_ms": float(np.percentile(jit, 50)),
@@ -135,7 +173,10 @@ def bench_lockstep(sim_seconds: float, tree: Path | None = None) -> dict:
 _FLOOR_GRID = """
 import sys, time
 import numpy as np
-period, seconds = float(sys.argv[1]), float(sys.argv[2])
+period, seconds, prio = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+if prio:
+    import os
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
 n = int(seconds / period)
 late = np.empty(n)
 t0 = time.monotonic() + period
@@ -182,12 +223,13 @@ rclpy.try_shutdown()
 """
 
 
-def floor_grid(period_s: float, seconds: float) -> dict:
-    """The floor of the machine: a bare Python loop sleeping to a ``period_s`` grid (absolute deadlines)."""
+def floor_grid(period_s: float, seconds: float, rt_priority: int = 0) -> dict:
+    """The floor of the machine: a bare Python loop sleeping to a ``period_s`` grid (absolute deadlines),
+    at SCHED_FIFO ``rt_priority`` when the twin's processes get it (0: the normal policy)."""
     import subprocess
 
-    out = subprocess.run([sys.executable, "-c", _FLOOR_GRID, repr(period_s), repr(seconds)], capture_output=True,
-                         text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", _FLOOR_GRID, repr(period_s), repr(seconds), str(rt_priority)],
+                         capture_output=True, text=True, check=True)
     late = np.array([float(v) for v in out.stdout.split()]) * 1e3
     return {"floor_late_p50_ms": float(np.percentile(late, 50)), "floor_late_p99_ms": float(np.percentile(late, 99)),
             "floor_late_max_ms": float(late.max())}
@@ -303,8 +345,15 @@ def side_by_side(a: argparse.Namespace) -> int:
     trees = [("before", a.baseline.resolve()), ("after", ROOT)]
     rows: dict[str, list[dict]] = {"before": [], "after": []}
     floors: list[float] = []
+    floors_rt: list[float] = []
     for i in range(a.repeat):
-        pp = None
+        pp = fl = None
+        if a.only in (None, "realtime"):
+            fl = floor_grid(0.01, min(10.0, a.seconds))
+            floors_rt.append(fl["floor_late_p99_ms"])
+            print(f"run {i + 1} floor: a bare Python loop sleeping to a 10 ms grid, lateness p50/p99/max "
+                  f"{fl['floor_late_p50_ms']:.2f}/{fl['floor_late_p99_ms']:.2f}/{fl['floor_late_max_ms']:.2f} ms",
+                  flush=True)
         if a.only in (None, "lockstep"):
             pp = floor_pingpong(a.pingpong)
             floors.append(pp)
@@ -315,7 +364,7 @@ def side_by_side(a: argparse.Namespace) -> int:
             if a.only in (None, "lockstep"):
                 row["lockstep"] = bench_lockstep(a.sim_seconds, tree)
             if a.only in (None, "realtime"):
-                row["realtime"] = bench_realtime(a.seconds, tree)
+                row["realtime"] = bench_realtime(a.seconds, tree, a.rt_priority)
             rows[label].append(row)
             ls, rt = row.get("lockstep"), row.get("realtime")
             parts = [f"run {i + 1} {label:6s} ({tree})"]
@@ -326,7 +375,9 @@ def side_by_side(a: argparse.Namespace) -> int:
                              f"{rt['rx_jitter_max_ms']:.2f} ms, max gap {rt['rx_max_gap_periods']:.2f} periods, "
                              f"missed {rt['rx_missed_periods']}; fault {rt['report'].get('fault')}, rejected "
                              f"{rt['report'].get('rejected_commands')}, watchdog trips "
-                             f"{rt['report'].get('watchdog_trips')}, late {rt['report'].get('late_commands')}")
+                             f"{rt['report'].get('watchdog_trips')}, late {rt['report'].get('late_commands')}; "
+                             f"DDS-stamped p99 {rt['dds_rx_jitter_p99_ms']:.2f} ms; p99 / floor p99 "
+                             f"{rt['rx_jitter_p99_ms'] / fl['floor_late_p99_ms']:.2f}x")
             parts.append(f"load {os.getloadavg()[0]:.2f}")
             print("; ".join(parts), flush=True)
     print("summary (median over runs):")
@@ -335,9 +386,14 @@ def side_by_side(a: argparse.Namespace) -> int:
         if a.only in (None, "lockstep"):
             print(_ratio_summary(label, rs, floors))
         if a.only in (None, "realtime"):
-            print(f"  {label:6s} rx jitter p99 {np.median([r['realtime']['rx_jitter_p99_ms'] for r in rs]):.2f} ms, "
-                  f"max gap {np.median([r['realtime']['rx_max_gap_periods'] for r in rs]):.2f} periods")
-    print("  json:", json.dumps({"rows": rows, "pingpong_floors": floors}))
+            ratio = [r["realtime"]["rx_jitter_p99_ms"] / f for r, f in zip(rs, floors_rt)]
+            print(f"  {label:6s} rx jitter p99 {np.median([r['realtime']['rx_jitter_p99_ms'] for r in rs]):.2f} ms "
+                  f"(DDS-stamped {np.median([r['realtime']['dds_rx_jitter_p99_ms'] for r in rs]):.2f} ms), "
+                  f"max gap {np.median([r['realtime']['rx_max_gap_periods'] for r in rs]):.2f} periods, late commands "
+                  f"{np.median([r['realtime']['plant_late_commands'] for r in rs]):.0f}; p99 / floor p99 of its repeat "
+                  f"median {np.median(ratio):.2f}x (runs: {', '.join(f'{x:.2f}' for x in ratio)}; floor p99 median "
+                  f"{np.median(floors_rt):.2f} ms)")
+    print("  json:", json.dumps({"rows": rows, "pingpong_floors": floors, "grid_floor_p99_ms": floors_rt}))
     return 0
 
 
@@ -373,6 +429,10 @@ def main() -> int:
     ap.add_argument("--soak", type=int, default=0, metavar="RUNS",
                     help="RUNS real-time runs of --seconds each (e.g. 20 x 60 s with --hogs 1, then 2, on a quiet "
                          "machine): faults, rejected commands, watchdog trips, DMM p99 against the floor")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="real time: SCHED_FIFO N for every thread of the plant, the controller and the probe once "
+                         "they run; the grid floor is measured at it too (root or an rtprio limit needed; default 0: "
+                         "the normal policy)")
     ap.add_argument("--pingpong", type=int, default=3000, help="round trips of the DDS floor (default 3000)")
     a = ap.parse_args()
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
@@ -394,26 +454,35 @@ def _measure(a: argparse.Namespace) -> int:
               f"{r['median_ratio_to_floor']:.2f}x")
         print("  json:", json.dumps(r))
         return 0
+    if a.baseline is not None:
+        return side_by_side(a)
     if a.only in (None, "realtime"):  # the grid floor is the real-time jitter's; lock-step has its own floor
         fl = floor_grid(0.01, min(20.0, a.seconds))
         print(f"floor: a bare Python loop sleeping to a 10 ms grid, lateness p50/p99/max {fl['floor_late_p50_ms']:.2f}/"
               f"{fl['floor_late_p99_ms']:.2f}/{fl['floor_late_max_ms']:.2f} ms")
-    if a.baseline is not None:
-        return side_by_side(a)
+        if a.rt_priority:  # the floor of a loop with the twin's own policy too
+            flr = floor_grid(0.01, min(20.0, a.seconds), a.rt_priority)
+            print(f"floor at SCHED_FIFO {a.rt_priority}: lateness p50/p99/max {flr['floor_late_p50_ms']:.2f}/"
+                  f"{flr['floor_late_p99_ms']:.2f}/{flr['floor_late_max_ms']:.2f} ms")
     if a.only == "lockstep" and a.repeat > 1:
         return lockstep_repeated(a)
     if a.only in (None, "lockstep"):
         pp = floor_pingpong(a.pingpong)
         print(f"floor: two plain rclpy processes ping-ponging a Float64 (spin_once): {pp:.0f} round trips/s")
     if a.only in (None, "realtime"):
-        r = bench_realtime(a.seconds)
-        print(f"real-time, DMM 50 Hz over {r['seconds']:.1f} s ({r['samples']} samples), received in another process: "
+        r = bench_realtime(a.seconds, rt_priority=a.rt_priority)
+        print(f"real-time (SCHED_FIFO {a.rt_priority or 'off'}), DMM 50 Hz over {r['seconds']:.1f} s ({r['samples']} samples), received in another process: "
               f"jitter p50/p99/max {r['rx_jitter_p50_ms']:.2f}/{r['rx_jitter_p99_ms']:.2f}/{r['rx_jitter_max_ms']:.2f} ms, "
               f"missed periods {r['rx_missed_periods']}, max gap {r['rx_max_gap_periods']:.2f} periods")
         print(f"  plant publish side: p50/p99/max {r['plant_pub_jitter_p50_ms']:.2f}/{r['plant_pub_jitter_p99_ms']:.2f}/"
               f"{r['plant_pub_jitter_max_ms']:.2f} ms, missed {r['plant_missed_periods']}, late commands "
               f"{r['plant_late_commands']}, watchdog trips {r['plant_watchdog_trips']}; load {r['loadavg_before']} -> "
               f"{r['loadavg_after']}")
+        print(f"  stamped by DDS on arrival (the probe's own executor out of it): p50/p99/max "
+              f"{r['dds_rx_jitter_p50_ms']:.2f}/{r['dds_rx_jitter_p99_ms']:.2f}/{r['dds_rx_jitter_max_ms']:.2f} ms "
+              f"({r['dds_rx_jitter_p99_ms'] / fl['floor_late_p99_ms']:.2f}x the floor)")
+        if a.rt_priority:
+            print(f"  DMM p99 / SCHED_FIFO floor p99 = {r['rx_jitter_p99_ms'] / flr['floor_late_p99_ms']:.2f}x")
         print(f"  DMM p99 / floor p99 = {r['rx_jitter_p99_ms'] / fl['floor_late_p99_ms']:.2f}x; faults "
               f"{r['report']['fault']}, rejected {r['report']['rejected_commands']}, bridged periods "
               f"{r['report'].get('bridged_periods')}, hand-overs {r['report'].get('handovers')}")

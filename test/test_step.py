@@ -216,3 +216,48 @@ def test_block_order_round_trips_and_pads_with_the_last_realization():
     np.testing.assert_array_equal(b[0, LANES:2 * LANES], a[1, :LANES])  # block 0, row 1
     np.testing.assert_array_equal(b[1, :LANES], np.r_[a[0, LANES:], [a[0, -1]] * (2 * LANES - 11)])
     np.testing.assert_array_equal(from_blocks(b, 3, 11), a)
+
+
+def test_the_step_reads_its_rows_from_the_state_layout():
+    """The compiled step takes the state's rows from StateLayout (as plain ints) and refuses a state of
+    another string."""
+    from drill_twin.core import step
+
+    lay = StateLayout(7)
+    rows = lay.rows
+    assert (rows.n, rows.size, rows.top_w, rows.bit_w, rows.h, rows.z, rows.lp) == (
+        lay.n, lay.size, lay.top_w, lay.bit_w, lay.h, lay.z, lay.lp)
+    assert all(type(v) is int for v in rows)
+    cfg = _cfg("stiff", rate_hz=100.0)
+    cm = step.compile_twin(cfg, cfg.controller.control_period_s)
+    assert cm.kernel.rows == cm.layout.rows and cm.kernel.n_sub == cm.n_sub
+    x = np.zeros((cm.layout.size + 2, 3))  # two rows too many: another string's state
+    with pytest.raises(ValueError, match="layout"):
+        step.advance(cm, x, cfg.wob_n, 1)
+    with pytest.raises(ValueError, match="layout"):
+        step.drift(cm, x[:, 0], cfg.wob_n, torque=0.0)
+
+
+def test_arrays_of_another_kind_take_their_own_overload_with_the_same_bits():
+    """advance() reuses the overload its arrays' types resolved (numba's type key of them): a strided
+    normals array must not take the one compiled for contiguous arrays, and gives the same bits."""
+    from drill_twin.core import step
+
+    cfg = replace(_cfg("stiff", rate_hz=100.0), stochastic=TABLE3)
+    cm = step.compile_twin(cfg, cfg.controller.control_period_s)
+    x0 = deterministic_run(replace(cfg, stochastic=None), 2.0).x_final[:, 0]
+    R, m = 11, 3
+    z = np.random.default_rng(7).standard_normal((R, 2 * m * cm.n_sub))
+
+    def go(normals):
+        x = np.tile(x0[:, None], (1, R))
+        blow = np.full(R, -1, dtype=np.int64)
+        rec = np.zeros((m + 1, len(step.REC_COLUMNS), R))
+        step.advance(cm, x, cfg.wob_n, m, mode=step.SAMPLED, cc=step.controller_coeffs(cfg),
+                     ctrl=np.zeros((step.ctrl_rows(cfg), R)), normals=normals, w_bound=1e4, blow=blow, rec=rec)
+        return x, rec, blow
+
+    plain = go(np.ascontiguousarray(z[:, ::2]))
+    for other in (go(z[:, ::2]), go(np.ascontiguousarray(z[:, ::2]))):  # strided, then contiguous again
+        for a, b in zip(plain, other):
+            assert a.tobytes() == b.tobytes()

@@ -31,8 +31,8 @@ from .bitrock import burn_in_h
 from .integrator import blowup_error
 from .normals import NormalStream, stream_for
 from .simulate import SimResult
-from .step import _NO_CTRL, _NO_REC, _NO_STREAMS, PRESCRIBED, REC_COLUMNS, CompiledModel, _advance, compile_twin, \
-    speed_bound, substeps
+from .step import _NO_CTRL, _NO_REC, _NO_STREAMS, PRESCRIBED, REC_COLUMNS, CompiledModel, Drive, LaneArrays, Schedule, \
+    _advance, compile_twin, speed_bound, substeps
 from .string import StringModel
 
 __all__ = ["TopSpeedGrid", "ReplayValidation", "top_speed_grid", "replay_start_state", "replay_lanes",
@@ -137,16 +137,17 @@ def replay_lanes(cm: CompiledModel, x: FloatArray, w_grid: FloatArray, wob_n: fl
         raise ValueError("replay_lanes needs a C-contiguous x (S, R) (it updates it in place)")
     # one chunk per log sample: what :func:`~drill_twin.core.step.advance` calls, its overload resolved once
     # (numba's type dispatch would otherwise be most of a chunk's cost)
-    st = _NO_STREAMS if streams is None else streams
-    head = (cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL, PRESCRIBED, cm.cphi, cm.cw)
+    model = cm.kernel
     wr = np.asarray(wob, float) * cm.model.bit_radius_m
-    mid = (float(w_bound), x, np.zeros((R, 0)), st, math.sqrt(cm.coeffs.dt), 1, cm.n_sub)
-    tail = (ctrl, wmax, wmin, blow)
+    sched = Schedule(1, 0, math.sqrt(cm.coeffs.dt), float(w_bound), False)
+    lanes = LaneArrays(x, ctrl, np.zeros((R, 0)), _NO_STREAMS if streams is None else streams, wmax, wmin, blow)
+    drive = None
     call = None
     for k in range(n):
         ctrl[3] = acc[k]
-        r = _NO_REC if rec is None else rec[k:k + 2]
-        full = (*head, float(wr[k]), *mid, k, 0, *tail, r, False)
+        if drive is None or drive.wr != wr[k]:  # a new Drive only where the WOB changes
+            drive = Drive(PRESCRIBED, _NO_CTRL, float(wr[k]))
+        full = (model, drive, sched, lanes, k, _NO_REC if rec is None else rec[k:k + 2])
         if call is None:
             _advance(*full)
             call = _advance.get_overload(tuple(_advance.typeof_pyval(a) for a in full))

@@ -15,8 +15,21 @@ z and lp are integrated with the plant for the paper's continuous controller; un
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
-__all__ = ["StateLayout"]
+__all__ = ["StateLayout", "StateRows"]
+
+
+class StateRows(NamedTuple):
+    """:class:`StateLayout`'s rows as plain ints (what the compiled kernels read: :attr:`StateLayout.rows`)."""
+
+    n: int  # nodes
+    size: int  # rows of the state
+    top_w: int  # node 0's speed
+    bit_w: int  # the bit's speed
+    h: int  # the coupled process
+    z: int  # the PI integral
+    lp: int  # ZTorque's low-pass
 
 
 @dataclass(frozen=True)
@@ -56,6 +69,11 @@ class StateLayout:
     @property
     def lp(self) -> int:
         return 2 * self.n + 2
+
+    @property
+    def rows(self) -> StateRows:
+        """The single rows as one named tuple of ints, for the compiled kernels."""
+        return StateRows(self.n, self.size, self.top_w, self.bit_w, self.h, self.z, self.lp)
 
     @property
     def mechanical(self) -> slice:

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -47,7 +48,7 @@ from .bitrock import law_vector, vlaw
 from .controllers import CtrlCoeffs, ctrl_coeffs, pi_law, pi_sample
 from .normals import fill_lanes
 from .simd import LANES, fma, lane, splat, uload, vabs, vload, vload2, vmax, vstore, vstore2
-from .state import StateLayout
+from .state import StateLayout, StateRows
 from .string import StringModel, build_model
 
 __all__ = [
@@ -56,6 +57,10 @@ __all__ = [
     "CONTINUOUS",
     "PRESCRIBED",
     "StepCoeffs",
+    "StepModel",
+    "Drive",
+    "Schedule",
+    "LaneArrays",
     "CompiledModel",
     "compile_model",
     "speed_bound",
@@ -94,6 +99,53 @@ class StepCoeffs(NamedTuple):
     period: float  # chunk (control period) length [s]
 
 
+# The compiled step's arguments: four named tuples (numba takes them as structs; the kernel reads
+# their fields as plain values), then where the call is in its run's records (rec0, rec), the two
+# values that change from call to call where a run is advanced one chunk per call (the plug-in
+# loop, the replay).
+class StepModel(NamedTuple):
+    """The string, the law and the noise as the step reads them, fixed per :class:`CompiledModel`
+    (:attr:`CompiledModel.kernel`)."""
+
+    sc: StepCoeffs
+    law: int  # the bit-rock law's id (bitrock.LAW_ID)
+    lc: tuple[float, float, float, float, float]  # its packed coefficients (bitrock.law_vector)
+    cphi: NDArray[np.float64]  # (n, 3) band of A for the twist part of the velocity rows
+    cw: NDArray[np.float64]  # (n, 3) band of A for the speed part
+    rows: StateRows  # the state's rows (StateLayout.rows)
+    n_sub: int  # steps per chunk
+
+
+class Drive(NamedTuple):
+    """How node 0 is driven over one call, and the load at the bit."""
+
+    mode: int  # HELD, SAMPLED, CONTINUOUS or PRESCRIBED
+    cc: CtrlCoeffs  # the PI's coefficients (SAMPLED, CONTINUOUS; unused otherwise)
+    wr: float  # WOB times bit radius [N m]
+
+
+class Schedule(NamedTuple):
+    """What one call runs and watches (see :func:`advance`)."""
+
+    n_chunks: int  # chunks of n_sub steps
+    i_win: int  # chunk ends with a record index >= i_win update the bit-speed extrema
+    sqdt: float  # the Wiener increments are sqdt times the normals
+    w_bound: float  # a node speed beyond this is a blow-up [rad/s]
+    blocked: bool  # x and ctrl are in block order (to_blocks), not (rows, R)
+
+
+class LaneArrays(NamedTuple):
+    """The realizations' arrays, read and updated in place (see :func:`advance`)."""
+
+    x: NDArray[np.float64]  # the states (S, R), or (R / L, S L) when blocked
+    ctrl: NDArray[np.float64]  # the drive's memory (4 + D, R), or (R / L, (4 + D) L) when blocked
+    z: NDArray[np.float64]  # handed-in normals (R, steps); (R, 0) when drawn in the step or none
+    streams: NDArray[np.uint64]  # (R, 4) counter-based streams; (0, 4) when none
+    wmax: NDArray[np.float64]  # (R,) running bit-speed extrema
+    wmin: NDArray[np.float64]
+    blow: NDArray[np.int64]  # (R,) the record index of a blow-up, -1 while none
+
+
 @dataclass(frozen=True)
 class CompiledModel:
     """Everything the compiled step needs for one string, law and noise (not the operating point)."""
@@ -110,6 +162,13 @@ class CompiledModel:
     @property
     def period_s(self) -> float:
         return self.coeffs.period
+
+    @cached_property
+    def kernel(self) -> StepModel:
+        """This model as the compiled step takes it (every scalar its one type: one overload serves every model)."""
+        return StepModel(StepCoeffs(*(float(c) for c in self.coeffs)), int(self.law),
+                         tuple(float(c) for c in self.law_coeffs), self.cphi, self.cw, self.layout.rows,
+                         int(self.n_sub))
 
 
 def _band(model: StringModel) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -177,34 +236,37 @@ def _row(a0, a1, a2, b0, b1, b2, pm, p0, p1, wm, w0, w1):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _top(sc, cc, mode, row, w, held, z, lp):
+def _top(sc, d, row, w, held, z, lp):
     """(top-drive acceleration, dz/dt, dlp/dt) given the top row of A x: the drive torque over Ir."""
-    if mode == CONTINUOUS:
-        u, dz, dlp = pi_law(cc, w, -sc.ir * row, z, lp)
+    if d.mode == CONTINUOUS:
+        u, dz, dlp = pi_law(d.cc, w, -sc.ir * row, z, lp)
         return fma(u, sc.inv_top, row), dz, dlp
     zero = splat(0.0)
-    if mode == PRESCRIBED:  # a kinematic constraint: held is node 0's acceleration
+    if d.mode == PRESCRIBED:  # a kinematic constraint: held is node 0's acceleration
         return held, zero, zero
     return fma(held, sc.inv_top, row), zero, zero
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _bit(sc, law, lct, wr, row, w, H):
+def _bit(m, d, row, w, H):
     """(bit acceleration, dH/dt) given the bit row of A x: minus the torque on bit over the bit inertia."""
+    sc = m.sc
     if sc.stochastic != 0.0:
-        tb = vlaw(law, lct, w, H + sc.h, True, sc.a0m)
-        return fma(-wr * sc.inv_bit, tb, row), (-sc.nu1 * w) * w * H
-    tb = vlaw(law, lct, w, splat(1.0), False, 0.0)
-    return fma(-wr * sc.inv_bit, tb, row), splat(0.0)
+        tb = vlaw(m.law, m.lc, w, H + sc.h, True, sc.a0m)
+        return fma(-d.wr * sc.inv_bit, tb, row), (-sc.nu1 * w) * w * H
+    tb = vlaw(m.law, m.lc, w, splat(1.0), False, 0.0)
+    return fma(-d.wr * sc.inv_bit, tb, row), splat(0.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n):
+def _predict(m, d, x, held, k1, xp, dt):
     """Slopes k1 = f(x) (velocity and extra rows) and xp = x + dt k1 (all rows), one pass over the rows."""
-    it = n * L
-    ih = 2 * n * L
-    iz = ih + L
-    ilp = iz + L
+    cphi, cw = m.cphi, m.cw
+    n = m.rows.n
+    it = m.rows.top_w * L
+    ih = m.rows.h * L
+    iz = m.rows.z * L
+    ilp = m.rows.lp * L
     zero = splat(0.0)
     p0 = vload(x, 0)
     p1 = vload(x, L)
@@ -212,8 +274,8 @@ def _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n):
     w1 = vload(x, it + L)
     z = vload(x, iz)
     lp = vload(x, ilp)
-    acc, dz, dlp = _top(sc, cc, mode, _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2],
-                                           zero, p0, p1, zero, w0, w1), w0, vload(held, 0), z, lp)
+    acc, dz, dlp = _top(m.sc, d, _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2],
+                                      zero, p0, p1, zero, w0, w1), w0, vload(held, 0), z, lp)
     vstore(k1, it, acc)
     vstore(xp, it, fma(acc, dt, w0))
     vstore(xp, 0, fma(w0, dt, p0))
@@ -230,36 +292,38 @@ def _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n):
         vstore(xp, it + i * L, fma(acc, dt, w0))
         vstore(xp, i * L, fma(w0, dt, p0))
         pm, p0, wm, w0 = p0, p1, w0, w1
-    m = n - 1
+    j = n - 1
     H = vload(x, ih)
-    acc, dh = _bit(sc, law, lct, wr, _row(cphi[m, 0], cphi[m, 1], 0.0, cw[m, 0], cw[m, 1], 0.0,
-                                          pm, p0, zero, wm, w0, zero), w0, H)
-    vstore(k1, it + m * L, acc)
-    vstore(xp, it + m * L, fma(acc, dt, w0))
-    vstore(xp, m * L, fma(w0, dt, p0))
+    acc, dh = _bit(m, d, _row(cphi[j, 0], cphi[j, 1], 0.0, cw[j, 0], cw[j, 1], 0.0,
+                              pm, p0, zero, wm, w0, zero), w0, H)
+    vstore(k1, it + j * L, acc)
+    vstore(xp, it + j * L, fma(acc, dt, w0))
+    vstore(xp, j * L, fma(w0, dt, p0))
     vstore(k1, ih, dh)
     vstore(xp, ih, fma(dh, dt, H))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _correct(sc, law, lct, cc, mode, cphi, cw, wr, xp, held, k1, x, hdt, n):
+def _correct(m, d, xp, held, k1, x, hdt):
     """x += hdt (k1 + f(xp)) (twist rows: hdt (w + wp)), one pass over the rows."""
-    it = n * L
-    ih = 2 * n * L
-    iz = ih + L
-    ilp = iz + L
+    cphi, cw = m.cphi, m.cw
+    n = m.rows.n
+    it = m.rows.top_w * L
+    ih = m.rows.h * L
+    iz = m.rows.z * L
+    ilp = m.rows.lp * L
     zero = splat(0.0)
     p0 = vload(xp, 0)
     p1 = vload(xp, L)
     w0 = vload(xp, it)
     w1 = vload(xp, it + L)
-    acc, dz, dlp = _top(sc, cc, mode, _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2],
-                                           zero, p0, p1, zero, w0, w1), w0, vload(held, 0), vload(xp, iz),
+    acc, dz, dlp = _top(m.sc, d, _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2],
+                                      zero, p0, p1, zero, w0, w1), w0, vload(held, 0), vload(xp, iz),
                         vload(xp, ilp))
     wx = vload(x, it)
     vstore(x, it, fma(vload(k1, it) + acc, hdt, wx))
     vstore(x, 0, fma(wx + w0, hdt, vload(x, 0)))
-    if mode == CONTINUOUS:  # (held/sampled: dz = dlp = 0, so z and lp stay exactly)
+    if d.mode == CONTINUOUS:  # (held/sampled: dz = dlp = 0, so z and lp stay exactly)
         vstore(x, iz, fma(vload(k1, iz) + dz, hdt, vload(x, iz)))
         vstore(x, ilp, fma(vload(k1, ilp) + dlp, hdt, vload(x, ilp)))
     pm, p0, wm, w0 = p0, p1, w0, w1
@@ -271,38 +335,39 @@ def _correct(sc, law, lct, cc, mode, cphi, cw, wr, xp, held, k1, x, hdt, n):
         vstore(x, it + i * L, fma(vload(k1, it + i * L) + acc, hdt, wx))
         vstore(x, i * L, fma(wx + w0, hdt, vload(x, i * L)))
         pm, p0, wm, w0 = p0, p1, w0, w1
-    m = n - 1
-    acc, dh = _bit(sc, law, lct, wr, _row(cphi[m, 0], cphi[m, 1], 0.0, cw[m, 0], cw[m, 1], 0.0,
-                                          pm, p0, zero, wm, w0, zero), w0, vload(xp, ih))
-    wx = vload(x, it + m * L)
-    vstore(x, it + m * L, fma(vload(k1, it + m * L) + acc, hdt, wx))
-    vstore(x, m * L, fma(wx + w0, hdt, vload(x, m * L)))
+    j = n - 1
+    acc, dh = _bit(m, d, _row(cphi[j, 0], cphi[j, 1], 0.0, cw[j, 0], cw[j, 1], 0.0,
+                              pm, p0, zero, wm, w0, zero), w0, vload(xp, ih))
+    wx = vload(x, it + j * L)
+    vstore(x, it + j * L, fma(vload(k1, it + j * L) + acc, hdt, wx))
+    vstore(x, j * L, fma(wx + w0, hdt, vload(x, j * L)))
     vstore(x, ih, fma(vload(k1, ih) + dh, hdt, vload(x, ih)))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, row, n, nb, buf):
+def _record(m, d, x, held, rec, row, nb, buf):
     """rec[row] = (w_bit, w_top, drive torque, TOB, H) of the block's first nb lanes (see REC_COLUMNS)."""
-    it = n * L
-    ib = (2 * n - 1) * L
-    ih = 2 * n * L
+    sc, cphi, cw = m.sc, m.cphi, m.cw
+    it = m.rows.top_w * L
+    ib = m.rows.bit_w * L
+    ih = m.rows.h * L
     wt = vload(x, it)
     wb = vload(x, ib)
     H = vload(x, ih)
-    if mode == CONTINUOUS:
+    if d.mode == CONTINUOUS:
         top = _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2], splat(0.0), vload(x, 0), vload(x, L),
                    splat(0.0), wt, vload(x, it + L))
-        u = pi_law(cc, wt, -sc.ir * top, vload(x, ih + L), vload(x, ih + 2 * L))[0]
-    elif mode == PRESCRIBED:  # the drive torque the prescribed motion takes: Ir (a - (A x)_top)
+        u = pi_law(d.cc, wt, -sc.ir * top, vload(x, m.rows.z * L), vload(x, m.rows.lp * L))[0]
+    elif d.mode == PRESCRIBED:  # the drive torque the prescribed motion takes: Ir (a - (A x)_top)
         top = _row(0.0, cphi[0, 1], cphi[0, 2], 0.0, cw[0, 1], cw[0, 2], splat(0.0), vload(x, 0), vload(x, L),
                    splat(0.0), wt, vload(x, it + L))
         u = sc.ir * (vload(held, 0) - top)
     else:
         u = vload(held, 0)
     if sc.stochastic != 0.0:
-        tb = wr * vlaw(law, lct, wb, H + sc.h, True, sc.a0m)
+        tb = d.wr * vlaw(m.law, m.lc, wb, H + sc.h, True, sc.a0m)
     else:
-        tb = wr * vlaw(law, lct, wb, splat(1.0), False, 0.0)
+        tb = d.wr * vlaw(m.law, m.lc, wb, splat(1.0), False, 0.0)
     vstore(buf, 0, wb)
     vstore(buf, L, wt)
     vstore(buf, 2 * L, u)
@@ -314,35 +379,45 @@ def _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, row, n, nb, buf)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sqdt, n_chunks, n_sub, rec0, i_win,
-             ctrl_all, wmax_all, wmin_all, blow_all, rec_all, blocked):
-    """Advance blocks of LANES realizations of x_all one after the other (see :func:`advance`).
+def _advance(m, d, s, a, rec0, rec_all):
+    """Advance blocks of LANES realizations of ``a.x`` one after the other (see :func:`advance`):
+    ``m`` the :class:`StepModel`, ``d`` the :class:`Drive`, ``s`` the :class:`Schedule`, ``a`` the
+    :class:`LaneArrays`; ``rec0`` the record index before the first chunk, ``rec_all``
+    (n_chunks + 1, 5, R) the records (:data:`REC_COLUMNS` at rec0 when it is 0, then after every
+    chunk), or (0, 5, 1) for none.
 
     A block's state is copied into flat arrays (x (S L), ctrl (4 L); row i at [i L, (i + 1) L)),
     advanced, and copied back; a last, partial block is padded with copies of its last
-    realization (their results are dropped). x_all and ctrl_all are (S, R) and (4, R), or, when
-    ``blocked``, already in block order (R / L blocks, S L) and (R / L, 4 L) (:func:`to_blocks`: the
-    plug-in loop keeps them so between its calls). The Wiener increments are sqdt times the normals:
-    drawn here from the lanes' streams when ``streams`` (R, 4: seed, g, r, position) is given,
-    else read from ``z`` (R, steps, in draw order; empty when deterministic).
+    realization (their results are dropped). a.x and a.ctrl are (S, R) and (4, R), or, when
+    ``s.blocked``, already in block order (R / L blocks, S L) and (R / L, 4 L) (:func:`to_blocks`:
+    the plug-in loop keeps them so between its calls). The Wiener increments are s.sqdt times the
+    normals: drawn here from the lanes' streams when ``a.streams`` (R, 4: seed, g, r, position) is
+    given, else read from ``a.z`` (R, steps, in draw order; empty when deterministic).
     """
+    sc = m.sc
+    mode, cc = d.mode, d.cc
+    n_sub, n_chunks, i_win, blocked = m.n_sub, s.n_chunks, s.i_win, s.blocked
+    x_all, ctrl_all, z, streams = a.x, a.ctrl, a.z, a.streams
+    wmax_all, wmin_all, blow_all = a.wmax, a.wmin, a.blow
     R = wmax_all.size
-    S = x_all.shape[1] // L if blocked else x_all.shape[0]
+    S = m.rows.size
+    if (x_all.shape[1] != S * L) if blocked else (x_all.shape[0] != S):
+        raise ValueError("the state's rows are not the model's layout")
     C = ctrl_all.shape[1] // L if blocked else ctrl_all.shape[0]  # 4 + the delay line's length
     nd = C - 4
-    n = (S - 3) // 2
-    it = n * L
-    ib = (2 * n - 1) * L
-    ih = 2 * n * L
-    iz = ih + L
-    ilp = iz + L
+    it = m.rows.top_w * L
+    ib = m.rows.bit_w * L
+    ih = m.rows.h * L
+    iz = m.rows.z * L
+    ilp = m.rows.lp * L
     dt = sc.dt
     hdt = 0.5 * dt
     nu2 = sc.nu2
+    sqdt = s.sqdt
+    w_bound = s.w_bound
     gen = streams.shape[0] > 0
     noisy = gen or z.shape[1] > 0
     recording = rec_all.shape[0] > 0
-    lct = (lc[0], lc[1], lc[2], lc[3], lc[4])
     # the block's working arrays, allocated once here (separate allocations: LLVM knows they do not overlap)
     x = np.empty(S * L)
     ctrl = np.empty(C * L)
@@ -411,22 +486,22 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
                     ctrl[3 * L + r] = torque
                     held[r] = torque
             if recording and c == 0 and rec0 == 0:
-                _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, 0, n, nb, buf)
+                _record(m, d, x, held, rec, 0, nb, buf)
             if gen:
                 fill_lanes(uload(kw, 0), uload(kw, L), uload(kw, 2 * L), uload(kw, 3 * L),
                            uload(kw, 4 * L) + np.uint64(c * n_sub), n_sub, sqdt, seq, dwc)
             elif noisy:
                 for r in range(L):
                     rr = b0 + min(r, nb - 1)
-                    for s in range(n_sub):
-                        dwc[s * L + r] = sqdt * z[rr, c * n_sub + s]
-            for s in range(n_sub):
-                _predict(sc, law, lct, cc, mode, cphi, cw, wr, x, held, k1, xp, dt, n)
+                    for k in range(n_sub):
+                        dwc[k * L + r] = sqdt * z[rr, c * n_sub + k]
+            for k in range(n_sub):
+                _predict(m, d, x, held, k1, xp, dt)
                 if noisy:
-                    dw = vload(dwc, s * L)
+                    dw = vload(dwc, k * L)
                     g1 = nu2 * vload(x, ib)
                     vstore(xp, ih, fma(g1, dw, vload(xp, ih)))
-                _correct(sc, law, lct, cc, mode, cphi, cw, wr, xp, held, k1, x, hdt, n)
+                _correct(m, d, xp, held, k1, x, hdt)
                 if noisy:
                     vstore(x, ih, fma(0.5 * (g1 + nu2 * vload(xp, ib)), dw, vload(x, ih)))
             rec_i = rec0 + c + 1
@@ -434,7 +509,7 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
             for i in range(S):
                 bad = fma(vload(x, i * L), 0.0, bad)
             top = splat(0.0)
-            for i in range(n, 2 * n):
+            for i in range(m.rows.top_w, m.rows.bit_w + 1):  # the node speeds
                 top = vmax(top, vabs(vload(x, i * L)))
             for r in range(L):
                 if blow[r] < 0:
@@ -449,7 +524,7 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
                     if w < wmin[r]:
                         wmin[r] = w
             if recording:
-                _record(sc, law, lct, cc, mode, cphi, cw, wr, x, held, rec, c + 1, n, nb, buf)
+                _record(m, d, x, held, rec, c + 1, nb, buf)
         if blocked:
             for i in range(S):
                 vstore2(x_all, b0 // L, i * L, vload(x, i * L))
@@ -477,10 +552,11 @@ def _advance(sc, law, lc, cc, mode, cphi, cw, wr, w_bound, x_all, z, streams, sq
 
 
 @njit(cache=True, error_model="numpy")
-def _drift_full(sc, law, lc, cc, mode, cphi, cw, wr, x, held):
+def _drift_full(m, d, x, held):
     """dx/dt of one state x (S,): :func:`_predict` on a block with x in every lane, dt = 0."""
-    S = x.size
-    n = (S - 3) // 2
+    S = m.rows.size
+    if x.size != S:
+        raise ValueError("the state's rows are not the model's layout")
     xb = np.empty(S * L)
     hb = np.empty(L)
     for i in range(S):
@@ -490,11 +566,11 @@ def _drift_full(sc, law, lc, cc, mode, cphi, cw, wr, x, held):
         hb[r] = held[0]
     k1 = np.zeros(S * L)
     xp = np.empty(S * L)
-    _predict(sc, law, (lc[0], lc[1], lc[2], lc[3], lc[4]), cc, mode, cphi, cw, wr, xb, hb, k1, xp, 0.0, n)
+    _predict(m, d, xb, hb, k1, xp, 0.0)
     out = np.empty(S)
-    for i in range(n):
-        out[i] = x[n + i]
-    for i in range(n, S):
+    for i in range(m.rows.n):  # d phi / dt = w
+        out[i] = x[m.rows.top_w + i]
+    for i in range(m.rows.top_w, S):
         out[i] = k1[i * L]
     return out
 
@@ -503,6 +579,30 @@ def _drift_full(sc, law, lc, cc, mode, cphi, cw, wr, x, held):
 _NO_CTRL = CtrlCoeffs(0.0, 0.0, 0.0, math.inf, 0.0, 0.0, 1.0, 1.0)
 _NO_REC = np.zeros((0, len(REC_COLUMNS), 1))
 _NO_STREAMS = np.zeros((0, 4), dtype=np.uint64)
+try:  # numba's own key of a value's type (what its dispatcher computes, in C)
+    from numba._dispatcher import compute_fingerprint as _fingerprint
+except ImportError:  # pragma: no cover (another numba: every call dispatches)
+    _fingerprint = None
+_RESOLVED: dict[tuple, object] = {}  # (kernel, the caller-given values' type key) -> that overload's entry point
+
+
+def _call(kernel, key, args: tuple):  # noqa: ANN001, ANN202
+    """``kernel(*args)`` through the overload resolved for ``key`` (the types of the values in ``args``
+    a caller gives; the rest are of one type by construction): numba's type dispatch of named tuples
+    is a good part of a small call's cost."""
+    k = None
+    if _fingerprint is not None:
+        try:
+            k = (kernel, _fingerprint(key))
+        except (TypeError, ValueError, NotImplementedError):
+            k = None
+    call = _RESOLVED.get(k) if k is not None else None
+    if call is not None:
+        return call(*args)
+    out = kernel(*args)
+    if k is not None:
+        _RESOLVED[k] = kernel.get_overload(tuple(kernel.typeof_pyval(a) for a in args))
+    return out
 
 
 def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: int, *,
@@ -543,10 +643,12 @@ def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: i
         raise ValueError("advance needs C-contiguous x (S, R) and ctrl (4, R) arrays (it updates them in place)")
     z = np.zeros((R, 0)) if normals is None else normals
     st = _NO_STREAMS if streams is None else streams
-    _advance(cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL if cc is None else cc, mode, cm.cphi, cm.cw,
-             wob_n * cm.model.bit_radius_m, float(w_bound), x, z, st, math.sqrt(cm.coeffs.dt) if sqdt is None else sqdt,
-             int(n_chunks), cm.n_sub, int(rec0), int(i_win), ctrl, wmax, wmin, blow,
-             _NO_REC if rec is None else rec, False)
+    cc = _NO_CTRL if cc is None else cc
+    r = _NO_REC if rec is None else rec
+    _call(_advance, (x, ctrl, z, st, wmax, wmin, blow, r, tuple(cc)),
+          (cm.kernel, Drive(int(mode), cc, float(wob_n * cm.model.bit_radius_m)),
+           Schedule(int(n_chunks), int(i_win), math.sqrt(cm.coeffs.dt) if sqdt is None else float(sqdt), float(w_bound),
+                    False), LaneArrays(x, ctrl, z, st, wmax, wmin, blow), int(rec0), r))
 
 
 def to_blocks(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -573,20 +675,20 @@ def held_runner(cm: CompiledModel, xb: NDArray[np.float64], wob_n: float, *, ctr
     the copies between (S, R) and the step's blocks would be a good part of the cost.
     """
     R = wmax.size
-    args = (cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL, HELD, cm.cphi, cm.cw, wob_n * cm.model.bit_radius_m,
-            float(w_bound), xb, np.zeros((R, 0)) if normals is None else normals,
-            _NO_STREAMS if streams is None else streams, math.sqrt(cm.coeffs.dt), 1, cm.n_sub)
-    tail = (int(i_win), ctrlb, wmax, wmin, blow)
+    model, drive = cm.kernel, Drive(HELD, _NO_CTRL, float(wob_n * cm.model.bit_radius_m))
+    sched = Schedule(1, int(i_win), math.sqrt(cm.coeffs.dt), float(w_bound), True)
+    lanes = LaneArrays(xb, ctrlb, np.zeros((R, 0)) if normals is None else normals,
+                       _NO_STREAMS if streams is None else streams, wmax, wmin, blow)
     compiled = []  # the overload the first call resolved: later calls skip numba's type dispatch
 
     def go(rec0: int, rec: NDArray[np.float64] | None = None) -> None:
         r = _NO_REC if rec is None else rec
         if compiled and r.flags.c_contiguous and r.ndim == 3 and r.dtype == np.float64:
-            compiled[0](*args, int(rec0), *tail, r, True)
+            compiled[0](model, drive, sched, lanes, int(rec0), r)
             return
-        _advance(*args, int(rec0), *tail, r, True)
+        full = (model, drive, sched, lanes, int(rec0), r)
+        _advance(*full)
         if not compiled:
-            full = (*args, int(rec0), *tail, r, True)
             compiled.append(_advance.get_overload(tuple(_advance.typeof_pyval(a) for a in full)))
 
     return go
@@ -598,8 +700,9 @@ def drift(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, *, torque: fl
     xs = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1))
     mode = HELD if torque is not None else CONTINUOUS
     held = np.array([0.0 if torque is None else float(torque)])
-    return _drift_full(cm.coeffs, cm.law, cm.law_coeffs, _NO_CTRL if cc is None else cc, mode, cm.cphi, cm.cw,
-                       wob_n * cm.model.bit_radius_m, xs, held)
+    cc = _NO_CTRL if cc is None else cc
+    return _call(_drift_full, (xs, tuple(cc)),
+                 (cm.kernel, Drive(mode, cc, float(wob_n * cm.model.bit_radius_m)), xs, held))
 
 
 def ctrl_rows(cfg: TwinConfig) -> int:

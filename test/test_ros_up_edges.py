@@ -23,12 +23,15 @@ def test_up_with_no_controller_ever_matched_says_so_and_exits_non_zero(ros_env, 
     assert "FAULT: no controller was ever matched" in out and "internal loop's, not the controller's" in out
 
 
-def test_up_startup_timeout_out_of_range_is_one_error_line(capsys):
+@pytest.mark.parametrize("args, error", [(["--startup-timeout", "-1"], "error: --startup-timeout = -1 is outside"),
+                                         (["-p", "startup_timeout_s:=-3"], "error: startup_timeout_s must be in"),
+                                         (["-p", "startup_timeout_s:=soon"], "error: startup_timeout_s must be a number")])
+def test_up_startup_timeout_out_of_range_is_one_error_line(capsys, args, error):
     from drill_twin.cli import main
 
-    assert main(["up", "--duration", "1", "--startup-timeout", "-1"]) == 2  # before any node starts
+    assert main(["up", "--duration", "1", *args]) == 2  # before any node starts
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: --startup-timeout") and "outside" in lines[0], lines
+    assert len(lines) == 1 and lines[0].startswith(error), lines
 
 
 def test_up_record_into_an_existing_directory_is_one_error_line(tmp_path, ros_env):

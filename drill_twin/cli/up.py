@@ -339,7 +339,10 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
     _check_config(params_file, ov, controller)
     if startup_timeout_s is None:  # the plant's own parameter, when given (-p, params file), is not overridden
         given = ov.get("startup_timeout_s", load_params(params_file).get("startup_timeout_s") if params_file else None)
-        startup_timeout_s = STARTUP_TIMEOUT_S if given is None else float(given)
+        try:
+            startup_timeout_s = STARTUP_TIMEOUT_S if given is None else float(given)
+        except (TypeError, ValueError):
+            raise ConfigError(f"startup_timeout_s must be a number of seconds, got {given!r}") from None
     if not (math.isfinite(startup_timeout_s) and 0 <= startup_timeout_s <= 1e6):
         raise ConfigError(f"startup_timeout_s must be in [0, 1e6] s (0 = forever), got {startup_timeout_s}")
     if record_dir is not None and importlib.util.find_spec("drill_twin.ros.recorder_node") is None:

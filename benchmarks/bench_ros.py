@@ -75,7 +75,11 @@ def set_rt_priority(pid: int, priority: int) -> int:
     return n
 
 
-def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 0) -> dict:
+RT_PROCESSES = ("plant", "controller", "probe")
+
+
+def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 0,
+                   rt_processes: tuple[str, ...] = RT_PROCESSES) -> dict:
     from rosutil import RosProbe, start_controller, start_plant
     from std_msgs.msg import Float64
 
@@ -93,15 +97,16 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
                 start_controller({"wob_kn": 191.0}, lockstep=False, env=env) as ctrl:
             probe.spin_until(lambda: len(bit) > 0, 60.0, "the DMM stream")
             if rt_priority:  # the twin and its consumer here (the probe's DDS threads too), back after the run
-                for pid in (plant.proc.pid, ctrl.proc.pid, os.getpid()):
-                    set_rt_priority(pid, rt_priority)
+                pids = {"plant": plant.proc.pid, "controller": ctrl.proc.pid, "probe": os.getpid()}
+                for name in rt_processes:
+                    set_rt_priority(pids[name], rt_priority)
             probe.spin_for(1.0)  # start-up transient of the processes
             n0, d0 = len(bit), len(dds_rx)
             probe.spin_for(seconds)
             t = np.array(bit.t[n0:])
             td = np.array(dds_rx[d0:d0 + len(t)], dtype=float) * 1e-9
             plant.stop(signal.SIGINT)
-    if rt_priority:
+    if rt_priority and "probe" in rt_processes:
         for tid in os.listdir(f"/proc/{os.getpid()}/task"):
             try:
                 os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
@@ -115,6 +120,7 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
     gaps = iv / nominal
     return {
         "rt_priority": rt_priority,
+        "rt_processes": list(rt_processes) if rt_priority else [],
         "dds_rx_jitter_p50_ms": float(np.percentile(jd, 50)),
         "dds_rx_jitter_p99_ms": float(np.percentile(jd, 99)),
         "dds_rx_jitter_max_ms": float(jd.max()),
@@ -364,7 +370,7 @@ def side_by_side(a: argparse.Namespace) -> int:
             if a.only in (None, "lockstep"):
                 row["lockstep"] = bench_lockstep(a.sim_seconds, tree)
             if a.only in (None, "realtime"):
-                row["realtime"] = bench_realtime(a.seconds, tree, a.rt_priority)
+                row["realtime"] = bench_realtime(a.seconds, tree, a.rt_priority, a.rt_processes)
             rows[label].append(row)
             ls, rt = row.get("lockstep"), row.get("realtime")
             parts = [f"run {i + 1} {label:6s} ({tree})"]
@@ -433,8 +439,13 @@ def main() -> int:
                     help="real time: SCHED_FIFO N for every thread of the plant, the controller and the probe once "
                          "they run; the grid floor is measured at it too (root or an rtprio limit needed; default 0: "
                          "the normal policy)")
+    ap.add_argument("--rt-processes", type=lambda v: tuple(x for x in v.split(",") if x), default=RT_PROCESSES,
+                    metavar="LIST", help="which processes --rt-priority applies to, comma-separated from "
+                                         f"{','.join(RT_PROCESSES)} (default all)")
     ap.add_argument("--pingpong", type=int, default=3000, help="round trips of the DDS floor (default 3000)")
     a = ap.parse_args()
+    if set(a.rt_processes) - set(RT_PROCESSES):
+        ap.error(f"--rt-processes: choose from {', '.join(RT_PROCESSES)}")
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
     from timing import cpu_description
 
@@ -470,8 +481,9 @@ def _measure(a: argparse.Namespace) -> int:
         pp = floor_pingpong(a.pingpong)
         print(f"floor: two plain rclpy processes ping-ponging a Float64 (spin_once): {pp:.0f} round trips/s")
     if a.only in (None, "realtime"):
-        r = bench_realtime(a.seconds, rt_priority=a.rt_priority)
-        print(f"real-time (SCHED_FIFO {a.rt_priority or 'off'}), DMM 50 Hz over {r['seconds']:.1f} s ({r['samples']} samples), received in another process: "
+        r = bench_realtime(a.seconds, rt_priority=a.rt_priority, rt_processes=a.rt_processes)
+        rt = f"SCHED_FIFO {a.rt_priority} for {', '.join(a.rt_processes)}" if a.rt_priority else "SCHED_FIFO off"
+        print(f"real-time ({rt}), DMM 50 Hz over {r['seconds']:.1f} s ({r['samples']} samples), received in another process: "
               f"jitter p50/p99/max {r['rx_jitter_p50_ms']:.2f}/{r['rx_jitter_p99_ms']:.2f}/{r['rx_jitter_max_ms']:.2f} ms, "
               f"missed periods {r['rx_missed_periods']}, max gap {r['rx_max_gap_periods']:.2f} periods")
         print(f"  plant publish side: p50/p99/max {r['plant_pub_jitter_p50_ms']:.2f}/{r['plant_pub_jitter_p99_ms']:.2f}/"

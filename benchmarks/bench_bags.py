@@ -24,7 +24,6 @@ import argparse
 import sys
 import platform
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -116,8 +115,8 @@ def main() -> None:
     print(f"# cpu: {cpu_description()}")
     print(f"bench_bags: {n_msgs} Float64 messages ({ns.minutes:g} min x {len(TOPICS)} topics x {ns.rate_hz:g} Hz), "
           f".mcap {size_mb:.1f} MB, best of {ns.repeat}; python {platform.python_version()}, {platform.machine()}")
-    print(f"| reader | time [s] | messages/s | vs mcap decoded |")
-    print(f"|---|---:|---:|---:|")
+    print("| reader | time [s] | messages/s | vs mcap decoded |")
+    print("|---|---:|---:|---:|")
     for name, secs in rows:
         print(f"| {name} | {secs:.3f} | {n_msgs / secs:,.0f} | {ref / secs:.1f}x |")
 

@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ..errors import BagError, ConfigError
+    from ..errors import BagError
     from ..ros.recorder_node import run as record
 
     if Path(args.out).exists():

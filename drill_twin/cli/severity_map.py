@@ -7,7 +7,6 @@ output directory) before any simulation starts; a mistake is one ``error:`` line
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path

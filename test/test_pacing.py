@@ -30,6 +30,23 @@ def test_early_tick_steps_nothing_and_a_tick_5_percent_early_is_on_time():
     assert pacer.tick(0.9 * P, 0) == Due(0)
 
 
+def test_next_due_is_the_absolute_deadline_of_the_next_state_and_its_tick_steps_it():
+    pacer = RealtimePacer(P)
+    pacer.start(100.0, 0)
+    steps = 0
+    for k in range(1, 300):  # waking exactly at each deadline: one period each, no drift off the grid
+        now = pacer.next_due(steps)
+        assert now == pytest.approx(100.0 + k * P, abs=1e-9)
+        due = pacer.tick(now, steps)
+        assert due == Due(1)
+        steps += due.steps
+    late = pacer.next_due(steps) + 2.5 * P  # a late wake catches up; the next deadline is back on the grid
+    steps += pacer.tick(late, steps).steps
+    assert pacer.next_due(steps) == pytest.approx(100.0 + (steps + 1) * P, abs=1e-9)
+    pacer.tick(pacer.next_due(steps) + 10 * P, steps)  # far behind: a new time base
+    assert pacer.next_due(steps + 1) == pytest.approx(pacer.t0 + P)
+
+
 def test_a_late_tick_catches_up_and_counts_a_miss():
     pacer = RealtimePacer(P, max_catch_up=5)
     pacer.start(0.0, 0)

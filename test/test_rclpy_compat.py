@@ -82,3 +82,30 @@ def test_take_message_from_a_node_that_is_never_spun(node):
     raw, info = got
     assert isinstance(raw, bytes) and raw[4:12] == b"\x00\x00\x00\x00\x00\x00\x04@"  # CDR LE double 2.5
     assert int(info["source_timestamp"]) > 0  # the writer's stamp, which the recorder orders by
+
+
+def test_lean_wait_wakes_for_a_message_or_a_request_and_times_out_otherwise(node):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+    from rcl_interfaces.srv import ListParameters
+
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    sub = node.create_subscription(Float64, "compat_lean_topic", lambda _m, _i: None, qos)
+    srv = node.create_service(ListParameters, "compat_lean_srv", lambda _req, resp: resp)
+    pub = node.create_publisher(Float64, "compat_lean_topic", qos)
+    cli = node.create_client(ListParameters, "compat_lean_srv")
+    wait = compat.LeanWait(node.context, (sub,), (srv,))
+    deadline = time.monotonic() + 30.0
+    while pub.get_subscription_count() < 1 or not cli.service_is_ready():
+        assert time.monotonic() < deadline, "the probe's own endpoints never matched"
+        time.sleep(0.01)
+    assert wait.wait(0.01) == ([], False)  # nothing: the timeout
+    pub.publish(Float64(data=1.5))
+    ready, service = wait.wait(30.0)
+    assert ready == [sub] and not service
+    with sub.handle:
+        msg, info = compat.take_message(sub, False)
+    assert msg.data == 1.5 and int(info["received_timestamp"]) > 0
+    cli.call_async(ListParameters.Request())
+    ready, service = wait.wait(30.0)
+    assert ready == [] and service  # left to the executor

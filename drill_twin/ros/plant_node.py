@@ -36,8 +36,11 @@ Modes (parameter ``mode``, read-only):
   the fallback torque and the plant paces itself at real time until the controller answers
   every sample again (three in a row), then lock-step resumes. Replies received before the
   sample they would answer was published are discarded (``unsolicited_replies``).
-- ``realtime``: a steady-clock timer at the control rate steps with the latest command,
-  then publishes; no command for ``watchdog_timeout_s`` trips the fallback. A late tick
+- ``realtime``: the loop sleeps to each period's absolute deadline on the steady clock
+  (waking only for a command or a parameter request, on a wait set of just those), steps
+  with the latest command, then publishes; no command for ``watchdog_timeout_s`` trips the
+  fallback. The cyclic garbage collector is kept out of the periods (what exists at the start
+  is frozen, the loop collects once a second just after a tick). A late tick
   steps every period that is due (sim time stays on wall time; up to 5, beyond that sim
   time slips and ``slipped_periods`` counts it); each such tick is a deadline miss.
 
@@ -71,7 +74,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration as RosDuration
-from rclpy.executors import Executor
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time as RosTime
@@ -90,9 +93,10 @@ from ..runtime.lockstep import (FIRST_RESEND_S, AckBudget, ConflictHold, Lockste
                                 unsolicited)
 from ..runtime.warm import kernel_signatures, warm_twin
 from ..runtime.pacing import MAX_CATCH_UP, MonitorBatcher, RealtimePacer
+from ..runtime.rtsched import QuietGC
 from ..runtime.supervisor import (COMMANDS, DEFAULT_MAX_SPEED_REF_RAD_S, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS,
                                   Supervisor, SupervisorSettings, command_topic, write_summary)
-from .compat import drive_own_ros_time
+from .compat import LeanWait, drive_own_ros_time, take_message
 from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_QOS, NodeParam, PeriodStats, accept,
                      build_config, declare_node_params, declare_schema_params, diag_array, diag_status, live_values,
                      reject, run_node, spin_once)
@@ -254,7 +258,6 @@ class PlantNode(Node):
         self._wall0 = time.monotonic()
         self._wall_end: float | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timer = None
         self._hold_timer = None
         self._pacer = RealtimePacer(self.period_s, MAX_CATCH_UP)
         self.unacked_topics: list[str] = []
@@ -400,8 +403,6 @@ class PlantNode(Node):
     def _on_fault(self) -> None:
         self._publish_diagnostics()
         self._write_summary()
-        if self._timer is not None:
-            self._timer.cancel()
         self._hold_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
     def report(self) -> dict[str, Any]:
@@ -626,13 +627,48 @@ class PlantNode(Node):
         self._last_cmd_wall = time.monotonic()
         self._pacer.start(time.monotonic(), 0)  # wall time of state 0 of this time base
         self._wall0 = self._pacer.t0
-        self._timer = self.create_timer(self.period_s, self._tick, clock=self._steady)
-        self._spin_until(ex, lambda: self.finished or self.fault is not None, None, 0.1)
+        with QuietGC() as quiet:
+            self._pace(ex, quiet)
         if self.fault is not None and not self.finished:
             return self._hold(ex)
         self._wall_end = time.monotonic()
         self._await_acks(self.get_parameter("ack_timeout_s").value)
         return 1 if self.fault is not None else 0
+
+    def _pace(self, ex: Executor, quiet: QuietGC) -> None:
+        """The real-time loop: sleep to the next state's absolute deadline (runtime.pacing), waking only
+        for a command (taken and handled here) or a service request (left to the executor), then tick.
+        After each tick, with the DMM sample out: once a second a full executor round (QoS events,
+        anything else the node holds) and the loop's cyclic-garbage collection (runtime.rtsched)."""
+        pacer, tw, sub = self._pacer, self.twin, self.sub_cmd
+        wait = LeanWait(self.context, (sub,), tuple(self.services))
+        per_second = max(1, int(round(1.0 / self.period_s)))
+        ticks = 0
+        while not (self.finished or self.fault is not None):
+            rem = pacer.next_due(tw.steps) - time.monotonic()
+            if rem > 0:
+                if not rclpy.ok(context=self.context):
+                    raise ExternalShutdownException()
+                try:
+                    ready, service = wait.wait(rem)
+                except (KeyboardInterrupt, ExternalShutdownException):
+                    raise
+                except Exception:
+                    if not rclpy.ok(context=self.context):
+                        raise ExternalShutdownException() from None
+                    raise
+                if ready:
+                    with sub.handle:
+                        while (got := take_message(sub, False)) is not None:
+                            self._on_cmd(*got)
+                if service:
+                    spin_once(self, ex, 0.0)
+                continue
+            self._tick()
+            ticks += 1
+            if ticks % per_second == 0:
+                spin_once(self, ex, 0.0)
+                quiet.collect()
 
     def _tick(self) -> None:
         """Step as many periods as wall time says are due (catching up at most ``MAX_CATCH_UP``: runtime.pacing)."""
@@ -659,7 +695,6 @@ class PlantNode(Node):
                 return
             if self._done():
                 sup.finish()
-                self._timer.cancel()
                 self._publish_outputs(final=True)
                 if self.fault is not None:
                     self._write_summary()

@@ -1,11 +1,11 @@
 """ROS-free timing state machines of the plant, each with an injected clock (times are passed in).
 
-- :class:`RealtimePacer`: how many control periods a real-time tick must step (and when sim
-  time is let slip rather than race to catch up);
+- :class:`RealtimePacer`: when the next real-time tick is due (an absolute deadline), how many
+  control periods it must step (and when sim time is let slip rather than race to catch up);
 - :class:`MonitorBatcher`: the ``twin/monitor`` rows buffered between batches, a batch every
   ``period_s`` of wall time, buffering only while someone reads them.
 
-``plant_node`` wires them to its timer and publishers; ``test/test_pacing.py`` drives them with
+``plant_node`` wires them to its loop and publishers; ``test/test_pacing.py`` drives them with
 made-up times, without DDS.
 """
 
@@ -44,6 +44,11 @@ class RealtimePacer:
     def start(self, now: float, steps: int = 0) -> None:
         """State ``steps`` is now (the clock starts)."""
         self.t0, self.step0 = float(now), int(steps)
+
+    def next_due(self, steps: int) -> float:
+        """Wall time at which state ``steps + 1`` is due (the loop's next absolute deadline; a tick
+        then steps at least one period)."""
+        return self.t0 + (steps + 1 - self.step0) * self.period_s
 
     def tick(self, now: float, steps: int) -> Due:
         """The tick at wall time ``now``, with ``steps`` periods stepped so far."""

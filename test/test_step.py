@@ -238,9 +238,9 @@ def test_the_step_reads_its_rows_from_the_state_layout():
         step.drift(cm, x[:, 0], cfg.wob_n, torque=0.0)
 
 
-def test_arrays_of_another_kind_take_their_own_overload_with_the_same_bits():
-    """advance() reuses the overload its arrays' types resolved (numba's type key of them): a strided
-    normals array must not take the one compiled for contiguous arrays, and gives the same bits."""
+def test_strided_normals_give_the_same_bits():
+    """advance() copies a strided normals array to the layout its overload was compiled for (no
+    second compile of the step) and gives the same bits as the contiguous array."""
     from drill_twin.core import step
 
     cfg = replace(_cfg("stiff", rate_hz=100.0), stochastic=TABLE3)
@@ -258,6 +258,34 @@ def test_arrays_of_another_kind_take_their_own_overload_with_the_same_bits():
         return x, rec, blow
 
     plain = go(np.ascontiguousarray(z[:, ::2]))
+    assert np.isfinite(plain[0]).all() and plain[1][-1].any()
     for other in (go(z[:, ::2]), go(np.ascontiguousarray(z[:, ::2]))):  # strided, then contiguous again
         for a, b in zip(plain, other):
             assert a.tobytes() == b.tobytes()
+
+
+def test_the_resolved_overload_cache_keys_on_every_given_type():
+    """The small-call shortcut (step._call) reuses an overload by numba's type key of the values
+    given: values of another type or layout must resolve, and run, their own overload."""
+    import numba
+
+    from drill_twin.core import step
+
+    @numba.njit
+    def probe(a, out):
+        for i in range(out.size):
+            out[i] = a[i] * 2 + (0.5 if a.flags.c_contiguous else 0.25)
+
+    base = np.arange(8.0)
+    outs = []
+    for a in (base, base[::2].copy(), base[::2], base.astype(np.float32)):
+        out = np.zeros(4)
+        step._call(probe, (a, out), (a, out))
+        outs.append(out)
+    assert outs[0].tolist() == [0.5, 2.5, 4.5, 6.5]
+    assert outs[1].tolist() == [0.5, 4.5, 8.5, 12.5]
+    assert outs[2].tolist() == [0.25, 4.25, 8.25, 12.25]  # strided: not the contiguous overload
+    assert outs[3].tolist() == outs[0].tolist() and len(probe.overloads) == 3  # float32: its own overload
+    again = np.zeros(4)
+    step._call(probe, (base[::2], again), (base[::2], again))  # from the cache now
+    assert again.tolist() == outs[2].tolist()

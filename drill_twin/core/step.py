@@ -641,7 +641,8 @@ def advance(cm: CompiledModel, x: NDArray[np.float64], wob_n: float, n_chunks: i
         raise ValueError("give normals or streams, not both")
     if not (x.flags.c_contiguous and ctrl.flags.c_contiguous):
         raise ValueError("advance needs C-contiguous x (S, R) and ctrl (4, R) arrays (it updates them in place)")
-    z = np.zeros((R, 0)) if normals is None else normals
+    # (read-only: a strided or other-dtype normals array is copied once rather than compiled for)
+    z = np.zeros((R, 0)) if normals is None else np.ascontiguousarray(normals, dtype=np.float64)
     st = _NO_STREAMS if streams is None else streams
     cc = _NO_CTRL if cc is None else cc
     r = _NO_REC if rec is None else rec

@@ -7,7 +7,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv browser demo test test-fast test-parallel bench clean
+.PHONY: venv browser demo test test-fast test-serial bench clean
 
 venv: $(STAMP)
 
@@ -39,10 +39,12 @@ PORTABLE_TESTS := test/test_simd.py test/test_normals.py test/test_step.py test/
 HASWELL_FEATURES := +64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+cx8,+f16c,+fma,+fxsr,+lzcnt,+mmx,+movbe,+pclmul,+popcnt,+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,+xsave,-avx512f
 
 # `drill-twin warm` first: after a pull that changed the core the kernels compile here (about a
-# minute), not inside the first test that starts a node; with a warm cache it takes a second or two
+# minute), not inside the first test that starts a node; with a warm cache it takes a second or two.
+# The suite runs on two worker processes, a test file at a time each (pytest-xdist --dist loadfile),
+# each worker in a ROS domain of its own (test/conftest.py), so their graphs never meet.
 test: venv browser
 	$(VENV)/bin/drill-twin warm
-	$(PY) -m pytest -q -p no:cacheprovider test
+	$(PY) -m pytest -q -p no:cacheprovider -n 2 --dist loadfile test
 	NUMBA_CPU_NAME=generic $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
 	NUMBA_CPU_NAME=haswell NUMBA_CPU_FEATURES=$(HASWELL_FEATURES) $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
 
@@ -51,11 +53,10 @@ test-fast: venv
 	$(VENV)/bin/drill-twin warm
 	$(PY) -m pytest -q -p no:cacheprovider -n 2 -m "(unit or numerics) and not slow" test
 
-# the whole suite on two worker processes, a test file each at a time, each worker in a ROS
-# domain of its own (docs/testing.md): faster, and a busier machine; CI runs `make test`
-test-parallel: venv browser
+# the whole suite in one process, one test after the other (`make test` runs it on two workers)
+test-serial: venv browser
 	$(VENV)/bin/drill-twin warm
-	$(PY) -m pytest -q -p no:cacheprovider -n 2 --dist loadfile test
+	$(PY) -m pytest -q -p no:cacheprovider test
 
 bench: venv
 	$(PY) benchmarks/bench_core.py

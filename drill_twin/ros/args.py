@@ -35,6 +35,9 @@ def add_play_args(p: argparse.ArgumentParser) -> None:
                    help="stop S seconds after the bag's first message (default: at its end)")
     p.add_argument("--wait-s", type=float, default=2.0,
                    help="wait up to this for subscribers on every played topic before starting [s] (default 2)")
+    p.add_argument("--wait-for", action="append", default=[], metavar="TOPIC",
+                   help="start as soon as TOPIC (a played topic, by its bag or remapped name; repeatable) has a "
+                        "subscriber, whatever the other topics have, waiting up to --wait-s for it")
     p.add_argument("--ack-timeout-s", type=float, default=30.0, metavar="S",
                    help="at the end, wait up to this for every subscriber to acknowledge the last messages [s] "
                         "(default 30)")

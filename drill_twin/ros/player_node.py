@@ -15,7 +15,10 @@
   reliable, volatile, keep-last ``queue_depth``.
 * Before the first message the player waits up to ``--wait-s`` (default 2 s) until every
   played topic has a subscriber, since DDS discovery takes time and the first messages
-  would otherwise be lost.
+  would otherwise be lost. ``--wait-for TOPIC`` (repeatable) waits for those topics only:
+  playback starts once each has a subscriber (up to ``--wait-s``), so a reader of some topics
+  gets them from the first message however long discovery takes; the other topics' messages
+  that went to no one are reported.
 * The end of the bag (without ``--loop``): the player waits until every matched subscriber
   has acknowledged every message (up to ``--ack-timeout-s``, default 30 s; a topic whose
   readers did not is named in a ``warning:`` line), so the last message is not lost with
@@ -73,7 +76,8 @@ class PlayerNode(Node):
 
     def __init__(self, bag: RawMessages, *, rate: float = 1.0, remap: dict[str, str] | None = None,
                  loop: bool = False, clock: bool = False, wait_s: float = 2.0, queue_depth: int = 1000,
-                 node_name: str = "player", ack_timeout_s: float = 30.0) -> None:
+                 node_name: str = "player", ack_timeout_s: float = 30.0,
+                 wait_for: Sequence[str] = ()) -> None:
         super().__init__(node_name)
         if not rate > 0:
             raise ConfigError(f"--rate must be > 0, got {rate}")
@@ -101,6 +105,14 @@ class PlayerNode(Node):
                 self.pubs.append(None)
                 continue
             self.pubs.append(self.create_publisher(cls, name, _qos_for(t, queue_depth)))
+        self.wait_for: list[int] = []  # indices of the topics --wait-for names
+        for w in wait_for:
+            hits = [i for i, t in enumerate(bag.topics) if self.pubs[i] is not None and w.lstrip("/") in
+                    (t.name.lstrip("/"), remap.get(t.name.lstrip("/"), t.name).lstrip("/"), self.names[i].lstrip("/"))]
+            if not hits:
+                raise ConfigError(f"--wait-for {w}: not a played topic; played: "
+                                  f"{', '.join(n for n, p in zip(self.names, self.pubs) if p is not None)}")
+            self.wait_for.extend(i for i in hits if i not in self.wait_for)
         if skipped and all(p is None for p in self.pubs):
             raise DrillTwinError(f"nothing to play from {bag.path}: {'; '.join(skipped)}")
         for what in skipped:
@@ -118,10 +130,17 @@ class PlayerNode(Node):
         yet: a reader of only some topics gets its topics from the first message."""
         deadline = time.monotonic() + self.wait_s
         pubs = [p for p in (*self.pubs, self.clock_pub) if p is not None]
+        if self.wait_for:
+            pubs = [self.pubs[i] for i in self.wait_for]
         while rclpy.ok(context=self.context):
             if all(p.get_subscription_count() > 0 for p in pubs):
                 return True
             now = time.monotonic()
+            if self.wait_for:
+                if now >= deadline:
+                    return False
+                time.sleep(0.02)
+                continue
             if now >= deadline:
                 unmatched = [p for p in pubs if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
                 if not unmatched or now >= deadline + 10.0:
@@ -214,7 +233,7 @@ def run(ns: argparse.Namespace, ros_args: Sequence[str]) -> int:
 
     def build() -> PlayerNode:
         return PlayerNode(bag, rate=ns.rate, remap=remap, loop=ns.loop, clock=ns.clock, wait_s=ns.wait_s,
-                          ack_timeout_s=ack)
+                          ack_timeout_s=ack, wait_for=getattr(ns, "wait_for", ()))
 
     def body(node: PlayerNode, executor: Any) -> int:
         node.play()

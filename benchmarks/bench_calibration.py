@@ -40,7 +40,7 @@ def scatter(gen, n: int, minutes: float) -> None:
 
     from drill_twin.config import TABLE3, BitRockParams
     from drill_twin.core.bitrock import friction_shape
-    from drill_twin.core.calibration import calibrate, prepare_log
+    from drill_twin.calibration import calibrate, prepare_log
 
     truth = {"a0": TABLE3.a0m, "a1": 0.4687, "a2": 8.0031, "a3": 4.2250, "nu1": TABLE3.nu1, "nu2": TABLE3.nu2,
              "a0m": TABLE3.a0m}
@@ -78,7 +78,7 @@ def main() -> None:
     from drill_twin import topics
     from drill_twin.cli import main as cli
     from drill_twin.cli.calibrate import read_log
-    from drill_twin.core.calibration import calibrate
+    from drill_twin.calibration import calibrate
     from drill_twin.io.bags import read_float_series, write_float_bag
 
     spec = importlib.util.spec_from_file_location("make_sample_bags", ROOT / "bags" / "make_sample_bags.py")
@@ -140,7 +140,7 @@ def law_fits(repeat: int) -> None:
 
     from drill_twin.config import BitRockParams
     from drill_twin.core.bitrock import LAW_BOUNDS, bit_torque
-    from drill_twin.core.calibration import bin_tob, fit_law, prepare_log
+    from drill_twin.calibration import bin_tob, fit_law, prepare_log
 
     cols = np.genfromtxt(ROOT / "bags" / "rig_lab_log.csv", delimiter=",", skip_header=1)
     t, w, tob, wob = cols[:, 0] * 1e-3, cols[:, 1] * np.pi / 30, cols[:, 2], cols[:, 3]

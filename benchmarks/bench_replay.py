@@ -51,7 +51,7 @@ def main() -> None:
     assert spec.loader is not None
     spec.loader.exec_module(gen)
     from drill_twin.config import BitRockParams
-    from drill_twin.core.calibration.identify import equation_error_fit, identify_string
+    from drill_twin.calibration.identify import equation_error_fit, identify_string
 
     cols = gen.make_surface_log()
     t = cols["Time [ms]"] * 1e-3

@@ -406,6 +406,6 @@ def test_plant_node_loads_the_calibrated_file(good: dict, tmp_path: Path, ros_en
 
 
 def test_calibrator_imports_no_rclpy() -> None:
-    code = ("import sys, drill_twin.core.calibration, drill_twin.cli.calibrate, drill_twin.calibration_report\n"
+    code = ("import sys, drill_twin.calibration, drill_twin.cli.calibrate, drill_twin.calibration.report\n"
             "assert 'rclpy' not in sys.modules, [m for m in sys.modules if 'rcl' in m]\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

@@ -1,4 +1,4 @@
-"""Calibration math (drill_twin.core.calibration) on synthetic arrays with known answers.
+"""Calibration math (drill_twin.calibration) on synthetic arrays with known answers.
 
 Each test builds data whose exact parameters are known (the bit-rock curve itself, an
 exact Ornstein-Uhlenbeck path) and checks the estimate against a stated tolerance: exact
@@ -15,7 +15,7 @@ import pytest
 
 from drill_twin.config import TABLE3, BitRockParams, StochasticParams, twin_config
 from drill_twin.core.bitrock import friction_shape
-from drill_twin.core.calibration import (
+from drill_twin.calibration import (
     EQ19_BOUNDS,
     BinnedCurve,
     LogData,
@@ -347,7 +347,7 @@ LAW_TRUTH = {
 def test_level_coefficients_scale_the_whole_law(law: str) -> None:
     """Eq. 31's level ratio multiplies LEVEL_COEFFS[law]: that must scale bit_torque itself by m."""
     from drill_twin.core.bitrock import bit_torque
-    from drill_twin.core.calibration import scale_level
+    from drill_twin.calibration import scale_level
 
     p = LAW_TRUTH[law]
     w = np.linspace(-3.0, 30.0, 301)
@@ -358,7 +358,7 @@ def test_level_coefficients_scale_the_whole_law(law: str) -> None:
 @pytest.mark.parametrize("law", sorted(LAW_TRUTH))
 def test_each_law_is_recovered_from_its_exact_curve(law: str) -> None:
     from drill_twin.core.bitrock import LAW_COEFFS, bit_torque
-    from drill_twin.core.calibration import fit_law
+    from drill_twin.calibration import fit_law
 
     p = LAW_TRUTH[law]
     w = np.linspace(0.3, 12.0 if law != "eq5" else 27.0, 99)
@@ -387,7 +387,7 @@ def test_auto_selects_the_generating_law(law: str) -> None:
 
 def test_a_coefficient_on_its_bound_is_named_with_the_cause() -> None:
     from drill_twin.core.bitrock import bit_torque
-    from drill_twin.core.calibration import fit_law
+    from drill_twin.calibration import fit_law
 
     # a Stribeck-shaped curve (peak at rest) with Eq. 5: a1 runs to its bound trying to make a step
     w = np.linspace(0.3, 12.0, 99)

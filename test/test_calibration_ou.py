@@ -20,7 +20,7 @@ from scipy.signal import butter, lfilter
 
 from drill_twin.config import TABLE3, BitRockParams, StochasticParams
 from drill_twin.core.bitrock import bit_torque
-from drill_twin.core.calibration import fit_stochastic, prepare_log
+from drill_twin.calibration import fit_stochastic, prepare_log
 
 OMEGA = 4.0 * math.pi
 R_BIT = 0.108
@@ -112,7 +112,7 @@ def test_non_ou_fluctuation_is_flagged_with_the_spread(kind: str) -> None:
 
 
 def test_decimate_hz_fits_at_the_chosen_rate() -> None:
-    from drill_twin.core.calibration import calibrate
+    from drill_twin.calibration import calibrate
 
     dt = 1e-3
     rng = np.random.default_rng(8)

@@ -185,7 +185,7 @@ def daq_columns() -> tuple[np.ndarray, ...]:
 def test_equation_error_is_not_biased_by_the_sensor_filters(daq_columns: tuple[np.ndarray, ...]) -> None:
     """The common zero-phase low-pass keeps the fit within 3 % on the DAQ's columns, closer than a
     regression on the raw columns (no common filter), which the sensors' unequal filters bias."""
-    from drill_twin.core.calibration.identify import equation_error_fit
+    from drill_twin.calibration.identify import equation_error_fit
 
     gen = _generator()
     k_true, j_true = gen.RIG["k_shaft_nm_rad"], gen.RIG["j_disk_kg_m2"]
@@ -203,7 +203,7 @@ def test_equation_error_holds_with_five_times_the_noise(daq_columns: tuple[np.nd
     """Five times the DAQ's noise added (0.1 rad/s on both speeds, 0.2 N m on the TOB): the filtered
     fit stays within 5 % and explains the acceleration (R^2 > 0.99), where the raw regression's
     R^2 falls under 0.3 (the noise's derivative swamps it)."""
-    from drill_twin.core.calibration.identify import equation_error_fit
+    from drill_twin.calibration.identify import equation_error_fit
 
     gen = _generator()
     t, wt, wb, tob = daq_columns
@@ -234,7 +234,7 @@ def test_a_long_string_is_identified_as_its_first_mode() -> None:
     fit's sqrt(k / J) is the string's first fixed-top mode within 2 % (k is then the mode's modal
     stiffness, above the static 1 / sum(1 / k_e), and J its modal inertia)."""
     from drill_twin.config import load_twin_config
-    from drill_twin.core.calibration.identify import equation_error_fit
+    from drill_twin.calibration.identify import equation_error_fit
     from drill_twin.core.simulate import simulate
     from drill_twin.core.string import build_model, modal_analysis
 

@@ -159,14 +159,20 @@ def test_executors_are_generic():
 
 
 def test_the_layers_point_down():
-    """The CLI is the top layer: nothing under ros/, core/, io/, maps/, view/ or runtime/ imports
-    drill_twin.cli; the core imports no ROS, I/O or maps module; the map store draws no figure."""
+    """The CLI is the top layer: nothing under ros/, core/, io/, maps/, view/, runtime/ or calibration/
+    imports drill_twin.cli; the core imports no ROS, I/O or maps module and no calibration report; the
+    calibration's numerics (all but its report) import no ROS, I/O, maps or plotting; the map store draws
+    no figure."""
     bad = []
-    for sub in ("ros", "core", "io", "maps", "view", "runtime"):
+    for sub in ("ros", "core", "io", "maps", "view", "runtime", "calibration"):
         for path in sorted((PKG / sub).rglob("*.py")):
             mod = _module_name(path)
             for t in _imports(path):
-                if t.startswith("drill_twin.cli") or (sub == "core" and t.split(".")[1] in ("ros", "io", "maps", "view")):
+                top = t.split(".")[1] if t.startswith("drill_twin.") else t.split(".")[0]
+                if (t.startswith("drill_twin.cli")
+                        or (sub == "core" and (top in ("ros", "io", "maps", "view") or t == "drill_twin.calibration.report"))
+                        or (sub == "calibration" and path.name != "report.py"
+                            and top in ("ros", "io", "maps", "view", "rclpy", "matplotlib"))):
                     bad.append(f"{mod} -> {t}")
     assert bad == []
     store = _imports(PKG / "maps" / "store.py")

@@ -25,7 +25,7 @@ import numpy as np
 from .. import topics
 from ..config import config_dir, load_params, twin_config
 from ..core.bitrock import LAWS
-from ..core.calibration import (MAX_RMS, MIN_SAMPLES, CalibrationResult, LogData, calibrate, parse_window, prepare_log,
+from ..calibration import (MAX_RMS, MIN_SAMPLES, CalibrationResult, LogData, calibrate, parse_window, prepare_log,
                                 validation_runs)
 from ..errors import BagError, CalibrationError, ConfigError
 from ..io.units import UNITS  # unit name -> exact factor to SI, per quantity (the table of docs/calibration.md)
@@ -322,7 +322,7 @@ def resolve_rig(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any
 
 
 def _print_result(res: CalibrationResult) -> None:
-    from ..core.calibration import fmt_force, fmt_torque
+    from ..calibration import fmt_force, fmt_torque
 
     d, s = res.deterministic, res.stochastic
     ss = res.stick_slip
@@ -363,7 +363,7 @@ def _print_result(res: CalibrationResult) -> None:
 
 
 def _validation_text(runs: Any, string_file: str) -> str:
-    from ..calibration_report import validation_table
+    from ..calibration.report import validation_table
 
     head = (f"validation: the calibrated twin of {string_file} (continuous controller)" if string_file else
             "validation: the calibrated twin of the PACKAGED field string (continuous controller)")
@@ -469,7 +469,7 @@ def run(args: argparse.Namespace) -> int:
                 print("warning: the identified twin, driven by the logged top speed, does not reproduce the stick-slip "
                       f"log within tolerance: {', '.join(rv.failed)} (the law, the damping, several modes?)")
         if args.report:
-            from ..calibration_report import write_report
+            from ..calibration.report import write_report
 
             paths = write_report(res, args.report, steady_run=runs[-1] if runs and st is not None else None,
                                  runs=runs if args.validate else ())
@@ -510,7 +510,7 @@ def run(args: argparse.Namespace) -> int:
 def _identify(args: argparse.Namespace, ss: LogData, res: CalibrationResult, r_bit: float) -> tuple[Any, np.ndarray]:
     """Read the stick-slip log's top speed (and torque) onto its samples and identify the string;
     returns the identification and the top speed [rad/s] on the log's samples."""
-    from ..core.calibration.identify import identify_string
+    from ..calibration.identify import identify_string
     from ..io.bags import read_float_series
     from ..io.units import UNITS as SI
 
@@ -573,7 +573,7 @@ def _write_identified(ident: Any, r_bit: float, path: Path, base: dict[str, Any]
     import yaml
 
     from ..core.bitrock import rest_stiffness
-    from ..core.calibration.identify import string_yaml
+    from ..calibration.identify import string_yaml
 
     data = string_yaml(ident.k, ident.J, ident.c, r_bit)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .. import topics
-from ..core.calibration import parse_window
+from ..calibration import parse_window
 from ..core.severity import SEVERE
 from ..errors import BagError, ConfigError
 from ..io.units import UNITS

@@ -13,7 +13,7 @@ that motion takes, ``Ir (a - (A x)_top)`` with ``a`` the slope of the speed at t
 what a drive's torque signal would show.
 
 Several replays run side by side as lanes of one call (each its own start state and speed
-profile, one WOB for all): the output-error fit of :mod:`~drill_twin.core.calibration.identify`
+profile, one WOB for all): the output-error fit of :mod:`~drill_twin.calibration.identify`
 uses that for its segments.
 """
 
@@ -216,7 +216,7 @@ def replay_top_speed(cfg: TwinConfig, t_s: FloatArray, w_top_rad_s: FloatArray, 
 @dataclass(frozen=True)
 class ReplayValidation:
     """A log next to the twin replayed along its top speed, over the last ``window_s`` seconds:
-    ``rows`` as :func:`~drill_twin.core.calibration.compare_stats` gives them, ``verdict`` True when
+    ``rows`` as :func:`~drill_twin.calibration.compare_stats` gives them, ``verdict`` True when
     every row that applies is within its tolerance; ``result`` the replay."""
 
     result: SimResult
@@ -242,7 +242,7 @@ def validate_replay(cfg: TwinConfig, t_s: FloatArray, w_top_rad_s: FloatArray, t
     the logged bit speed (``t_bit_s``, ``w_bit_rad_s``, same time base) with the twin's over the last
     ``window_s`` (default half the replay, at most 60 s): severity, stick-slip period (spectral peak),
     bit-speed mean and std, time stuck, on the tolerances of ``calibrate --validate``."""
-    from .calibration import bit_speed_stats, compare_stats, sticks
+    from ..calibration import bit_speed_stats, compare_stats, sticks
 
     tb, wb = np.asarray(t_bit_s, float), np.asarray(w_bit_rad_s, float)
     w_bit0 = float(np.interp(float(np.asarray(t_s, float)[0]), tb, wb))

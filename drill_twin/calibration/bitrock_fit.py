@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import differential_evolution, least_squares
 
-from ...config import BitRockParams
-from ...errors import CalibrationError
-from ..bitrock import LAW_BOUNDS, LAW_COEFFS, LAWS, bit_torque
+from ..config import BitRockParams
+from ..errors import CalibrationError
+from ..core.bitrock import LAW_BOUNDS, LAW_COEFFS, LAWS, bit_torque
 
 __all__ = [
     "EQ19_BOUNDS",

@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import BlowUpError, CalibrationError
+from ..errors import BlowUpError, CalibrationError
 from .conditioning import LogData, bit_speed_stats
 
 __all__ = ["TOLERANCES", "ValidationRun", "validation_runs", "compare_stats"]
@@ -107,8 +107,8 @@ def validation_runs(result: Any, base_params: Mapping[str, object] | None = None
     from its end state (the paper's start) with seeds ``seed, seed + 1, ...`` (one run
     when the calibration is deterministic). ``base_params`` are the twin's flat parameters
     (the user's string, inertia, gains); the calibrated ones are laid over them."""
-    from ...config import twin_config
-    from ..simulate import simulate
+    from ..config import twin_config
+    from ..core.simulate import simulate
 
     if realizations < 1:
         raise CalibrationError(f"need at least one validation realization, got {realizations}")

@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ...config import BitRockParams, StochasticParams
-from ...errors import CalibrationError
-from ..bitrock import bit_torque
+from ..config import BitRockParams, StochasticParams
+from ..errors import CalibrationError
+from ..core.bitrock import bit_torque
 from .conditioning import LogData
 
 __all__ = [

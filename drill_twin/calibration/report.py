@@ -25,8 +25,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .core.calibration import CalibrationResult, ValidationRun, fmt_force, fmt_torque
-from .errors import CalibrationError
+from .pipeline import CalibrationResult
+from .text import fmt_force, fmt_torque
+from .validation import ValidationRun
+from ..errors import CalibrationError
 
 __all__ = ["summary_text", "validation_table", "write_report", "psd", "write_fit_csv"]
 
@@ -148,7 +150,7 @@ def write_report(res: CalibrationResult, out_dir: str | os.PathLike[str], steady
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .core.bitrock import bit_torque
+    from ..core.bitrock import bit_torque
 
     out = Path(out_dir)
     try:

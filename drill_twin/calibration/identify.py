@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import CalibrationError
+from ..errors import CalibrationError
 
 __all__ = ["EquationErrorFit", "OutputErrorFit", "TopInertiaFit", "StringIdentification", "equation_error_fit",
            "output_error_fit", "top_inertia_fit", "identify_string", "string_yaml", "default_lowpass_hz",
@@ -345,7 +345,7 @@ def top_inertia_fit(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, tob_n
 # --------------------------------------------------------------------------- output error
 def _two_node(k: float, J: float, c: float, ir: float, r_bit_m: float):  # noqa: ANN202  (StringConfig)
     """The identified chain as a :class:`~drill_twin.config.StringConfig` (see :func:`string_yaml`)."""
-    from ...config import Section, StringConfig
+    from ..config import Section, StringConfig
 
     d = string_yaml(k, J, c, r_bit_m)
     s = d["sections"][0]
@@ -370,10 +370,10 @@ def output_error_fit(t_s: FloatArray, w_top: FloatArray, w_bit: FloatArray, tob_
     """
     from scipy.optimize import least_squares
 
-    from ..bitrock import rest_stiffness
-    from ..replay import replay_lanes, replay_start_state, top_speed_grid
-    from ..step import compile_model
-    from ..string import build_model
+    from ..core.bitrock import rest_stiffness
+    from ..core.replay import replay_lanes, replay_start_state, top_speed_grid
+    from ..core.step import compile_model
+    from ..core.string import build_model
 
     dt_log = _check(t_s, w_top, w_bit, tob_nm)
     fs = 1.0 / dt_log

@@ -7,11 +7,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...errors import CalibrationError
-from ..bitrock import LAW_COEFFS
-from .conditioning import STICK_FRACTION, LogData, fmt_force, log_severity, sticks
+from ..errors import CalibrationError
+from ..core.bitrock import LAW_COEFFS
+from .conditioning import STICK_FRACTION, LogData, log_severity, sticks
 from .bitrock_fit import MAX_RMS, DeterministicFit, bin_tob, fit_bitrock, scale_level
 from .ou_fit import StochasticFit, fit_stochastic
+from .text import fmt_force
 
 __all__ = ["CalibrationResult", "calibrate", "RPM_RANGE", "MU_RANGE", "STEADY_SEVERITY_MAX"]
 

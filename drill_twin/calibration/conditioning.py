@@ -18,7 +18,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from ...errors import CalibrationError
+from ..errors import CalibrationError
+from .text import fmt_torque
 
 __all__ = [
     "MIN_SAMPLES",
@@ -34,8 +35,6 @@ __all__ = [
     "sticks",
     "bit_speed_stats",
     "stick_slip_period_s",
-    "fmt_torque",
-    "fmt_force",
     "RATE_MAX_HZ",
 ]
 
@@ -51,16 +50,6 @@ RATE_MIN_HZ = 5.0
 NanPolicy = Literal["refuse", "skip"]
 Sign = Literal["auto", "+1", "-1"]
 FloatArray = NDArray[np.float64]
-
-
-def fmt_torque(nm: float, digits: int = 3) -> str:
-    """A torque with a unit that suits its scale: N m for a lab rig, kN m for a field string."""
-    return f"{nm / 1e3:.{digits}g} kN m" if abs(nm) >= 1e4 else f"{nm:.{digits}g} N m"
-
-
-def fmt_force(n: float, digits: int = 3) -> str:
-    """A force in N below 10 kN, else kN."""
-    return f"{n / 1e3:.{digits}g} kN" if abs(n) >= 1e4 else f"{n:.{digits}g} N"
 
 
 @dataclass(frozen=True)

@@ -48,14 +48,14 @@ def _file(tmp_path: Path, name: str, text: str | bytes) -> str:
 @pytest.fixture
 def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     """Any simulation started is a failure: input errors must come first."""
-    import drill_twin.cli.simulate as sim_cli
+    import drill_twin.core.simulate as sim_core  # (the simulate command imports it when it runs)
     import drill_twin.maps as maps
 
     def boom(*a: object, **k: object) -> None:  # pragma: no cover - only called on failure
         raise AssertionError("work started before the input was checked")
 
     monkeypatch.setattr(maps, "compute_point", boom)
-    monkeypatch.setattr(sim_cli, "simulate", boom)
+    monkeypatch.setattr(sim_core, "simulate", boom)
 
 
 # --------------------------------------------------------------------------- simulate: flags

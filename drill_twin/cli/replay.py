@@ -17,8 +17,6 @@ from typing import Any
 import numpy as np
 
 from .. import topics
-from ..calibration import parse_window
-from ..core.severity import SEVERE
 from ..errors import BagError, ConfigError
 from ..io.units import UNITS
 from .common import MAX_DURATION_S, PLOT_SUFFIXES, case_config, check_number, check_out_file, write_sim_csv
@@ -83,6 +81,8 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.controller is not None or args.control_rate_hz is not None:
         sys.stderr.write("warning: --controller and --control-rate-hz are ignored in a replay: the top drive follows "
                          "the logged speed\n")
+    from ..calibration import parse_window
+
     win = parse_window(args.log_window, "--log-window")
     top = _read(bag, args.top_speed_topic, True)
     if len(top) < 2:
@@ -163,6 +163,8 @@ def run_replay(args: argparse.Namespace) -> int:
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
     else:
+        from ..core.severity import SEVERE
+
         print(f"replay of {bag} ({args.top_speed_topic}, {res.t[-1]:.4g} s, mean {omega * 30 / math.pi:.4g} rpm, WOB "
               f"{out['wob']}): severity {res.severity:.3f} over the last {window:.4g} s "
               f"({'stick-slip' if res.severity > SEVERE else 'no severe stick-slip'})")

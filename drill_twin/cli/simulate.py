@@ -7,8 +7,6 @@ import json
 import sys
 from dataclasses import asdict
 
-from ..core.severity import SEVERE
-from ..core.simulate import simulate
 from ..errors import ConfigError
 from .common import (MAX_DURATION_S, PLOT_SUFFIXES, add_case_args, case_config, check_number, check_out_file,
                      check_param_flag, write_sim_csv)
@@ -80,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration {args.duration:g} s is shorter than one control period "
                           f"({cfg.controller.control_period_s:g} s)")
     from ..core.plugin import is_plugin, probe
+    from ..core.severity import SEVERE
+    from ..core.simulate import simulate
 
     probe(args.controller, cfg)  # a bad plug-in is one error line before the run
     from ..core.plugin import start_warning

@@ -107,6 +107,7 @@ REAL = ("a0", "a1", "a2", "a3", "nu1", "nu2", "a0m")
 
 
 # --------------------------------------------------------------------------- good input
+@pytest.mark.slow
 def test_recovers_known_parameters_and_file_loads_everywhere(reference: dict, reference_file: Path) -> None:
     # a near noise-free sweep: what is left is the bias of averaging over 0.27 rad/s wide
     # intervals where the curve bends hardest (peak at 1/sqrt(a3) = 0.49 rad/s). It moves the
@@ -132,6 +133,7 @@ def test_recovers_known_parameters_and_file_loads_everywhere(reference: dict, re
     assert cfg.stochastic.a0m == pytest.approx(reference["a0m"])
 
 
+@pytest.mark.slow
 def test_stochastic_file_option_reads_output(reference: dict, good: dict, tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "c.yaml"
@@ -140,6 +142,7 @@ def test_stochastic_file_option_reads_output(reference: dict, good: dict, tmp_pa
     assert sp.nu1 == pytest.approx(reference["nu1"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["sqlite3", "mcap-file", "ros1", "float32"])
 def test_every_format_gives_the_same_result(fmt: str, arrays: dict, reference: dict, tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str]) -> None:
@@ -200,6 +203,7 @@ def test_nominal_rpm_option(good: dict, reference: dict, tmp_path: Path, capsys:
     assert got["nu2"] == pytest.approx(reference["nu2"] * reference["calibration.rpm"] / 240, rel=OPT_REL)
 
 
+@pytest.mark.slow
 def test_report_and_validate(good: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, rep = tmp_path / "c.yaml", tmp_path / "report"
     rc = main(["calibrate", "--stick-slip", str(good["ss"]), "--steady", str(good["st"]), "--out", str(out),

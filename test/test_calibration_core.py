@@ -314,6 +314,7 @@ def _base_logs() -> tuple[LogData, LogData]:
     return _BASE["ss"], _BASE["st"]
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(which=st.sampled_from(["ss", "st"]), field=st.sampled_from(["w", "tob", "t"]),
        idx=st.lists(st.integers(0, 1999), min_size=1, max_size=50),
@@ -370,6 +371,7 @@ def test_each_law_is_recovered_from_its_exact_curve(law: str) -> None:
         assert f.coeffs[k] == pytest.approx(getattr(p, k), rel=1e-3, abs=1e-6), k
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law", sorted(LAW_TRUTH))
 def test_auto_selects_the_generating_law(law: str) -> None:
     from drill_twin.core.bitrock import bit_torque

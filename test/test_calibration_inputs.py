@@ -83,6 +83,7 @@ def one_error(rc: int, err: str, out: Path) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_eq5_on_a_static_friction_log_fails_naming_bound_and_law(lab: dict, tmp_path: Path,
                                                                  capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "c.yaml"
@@ -293,6 +294,7 @@ def test_bag_import_warns_on_a_time_unit_slip(tmp_path: Path, capsys: pytest.Cap
     assert "warning:" in text and "--time-unit ms" in text and "1 Hz" in text
 
 
+@pytest.mark.slow
 def test_residual_above_max_rms_is_refused(lab: dict, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "c.yaml"
     rc, _o, err = run(capsys, out, "--stick-slip", str(lab["ok"]), "--law", "linear", "--bit-radius-m", "0.025",

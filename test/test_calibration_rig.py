@@ -61,6 +61,7 @@ def calibrated(rig_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple
     return out, buf.getvalue(), rep
 
 
+@pytest.mark.slow
 def test_shipped_log_is_what_the_generator_makes(tmp_path: Path) -> None:
     gen = _generator()
     assert CSV.stat().st_size < 2_000_000

@@ -16,6 +16,7 @@ def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([*EXE, *args], capture_output=True, text=True, timeout=120, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_json_severity_and_outputs(tmp_path):
     r = _run("simulate", "--controller", "stiff", "--rpm", "120", "--wob-kn", "245", "--duration", "40",
              "--json", "--plot", str(tmp_path / "p.png"), "--csv", str(tmp_path / "t.csv"))
@@ -27,6 +28,7 @@ def test_json_severity_and_outputs(tmp_path):
     assert lines[0].startswith("t_s,bit_speed_rad_s") and len(lines) == 4002
 
 
+@pytest.mark.slow
 def test_stochastic_seeded_json_is_reproducible():
     a = _run("simulate", "--duration", "10", "--stochastic", "table3", "--seed", "3", "--json")
     b = _run("simulate", "--duration", "10", "--stochastic", "table3", "--seed", "3", "--json")

@@ -46,6 +46,7 @@ def _reference(tr) -> np.ndarray:
     return np.array(ref)
 
 
+@pytest.mark.slow
 def test_bunched_speed_stamps_pair_by_index(log, tmp_path):
     """A loaded lock-step recorder bunches a topic's stamps; the plant's torque has one sample more (its
     last state's). The i-th torque still goes with the i-th speed, timed by the steady torque stamps."""
@@ -63,6 +64,7 @@ def test_bunched_speed_stamps_pair_by_index(log, tmp_path):
     np.testing.assert_allclose(a[:, 1:], _reference(tr), rtol=1e-8, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_csv_and_bag_are_the_core_estimate(log, tmp_path):
     bag, tr = log
     out = tmp_path / "est"
@@ -98,6 +100,7 @@ def test_user_mistakes_get_one_line(log, tmp_path, args, needle):
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
+@pytest.mark.slow
 def test_an_existing_estimate_is_not_overwritten(log, tmp_path):
     bag, _ = log
     (tmp_path / "e").mkdir()
@@ -107,6 +110,7 @@ def test_an_existing_estimate_is_not_overwritten(log, tmp_path):
     assert (tmp_path / "e" / "estimate.csv").read_text() == "keep\n"
 
 
+@pytest.mark.slow
 def test_a_log_from_rest_starts_once_the_drive_runs(log, tmp_path):
     """The log starts with the string at rest: the filter (whose prior is a running twin) waits for the
     top drive to reach half the set speed, and says so; a drive that never turns is an error."""

@@ -106,6 +106,7 @@ def test_las_bag_records_the_units(las_bag: Path) -> None:
     assert topic_units(las_bag) == {"/dmm/bit_speed": "rpm", "/dmm/tob": "ft.lbf", "/dmm/wob": "lbf"}
 
 
+@pytest.mark.slow
 def test_worked_example_from_las_matches_the_csv_path(las_bag: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     csv_bag = tmp_path / "csv_bag"
@@ -139,6 +140,7 @@ def test_a_flag_that_contradicts_the_file_is_an_error(las_bag: Path, tmp_path: P
     assert "contradicts" not in err
 
 
+@pytest.mark.slow
 def test_two_logs_in_different_recorded_units(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The paper's sample logs, the stick-slip one recorded in rpm / kft.lbf / klbf, the steady
     one in SI: no unit flag, the fit of the SI pair, and the file says which unit each log had."""

@@ -46,6 +46,7 @@ def _try_all(path: Path) -> None:
         assert out is not None
 
 
+@pytest.mark.slow
 @FUZZ
 @given(which=st.sampled_from(["plain", "zstd", "rosbags"]), data=st.data())
 def test_fuzz_truncate_and_flip(tmp_path: Path, seeds: dict[str, bytes], which: str, data: st.DataObject) -> None:

@@ -81,6 +81,7 @@ def test_the_generator_keeps_the_shipped_columns() -> None:
     assert set(gen.SURFACE_HEADER) <= set(b)
 
 
+@pytest.mark.slow
 def test_identified_string_recovers_the_rig(identified: tuple[Path, str]) -> None:
     from drill_twin.core.string import build_model
 
@@ -142,6 +143,7 @@ def test_identified_file_runs_in_up(identified: tuple[Path, str], ros_env: dict[
     assert res.exit_code == 0 and res.report is not None and res.report["complete"], res
 
 
+@pytest.mark.slow
 def test_without_top_torque_the_rig_inertia_is_kept_with_a_warning(surface_bag: Path, tmp_path: Path) -> None:
     out = tmp_path / "no_torque.yaml"
     rc, text, err = run_cli("calibrate", "--stick-slip", str(surface_bag), *TOPICS, "--identify-string", *SURFACE,
@@ -182,6 +184,7 @@ def daq_columns() -> tuple[np.ndarray, ...]:
     return t[m], -cols["Top Speed [rpm]"][m] * k, -cols["Bit Speed [rpm]"][m] * k, -cols["Torque on Bit [N m]"][m]
 
 
+@pytest.mark.slow
 def test_equation_error_is_not_biased_by_the_sensor_filters(daq_columns: tuple[np.ndarray, ...]) -> None:
     """The common zero-phase low-pass keeps the fit within 3 % on the DAQ's columns, closer than a
     regression on the raw columns (no common filter), which the sensors' unequal filters bias."""
@@ -217,6 +220,7 @@ def test_equation_error_holds_with_five_times_the_noise(daq_columns: tuple[np.nd
     assert ee.r2 > 0.99 and raw.r2 < 0.3
 
 
+@pytest.mark.slow
 def test_calibrate_validate_replays_the_identified_rig(surface_bag: Path, tmp_path: Path) -> None:
     """With --validate, the identified twin is run both ways beside the log: under its controller
     and driven by the logged top speed; both reproduce the stick-slip window."""
@@ -248,6 +252,7 @@ def test_a_long_string_is_identified_as_its_first_mode() -> None:
     assert ee.k > 1.0 / np.sum(1.0 / model.stiffness) and ee.r2 > 0.99
 
 
+@pytest.mark.slow
 def test_without_drawings_the_identified_twin_replays_the_log(surface_bag: Path, tmp_path: Path) -> None:
     """No rig file at all (the issue's case: no geometry known): the log's operating point is written,
     a step that resolves the rig at the log's WOB, a warning that the packaged drive gains do not suit

@@ -63,6 +63,7 @@ def _run(tmp: Path, name: str, spec: MapSpec, **kw) -> bytes:
     return (tmp / name / "severity.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_same_seed_same_map_on_every_executor(tmp_path):
     """Serial, 2 local processes and a real Dask LocalCluster on loopback: byte-equal CSVs."""
     from distributed import LocalCluster
@@ -121,6 +122,7 @@ def test_deterministic_blowup_is_reported_not_averaged(tmp_path):
     assert row[2] == "nan" and row[-2] == "0" and row[-1] == "4"
 
 
+@pytest.mark.slow
 def test_one_run_per_directory(tmp_path):
     """A second run (e.g. a --resume started while the first still runs) is refused."""
     import subprocess

@@ -69,6 +69,7 @@ def test_unwritable_out_dir(tmp_path, capsys, no_work):
     assert rc == 2 and err.count("\n") == 1 and "not writable" in err
 
 
+@pytest.mark.slow
 def test_console_script_exit_code(tmp_path):
     r = subprocess.run([sys.executable, "-m", "drill_twin", "severity-map", *QUICK, "--rpm", "9:1:3",
                         "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)

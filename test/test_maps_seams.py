@@ -149,6 +149,7 @@ def test_cli_start_modes_match_the_spec():
     assert START_MODES == SPEC
 
 
+@pytest.mark.slow
 def test_executors_are_generic():
     """Any picklable function runs on each executor (e.g. a plug-in controller's task)."""
     from drill_twin.maps.executors import run_tasks

@@ -116,6 +116,7 @@ def test_cli_bad_plugin_is_one_error_line_exit_2(bad_file, tmp_path, capsys, cmd
     assert len(err) == 1 and err[0].startswith("error: plug-in") and "expected (3,)" in err[0]
 
 
+@pytest.mark.slow
 def test_cli_map_with_the_example_plugin_on_two_workers(tmp_path):
     """The plug-in path through the CLI and spawned worker processes (a file path, loaded there)."""
     src = tmp_path / "my_pi.py"

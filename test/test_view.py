@@ -183,6 +183,7 @@ def test_page_and_assets_are_self_contained(dashboard):
         assert not re.search(rb"https?://|//cdn|@import|fonts\.google", body), name  # no asset from elsewhere
 
 
+@pytest.mark.slow
 def test_events_stream_and_read_only(dashboard):
     view, srv = dashboard
     _feed(view, np.arange(20) * 0.02, np.full(20, 12.0), wall0=__import__("time").monotonic())

@@ -89,9 +89,6 @@ def _pair(speed, torque, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..core.estimation import EnsembleEstimator, EstimatorConfig, can_join
-    from ..io.bags import read_float_series, write_float_bag
-
     check_number("--start-s", args.start_s, 0.0, None, "s")
     check_number("--members", args.members, 2, 4096)
     out = Path(args.out)
@@ -107,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
         cfg = replace(cfg, stochastic=load_stochastic(args.stochastic))
     elif cfg.stochastic is None:
         cfg = replace(cfg, stochastic=load_stochastic("table3"))
+    from ..core.estimation import EnsembleEstimator, EstimatorConfig, can_join  # (after the checks: a mistake is quick)
+    from ..io.bags import read_float_series, write_float_bag
+
     series = read_float_series(args.bag, [args.top_speed_topic, args.top_torque_topic])
     t_ns, w_top, torque, period = _pair(series[args.top_speed_topic], series[args.top_torque_topic], cfg.dt_s)
     t_s = (t_ns - t_ns[0]) * 1e-9

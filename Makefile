@@ -7,7 +7,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv browser demo test test-fast test-serial bench clean
+.PHONY: venv browser demo test test-fast test-serial portable-generic portable-haswell bench clean
 
 venv: $(STAMP)
 
@@ -45,7 +45,14 @@ HASWELL_FEATURES := +64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+cx8,+f16c,+fma,+fx
 test: venv browser
 	$(VENV)/bin/drill-twin warm
 	$(PY) -m pytest -q -p no:cacheprovider -n 2 --dist loadfile test
+	$(MAKE) --no-print-directory -j2 --output-sync=target portable-generic portable-haswell
+
+# the two portable reruns side by side (each compiles the kernels for its CPU: one core each);
+# each one's output comes out whole when it ends
+portable-generic: venv
 	NUMBA_CPU_NAME=generic $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
+
+portable-haswell: venv
 	NUMBA_CPU_NAME=haswell NUMBA_CPU_FEATURES=$(HASWELL_FEATURES) $(PY) -m pytest -q -p no:cacheprovider -m numerics $(PORTABLE_TESTS)
 
 # unit and numerics tests that are not marked slow: no DDS, no browser; on two worker processes

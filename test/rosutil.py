@@ -64,7 +64,7 @@ class NodeProcess:
 
     def __init__(self, module: str, params: Mapping[str, Any] | None = None, *, args: Sequence[str] = (),
                  ros_args: Sequence[str] = (), namespace: str | None = None, env: Mapping[str, str] | None = None,
-                 name: str | None = None) -> None:
+                 name: str | None = None, cwd: str | os.PathLike[str] | None = None) -> None:
         self.name = name or module.rsplit(".", 1)[-1]
         cmd = [PY, "-m", module, *args, "--ros-args"]
         for k, v in (params or {}).items():
@@ -74,8 +74,10 @@ class NodeProcess:
             cmd += ["-r", f"__ns:={namespace}"]
         self.cmd = cmd
         self._log = tempfile.NamedTemporaryFile(prefix=f"{self.name}_", suffix=".log", delete=False)
+        # ``cwd``: where the process starts; ``python -m`` imports from there first (with PYTHONPATH
+        # in ``env``, a node can run a copy of the package)
         self.proc = subprocess.Popen(cmd, env=loopback_env(env), stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True, cwd=cwd)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

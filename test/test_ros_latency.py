@@ -83,27 +83,6 @@ def test_a_second_sim_time_twin_in_one_domain_refuses_to_start(tmp_path, ros_env
     assert "another sim-time source publishes /clock" in rep["fault"] and rep["steps"] == 0
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(900)  # two cold compiles of every kernel on 2 cores: minutes on a loaded machine
-def test_a_realtime_run_from_a_cold_kernel_cache_compiles_before_its_clock_starts(tmp_path, ros_env):
-    """A fresh numba cache (NUMBA_CACHE_DIR empty): every kernel is compiled before the handshake, none
-    inside the run, so the first period is not a minute late."""
-    cache = tmp_path / "numba_cache"
-    cache.mkdir()
-    env = {"NUMBA_CACHE_DIR": str(cache)}
-    summary = tmp_path / "summary.json"
-    with RosProbe() as probe:
-        torque = probe.collect("top_drive/torque")
-        probe.collect("dmm/bit_speed")  # so the plant can await this probe: every sample must reach it
-        with start_controller(lockstep=False, env=env) as c, \
-                start_plant({"mode": "realtime", "duration_s": 1.0, "summary_path": str(summary),
-                             "startup_timeout_s": 600.0, "await_subscriber": probe.node.get_name()},
-                            env=env) as plant:  # the controller compiles too
-            probe.spin_until(lambda: not plant.alive(), 600.0, "the cold-cache real-time run to end", procs=[plant, c])
-            assert plant.wait(10) == 0, plant.output()
-            rep = json.loads(summary.read_text())
-            probe.spin_until(lambda: len(torque) == rep["steps"] + 1, 10.0, "every top_drive/torque sample")
-            assert "kernels ready in" in plant.output() and "kernels ready in" in c.output()
-    assert any(cache.rglob("*.nbi")), "the cache was not cold: nothing was compiled into it"
-    assert rep["kernels_after_start"] == 0 and rep["fault"] is None and rep["rejected_commands"] == 0
-    assert rep["steps"] == 100
+# A real-time run from a cold kernel cache (every kernel compiled before the clock starts) is
+# test_kernel_cache.py's: its edited copy of the package is that cold cache, so one compile serves
+# both that test and the stale-cache one.

@@ -99,6 +99,7 @@ def passes(s: dict[str, float]) -> bool:
     return s["rms"] <= RMS_MAX and s["cover"] >= COVER_MIN and s["severity_error"] <= SEVERITY_TOL
 
 
+@pytest.mark.slow
 def test_weaker_rock_the_filter_passes_the_bar():
     """Rock x 0.8: the rig drills smoothly where the nominal model predicts stick-slip."""
     s = judged(0.8)
@@ -109,6 +110,7 @@ def test_weaker_rock_the_filter_passes_the_bar():
     assert s["rock_factor"] < 0.9, s  # it found the rock weaker
 
 
+@pytest.mark.slow
 def test_stronger_rock_the_filter_passes_the_bar():
     """Rock x 1.2: severe stick-slip. Measured RMS 1.41-1.49 rad/s over filter seeds 0-3 (seed 0, this
     test: 1.48), 95-96 % within 2 std, severity within 0.011; the open-loop forecast 6.5 rad/s. Most of
@@ -126,6 +128,7 @@ def test_stronger_rock_the_filter_passes_the_bar():
     assert 1.1 < s["rock_factor"] < 1.35, s
 
 
+@pytest.mark.slow
 def test_real_surface_sensors_weaker_rock():
     """The surface as a rig logs it: the torque through a 30 ms first-order sensor lag with 1 % noise,
     the top speed with coloured (AR(1), 0.2 s) noise of 0.05 rad/s. The bar still holds."""
@@ -146,6 +149,7 @@ def test_real_surface_sensors_weaker_rock():
     assert passes(s), s
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rock", [0.8, 1.2])
 def test_the_open_loop_forecast_fails_the_same_test(rock):
     """The same members driven by the measured torque, no update: the test must reject it."""
@@ -154,6 +158,7 @@ def test_the_open_loop_forecast_fails_the_same_test(rock):
     assert o["rms"] > 3 * RMS_MAX, o
 
 
+@pytest.mark.slow
 def test_a_wrong_law_degrades_without_diverging():
     """Stribeck truth (static friction, the largest torque at rest), Eq. 5 model."""
     s = judged(1.0, "stribeck")
@@ -173,6 +178,7 @@ def _short_run(seed: int, n: int = 200) -> np.ndarray:
                      for k in range(k0 + 1, k0 + 1 + n)])
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers():
     a, b, c = _short_run(5), _short_run(5), _short_run(6)
     np.testing.assert_array_equal(a, b)  # the same compiled step and numpy on the same inputs
@@ -235,6 +241,7 @@ def test_a_deterministic_model_is_refused():
         EnsembleEstimator(replace(model_config(), stochastic=None), EstimatorConfig(members=8), PERIOD_S)
 
 
+@pytest.mark.slow
 def test_the_core_imports_no_rclpy():
     code = "import sys, drill_twin.core.estimation; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -65,6 +65,7 @@ def test_the_stamp_covers_every_file_the_step_inlines():
             "core/state.py"} <= names
 
 
+@pytest.mark.slow
 def test_the_stamp_changes_with_an_inlined_file(tmp_path: Path):
     pkg = tmp_path / "drill_twin"
     shutil.copytree(Path(drill_twin.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))

@@ -106,6 +106,8 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
             t = np.array(bit.t[n0:])
             td = np.array(dds_rx[d0:d0 + len(t)], dtype=float) * 1e-9
             plant.stop(signal.SIGINT)
+            # why the watchdog tripped, if it did: the plant's own lines (its log goes with the process)
+            watchdog = [line.strip() for line in plant.output().splitlines() if "watchdog:" in line]
     if rt_priority and "probe" in rt_processes:
         for tid in os.listdir(f"/proc/{os.getpid()}/task"):
             try:
@@ -137,6 +139,7 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
         "plant_missed_periods": rep["dmm_missed_periods"],
         "plant_late_commands": rep["late_commands"],
         "plant_watchdog_trips": rep["watchdog_trips"],
+        "plant_watchdog_lines": watchdog,
         "report": rep,
         "loadavg_before": load0,
         "loadavg_after": os.getloadavg(),
@@ -280,12 +283,16 @@ def soak(runs: int, seconds: float) -> dict:
         rep = r["report"]
         row = {"floor_p99_ms": fl["floor_late_p99_ms"], "dmm_p99_ms": r["rx_jitter_p99_ms"],
                "fault": rep["fault"], "rejected": rep["rejected_commands"], "watchdog_trips": rep["watchdog_trips"],
-               "late": rep["late_commands"], "bridged": rep.get("bridged_periods"), "handovers": rep.get("handovers")}
+               "late": rep["late_commands"], "bridged": rep.get("bridged_periods"), "handovers": rep.get("handovers"),
+               "slipped": rep.get("slipped_periods"), "deadline_misses": rep.get("deadline_misses"),
+               "watchdog": r["plant_watchdog_lines"]}
         rows.append(row)
         print(f"  soak run {i + 1}: floor p99 {row['floor_p99_ms']:.2f} ms, DMM p99 {row['dmm_p99_ms']:.2f} ms "
               f"({row['dmm_p99_ms'] / row['floor_p99_ms']:.2f}x), fault {row['fault']}, rejected {row['rejected']}, "
               f"watchdog trips {row['watchdog_trips']}, late {row['late']}, bridged {row['bridged']}, "
-              f"hand-overs {row['handovers']}", flush=True)
+              f"hand-overs {row['handovers']}, slipped {row['slipped']}", flush=True)
+        for line in row["watchdog"]:
+            print(f"    plant: {line}", flush=True)
     return {"runs": rows, "faults": sum(r["fault"] is not None for r in rows),
             "rejected": sum(r["rejected"] for r in rows), "watchdog_trips": sum(r["watchdog_trips"] for r in rows),
             "median_ratio_to_floor": float(np.median([r["dmm_p99_ms"] / r["floor_p99_ms"] for r in rows]))}

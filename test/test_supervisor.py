@@ -217,6 +217,124 @@ def test_a_controller_gone_silent_is_a_watchdog_trip_even_after_a_lateness_hand_
         assert sup.watchdog_trips == 1 and sup.fallback_active and sup.degraded is None, late_first
 
 
+class _RealtimeLoop:
+    """The plant node's real-time loop on a fake wall clock: each tick steps one period with the
+    supervisor's silence, then publishes the next sample (its wall time to the supervisor); the
+    controller (drill_twin's PI) answers a sample ``answer_s`` after it went out, or not at all."""
+
+    def __init__(self, sup, timeout_s=0.2, answer_s=0.001):
+        self.sup, self.timeout_s, self.answer_s = sup, timeout_s, answer_s
+        self.ctrl = make_controller(sup.cfg)
+        self.t = 100.0  # [s] the fake wall clock
+        self.pending: list[tuple[float, float]] = []  # replies on their way: (arrival, torque)
+        self.publish()
+
+    def publish(self, answered=True):
+        self.sup.begin_sample(self.t)
+        if answered:
+            self.pending.append((self.t + self.answer_s, self.ctrl.update(self.sup.twin.top_speed, self.sup.period_s)))
+
+    def receive(self):
+        """Take every reply that has arrived by now (the node drains them before each tick)."""
+        while self.pending and self.pending[0][0] <= self.t:
+            wall, u = self.pending.pop(0)
+            self.sup.offer(u, "A", wall)
+
+    def tick(self, answered=True, stall_s=0.0):
+        """Wait one period (plus a stall of the plant's own), take the replies, step, publish."""
+        self.t += self.sup.period_s + stall_s
+        self.receive()
+        if stall_s:  # the pacer: sim time slipped by the stall (its periods given up)
+            self.sup.excuse(round(stall_s / self.sup.period_s) * self.sup.period_s)
+        assert self.sup.step(self.sup.realtime_command(self.sup.silence(self.t), self.timeout_s, True))
+        self.publish(answered)
+
+
+def test_a_stall_of_the_plant_itself_with_every_sample_answered_is_no_silence():
+    """1 s of the plant stopped (descheduled, a GC pause, SIGSTOP; 5x the watchdog's timeout), every
+    sample it published answered: no trip. The time since the last reply (1 s) would have tripped."""
+    sup, logs = _sup(fallback="hold")
+    loop = _RealtimeLoop(sup)
+    for _ in range(50):
+        loop.tick()
+    loop.t += 0.002
+    loop.receive()
+    assert sup.silence(loop.t) == 0.0  # every published sample answered
+    loop.t += 1.0  # the plant stops (its last sample's reply already taken) ...
+    assert sup.silence(loop.t) == 0.0  # ... and nothing it published waits for an answer
+    loop.tick()
+    for _ in range(50):
+        loop.tick()
+    assert sup.watchdog_trips == 0 and not sup.fallback_active and sup.bridged_periods == 0
+    assert not any("watchdog" in t for _, t in logs)
+
+
+def test_a_stall_of_the_plant_before_it_publishes_is_no_silence():
+    """The plant stops for 1 s after taking a reply, before publishing the next sample: when it wakes,
+    its new sample is unanswered for no time at all (a bridged period, no trip)."""
+    sup, _ = _sup(fallback="hold")
+    loop = _RealtimeLoop(sup)
+    for _ in range(50):
+        loop.tick()
+    loop.t += 0.002
+    loop.receive()  # the last reply taken
+    assert sup.step(sup.realtime_command(sup.silence(loop.t), 0.2, True))
+    loop.t += 1.0  # stopped inside its tick: the sample of state k goes out 1 s late
+    loop.publish()
+    # the next tick at once: its reply (1 ms away) is not there yet
+    assert 0.0 <= sup.silence(loop.t) < 1e-9
+    assert sup.step(sup.realtime_command(sup.silence(loop.t), 0.2, True))
+    assert sup.watchdog_trips == 0 and sup.bridged_periods == 1
+    loop.publish()
+    for _ in range(50):
+        loop.tick()
+    assert sup.watchdog_trips == 0 and not sup.fallback_active
+
+
+def test_a_stall_of_the_plant_with_a_reply_on_its_way_is_excused():
+    """The plant stops for 1 s just after publishing a sample; the reply reaches it after it woke (its
+    own middleware was stopped too). The slipped periods are the plant's own: no silence of the
+    controller's; without the excuse the sample would look unanswered for 1 s."""
+    sup, _ = _sup(fallback="hold")
+    loop = _RealtimeLoop(sup)
+    for _ in range(50):
+        loop.tick()
+    loop.answer_s = 1.005 + loop.sup.period_s
+    loop.tick()  # publishes the sample whose reply is on its way through the stall
+    loop.answer_s = 0.001
+    assert sup.silence(loop.t + 1.0) > 0.9  # unexcused, 1 s of silence
+    loop.tick(stall_s=1.0)  # the reply is not there yet: a bridged period, no trip
+    assert sup.watchdog_trips == 0 and sup.bridged_periods == 1
+    for _ in range(50):
+        loop.tick()
+    assert sup.watchdog_trips == 0 and not sup.fallback_active
+
+
+def test_a_controller_silent_after_a_sample_trips_the_watchdog_as_before():
+    """Samples go out on time, no reply comes: the watchdog trips once the oldest unanswered sample
+    is older than the timeout, with its message; the first reply after it answers every sample."""
+    sup, logs = _sup(fallback="hold")
+    loop = _RealtimeLoop(sup)
+    for _ in range(50):
+        loop.tick()
+    trip_at = None
+    loop.publish(answered=False)  # the controller is gone from here on
+    loop.pending.clear()
+    for k in range(40):
+        loop.tick(answered=False)
+        if sup.watchdog_trips and trip_at is None:
+            trip_at = k
+    # the unanswered sample went out one period before the first silent tick: 0.2 s later, the trip
+    assert sup.watchdog_trips == 1 and sup.fallback_active and trip_at in (19, 20, 21), trip_at
+    assert any(lvl == "warning" and "watchdog: no torque_cmd for 0.2" in t for lvl, t in logs)
+    assert sup.silence(loop.t) > 0.3  # still silent: the record keeps the oldest
+    sup.begin_sample(loop.t)  # a sample sent again keeps its first time
+    assert sup.silence(loop.t) > 0.3
+    sup.offer(1000.0, "A", loop.t)  # a restarted controller answers the latest sample: all answered
+    assert sup.silence(loop.t + 5.0) == 0.0
+    assert sup.realtime_command(0.0, 0.2, True) == 1000.0 and not sup.fallback_active
+
+
 def test_blow_up_is_a_fault():
     """50 Hz sampling is unstable for the stiff gains (KP dt / Ir = 2.67 > 2): the run must fault."""
     sup, logs = _sup({"control_rate_hz": 50.0, "wob_kn": 245.0})

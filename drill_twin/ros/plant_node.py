@@ -38,9 +38,11 @@ Modes (parameter ``mode``, read-only):
   sample they would answer was published are discarded (``unsolicited_replies``).
 - ``realtime``: the loop sleeps to each period's absolute deadline on the steady clock
   (waking only for a command or a parameter request, on a wait set of just those), steps
-  with the latest command, then publishes; no command for ``watchdog_timeout_s`` trips the
-  fallback. The cyclic garbage collector is kept out of the periods (what exists at the start
-  is frozen, the loop collects once a second just after a tick). A late tick
+  with the latest command, then publishes; a sample left unanswered for ``watchdog_timeout_s``
+  trips the fallback (the plant's own stalls do not count: the supervisor's ``silence``; before
+  each tick the replies already received are taken). The cyclic garbage collector is kept out
+  of the periods (what exists at the start is frozen, the loop collects once a second just
+  after a tick). A late tick
   steps every period that is due (sim time stays on wall time; up to 5, beyond that sim
   time slips and ``slipped_periods`` counts it); each such tick is a deadline miss.
 
@@ -250,7 +252,6 @@ class PlantNode(Node):
         self._t_pub_wall = 0.0
         self._lockstep = Lockstep(time.monotonic, g("startup_timeout_s"), self.sup.command_topic.rsplit("/", 1)[-1],
                                   FIRST_RESEND_S, log=self._log)
-        self._last_cmd_wall = 0.0
         self._conflict_reported = False
         self._rtt: deque[float] = deque(maxlen=5000)
         self.dmm_stats = PeriodStats(1.0 / cfg.dmm_rate_hz)
@@ -334,8 +335,7 @@ class PlantNode(Node):
             return
         gid = info.get("publisher_gid") if isinstance(info, dict) else None
         writer = bytes(gid["data"]) if isinstance(gid, dict) and gid.get("data") else None
-        self.sup.offer(msg.data, writer)
-        self._last_cmd_wall = time.monotonic()
+        self.sup.offer(msg.data, writer, time.monotonic())
         if self.sup.conflict is not None and not self._conflict_reported:
             self._report_conflict()
 
@@ -397,7 +397,7 @@ class PlantNode(Node):
         """Publish top_drive/speed of the current state (a new sample: earlier replies no longer count)."""
         self._t_pub_ns = time.time_ns()
         self._t_pub_wall = time.monotonic()
-        self.sup.begin_sample()
+        self.sup.begin_sample(self._t_pub_wall)
         self.pub_speed.publish(Float64(data=self.twin.top_speed))
 
     def _on_fault(self) -> None:
@@ -624,7 +624,7 @@ class PlantNode(Node):
             if not self._await(ex, ReplyWait(time.monotonic, None if t == 0 else t), conflicts=False):
                 self.get_logger().warning(f"no reply to the first top_drive/speed sample within {t:g} s: starting anyway")
         # the clock starts when the controller has answered once, as a drive is enabled
-        self._last_cmd_wall = time.monotonic()
+        self.sup.watch_from(time.monotonic())
         self._pacer.start(time.monotonic(), 0)  # wall time of state 0 of this time base
         self._wall0 = self._pacer.t0
         with QuietGC() as quiet:
@@ -664,6 +664,11 @@ class PlantNode(Node):
                 if service:
                     spin_once(self, ex, 0.0)
                 continue
+            # due (or late: the plant itself stalled): first take the replies already here, so an
+            # answer that came before this tick applies and counts as the controller's sign of life
+            with sub.handle:
+                while (got := take_message(sub, False)) is not None:
+                    self._on_cmd(*got)
             self._tick()
             ticks += 1
             if ticks % per_second == 0:
@@ -684,10 +689,12 @@ class PlantNode(Node):
             return
         sup.deadline_misses += due.missed
         sup.slipped_periods += due.slipped
+        if due.slipped:  # the plant's own stall: no silence of the controller's (runtime.supervisor)
+            sup.excuse(due.slipped * self.period_s)
+        timeout = self.get_parameter("watchdog_timeout_s").value
         for i in range(due.steps):
             was = sup.fallback_active, sup.degraded
-            torque = sup.realtime_command(now - self._last_cmd_wall, self.get_parameter("watchdog_timeout_s").value,
-                                          first=i == 0)
+            torque = sup.realtime_command(sup.silence(now), timeout, first=i == 0)
             if (sup.fallback_active, sup.degraded) != was:
                 self._publish_diagnostics()
             if not sup.step(torque):

@@ -3,9 +3,9 @@
 No ROS here. A plant node (or any other host: a test, a different middleware) owns a
 :class:`Supervisor` and calls it at the points of its loop:
 
-- per sample: :meth:`Supervisor.begin_sample` when it publishes state k, then
-  :meth:`Supervisor.offer` for each command reply (value, writer id): a ``torque_cmd`` [N m], or
-  in speed mode a ``speed_ref`` [rad/s] (see below);
+- per sample: :meth:`Supervisor.begin_sample` when it publishes state k (with its wall time, in
+  real time), then :meth:`Supervisor.offer` for each command reply (value, writer id, wall time): a
+  ``torque_cmd`` [N m], or in speed mode a ``speed_ref`` [rad/s] (see below);
 - per step: one of :meth:`lockstep_command` (closed lock-step loop),
   :meth:`paced_command` (lock-step paced at real time on the fallback) or
   :meth:`realtime_command` (real-time timer) picks the torque, then :meth:`step`;
@@ -40,7 +40,11 @@ fallback torque: ``hold`` (last applied), ``zero``, or ``internal`` (the drive's
 speed loop at the set speed, taking over bumplessly: its integral starts so that its first
 torque equals the last applied one). In lock-step the host then paces at real time, and
 the loop resumes after ``sync_to_resume`` samples in a row each answered by exactly one
-reply from one writer; in real time, on the first good reply.
+reply from one writer; in real time, on the first good reply. Real time measures the
+controller's silence from the samples it was sent (:meth:`silence`): the wall time since the
+oldest sample still unanswered was published, 0 when all are answered, less the plant's own
+stalls (:meth:`excuse`, the periods that slipped): a plant that published nothing for a while
+(descheduled, a GC pause, SIGSTOP) does not make its controller silent.
 
 **One controller.** Replies carry their writer's id (the DDS publisher GID). Two writers
 answering one sample, or a reply from another writer than the one that answered the
@@ -87,6 +91,9 @@ DEFAULT_MAX_TORQUE_CMD_NM = 1e7
 # The core faults when a speed exceeds 100x the set speed, so SSS = (max - min) / (2 Omega) <= 100.
 SEVERITY_BOUND = 100.0
 CONFLICT_TEXT = f"more than one publisher on {TORQUE_CMD}"
+# real time: at most this many unanswered samples' publish times are kept for the watchdog (its
+# longest timeout, 60 s, at 1 kHz is 60000; beyond, the oldest are kept: they are the silence)
+UNANSWERED_MAX = 1 << 16
 # [rad/s] plausibility bound of a speed reference: 955 rpm, over twice the top of set_speed_rpm's range (400 rpm)
 DEFAULT_MAX_SPEED_REF_RAD_S = 100.0
 # speed mode, fallback 'zero': the reference ramps to standstill from the set speed in this long [s]
@@ -187,6 +194,12 @@ class Supervisor:
         self._next_ord: int | None = 0
         self._sample_idx = 0  # the latest sample published
         self._slots_started = False
+        # real time, the watchdog's measure of silence (wall times injected by the host, [s]): the publish
+        # times of the samples not answered yet, in order (sample index, wall), the last reply's, and the
+        # time the watch started (the clock's start)
+        self._unanswered: deque[tuple[int, float]] = deque()
+        self._last_reply_wall = -math.inf
+        self._watch_from = -math.inf
         self.degraded: str | None = None  # why the plant handed over to its internal loop (None: not)
         self._health: deque[bool] = deque(maxlen=max(1, int(round(self.settings.degrade_window_s / self.period_s))))
         self._w_last = self.twin.top_speed  # top speed at the start of the last stepped period
@@ -247,11 +260,45 @@ class Supervisor:
         return sorted(names)
 
     # ------------------------------------------------------------------ commands
-    def begin_sample(self) -> None:
-        """State k is being published: forget the replies to earlier samples."""
+    def begin_sample(self, wall: float | None = None) -> None:
+        """State k is being published (at wall time ``wall`` [s], for the watchdog's :meth:`silence`;
+        None: not tracked): forget the replies to earlier samples."""
         self.replies = []
         self._writers = set()
-        self._sample_idx = self.twin.steps
+        k = self._sample_idx = self.twin.steps
+        u = self._unanswered
+        # (a sample sent again keeps its first time; a full record keeps its oldest: that is the silence)
+        if wall is not None and (not u or u[-1][0] != k) and len(u) < UNANSWERED_MAX:
+            u.append((k, float(wall)))
+
+    # ------------------------------------------------------------------ the watchdog's silence
+    def watch_from(self, wall: float) -> None:
+        """Real time: the clock starts at ``wall`` [s] (the controller answered once, or the start-up
+        wait gave up): no silence counts from before it."""
+        self._watch_from = float(wall)
+
+    def excuse(self, seconds: float) -> None:
+        """The plant itself stalled for ``seconds`` [s] (its periods slipped): neither receiving nor
+        publishing, so that time is no silence of the controller's (its replies to the samples sent
+        before the stall may still be on their way)."""
+        s = float(seconds)
+        if s > 0:
+            self._unanswered = deque((k, w + s) for k, w in self._unanswered)
+            self._last_reply_wall += s
+            self._watch_from += s
+
+    def silence(self, now: float) -> float:
+        """Real time: how long [s, wall] the controller has left a published sample unanswered at ``now``.
+
+        0 when every sample published (with its wall time, :meth:`begin_sample`) has been answered
+        (replies answer the samples in order); else the time since the oldest unanswered one went out,
+        but never more than since the last reply (a reply is a sign of life, whichever sample it
+        answers) nor since :meth:`watch_from`, less any stall of the plant's own (:meth:`excuse`). A
+        controller cannot answer samples that were never sent: a plant that published nothing for a
+        while (descheduled, a GC pause, SIGSTOP) does not make its controller silent."""
+        if not self._unanswered:
+            return 0.0
+        return max(0.0, now - max(self._unanswered[0][1], self._last_reply_wall, self._watch_from))
 
     def check_command(self, value: Any) -> float | None:
         """A commanded torque [N m] (speed mode: a speed reference [rad/s]) if acceptable, else None
@@ -274,8 +321,9 @@ class Supervisor:
             return None
         return float(value)
 
-    def offer(self, value: Any, writer: Hashable | None = None) -> None:
-        """One ``torque_cmd`` reply to the current sample, from ``writer`` (None: unknown)."""
+    def offer(self, value: Any, writer: Hashable | None = None, wall: float | None = None) -> None:
+        """One ``torque_cmd`` reply to the current sample, from ``writer`` (None: unknown), received at
+        wall time ``wall`` [s] (for :meth:`silence`; None: not tracked)."""
         if writer is not None:
             self._writers.add(writer)
             other = (not self.fallback_active and self._locked is not None and writer != self._locked)
@@ -285,6 +333,11 @@ class Supervisor:
         self.replies.append(v)
         j = self._sample_idx if self._next_ord is None else min(self._next_ord, self._sample_idx)
         self._next_ord = j + 1
+        u = self._unanswered
+        while u and u[0][0] <= j:  # this reply answers sample j, and so every one before it
+            u.popleft()
+        if wall is not None:
+            self._last_reply_wall = float(wall)
         if v is not None:
             self.last_good_cmd = v
             self._slots[j] = v
@@ -428,7 +481,8 @@ class Supervisor:
         delay). Too many such periods in ``degrade_window_s`` (a fraction above
         ``degrade_late_fraction``) hand over to the internal speed loop (:attr:`degraded`) until
         one whole window is answered in time again. No reply for ``watchdog_timeout_s`` trips the
-        watchdog. ``silent_s`` [s]: wall time since the last reply; ``first``: the tick's first step.
+        watchdog. ``silent_s`` [s]: the controller's silence (:meth:`silence`: wall time since the
+        oldest sample still unanswered went out, 0 when all are answered); ``first``: the tick's first step.
         """
         if self.conflict is not None:
             if not self.fallback_active:

@@ -35,7 +35,9 @@ Modes (parameter ``mode``, read-only):
   reply that does not come within ``reply_timeout_s`` trips the watchdog: the step takes
   the fallback torque and the plant paces itself at real time until the controller answers
   every sample again (three in a row), then lock-step resumes. Replies received before the
-  sample they would answer was published are discarded (``unsolicited_replies``).
+  sample they would answer was published are discarded (``unsolicited_replies``). The reply
+  wait is on the command reader and the parameter services alone, the replies taken directly
+  (no executor round per step; a full one every 100 steps and for a service request).
 - ``realtime``: the loop sleeps to each period's absolute deadline on the steady clock
   (waking only for a command or a parameter request, on a wait set of just those), steps
   with the latest command, then publishes; a sample left unanswered for ``watchdog_timeout_s``
@@ -107,6 +109,7 @@ __all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NO
            "FIRST_RESEND_S", "main"]
 
 MODES = ("lockstep", "realtime")
+LEAN_ROUND_STEPS = 100  # lock-step: a full executor round every this many steps (the replies need none)
 
 # Every schema entry: the string, bit-rock and stochastic ones are the physics; the
 # controller entries (strategy, gains, torque limit, set speed) configure the internal
@@ -253,6 +256,7 @@ class PlantNode(Node):
         self._lockstep = Lockstep(time.monotonic, g("startup_timeout_s"), self.sup.command_topic.rsplit("/", 1)[-1],
                                   FIRST_RESEND_S, log=self._log)
         self._conflict_reported = False
+        self._lean: LeanWait | None = None  # lock-step: the wait on the command reader and the services
         self._rtt: deque[float] = deque(maxlen=5000)
         self.dmm_stats = PeriodStats(1.0 / cfg.dmm_rate_hz)
         self.tick_stats = PeriodStats(self.period_s)
@@ -543,12 +547,21 @@ class PlantNode(Node):
 
     def _await(self, ex: Executor, wait: ReplyWait, conflicts: bool = True) -> bool:
         """Spin until ``wait`` (runtime.lockstep) is over; True when the reply came. It may ask for the
-        sample again (the first one) and, with ``conflicts``, for a conflict to be held out first."""
+        sample again (the first one) and, with ``conflicts``, for a conflict to be held out first.
+
+        A plant that drives its own clock (lock-step, the default) reads nothing but its command
+        input: it waits on that reader and its services alone and takes the replies itself
+        (:meth:`_wait_lean`), without an executor round per reply; anything else (the /clock reader
+        of ``use_sim_time``) gets the executor."""
         sup = self.sup
+        lean = self._own_clock
         while True:
             ev = wait.poll(bool(sup.replies), conflicts and sup.conflict is not None)
             if ev is ReplyEvent.SPIN:
-                spin_once(self, ex, wait.wait_s)
+                if lean:
+                    self._wait_lean(ex, wait.wait_s)
+                else:
+                    spin_once(self, ex, wait.wait_s)
             elif ev is ReplyEvent.RESEND:
                 self._send_sample()
             elif ev is ReplyEvent.CONFLICT:
@@ -557,6 +570,30 @@ class PlantNode(Node):
             else:
                 return ev is ReplyEvent.GOT
 
+    def _wait_lean(self, ex: Executor, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` on the command reader and the services (compat.LeanWait); take every
+        command there (with its info: the writer, the reception time); a service request gets an
+        executor round."""
+        if not rclpy.ok(context=self.context):
+            raise ExternalShutdownException()
+        if self._lean is None:
+            self._lean = LeanWait(self.context, (self.sub_cmd,), tuple(self.services))
+        try:
+            ready, service = self._lean.wait(timeout_s)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception:
+            if not rclpy.ok(context=self.context):
+                raise ExternalShutdownException() from None
+            raise
+        if ready:
+            sub = self.sub_cmd
+            with sub.handle:
+                while (got := take_message(sub, False)) is not None:
+                    self._on_cmd(*got)
+        if service:
+            spin_once(self, ex, 0.0)
+
     def _run_lockstep(self, ex: Executor, matched: bool) -> int:
         sup, ls = self.sup, self._lockstep
         if not matched:
@@ -564,6 +601,8 @@ class PlantNode(Node):
         while not self._done():
             sup.apply_pending()
             self._publish_outputs()
+            if self._own_clock and self.twin.steps % LEAN_ROUND_STEPS == 0:
+                spin_once(self, ex, 0.0)  # the replies are taken without the executor: QoS and graph events here
             if not sup.fallback_active:  # (the first sample: the first-reply handshake, see runtime.lockstep)
                 got = self._await(ex, ls.await_reply(self.get_parameter("reply_timeout_s").value))
                 if got:

@@ -26,7 +26,8 @@
   The CPU (model, vector extensions, numba target) is printed with the load.
 - ``--hogs N``: N busy processes run during the measurements; ``--soak RUNS``: RUNS default
   real-time runs of ``--seconds`` (faults, rejected commands, watchdog trips, hand-overs,
-  DMM p99 against a floor measured before each run).
+  DMM p99 against two floors measured before each run: the sleep loop, and a bare rclpy
+  publisher sleeping to the DMM's 20 ms grid received the same way, ``stream_floor.py``).
 - rates: offline (no DDS), stiff controller, severity after spin-up (150 s, last 60 s)
   at 245 and 191 kN: continuous (the paper's) vs sampled at 200, 100 and 50 Hz.
 
@@ -275,27 +276,44 @@ def stop_hogs(hogs: list) -> None:
 
 def soak(runs: int, seconds: float) -> dict:
     """``runs`` default real-time runs of ``seconds``: faults, rejected commands, watchdog trips, hand-overs,
-    DMM p99 against the floor measured before each run."""
+    DMM p99 against two floors measured before each run: the bare sleep loop (pacing alone) and a bare
+    rclpy stream on the DMM's grid and QoS received the same way (pacing, DDS and the consumer's wake-up:
+    ``stream_floor.py``)."""
+    from stream_floor import floor_stream
+
     rows = []
     for i in range(runs):
         fl = floor_grid(0.01, min(10.0, seconds))
+        st = floor_stream(0.02, min(10.0, seconds))
         r = bench_realtime(seconds)
         rep = r["report"]
         row = {"floor_p99_ms": fl["floor_late_p99_ms"], "dmm_p99_ms": r["rx_jitter_p99_ms"],
+               "stream_p99_ms": st["stream_rx_p99_ms"], "stream_dds_p99_ms": st["stream_dds_rx_p99_ms"],
+               "dmm_dds_p99_ms": r["dds_rx_jitter_p99_ms"], "plant_pub_p99_ms": r["plant_pub_jitter_p99_ms"],
                "fault": rep["fault"], "rejected": rep["rejected_commands"], "watchdog_trips": rep["watchdog_trips"],
                "late": rep["late_commands"], "bridged": rep.get("bridged_periods"), "handovers": rep.get("handovers"),
                "slipped": rep.get("slipped_periods"), "deadline_misses": rep.get("deadline_misses"),
                "watchdog": r["plant_watchdog_lines"]}
         rows.append(row)
         print(f"  soak run {i + 1}: floor p99 {row['floor_p99_ms']:.2f} ms, DMM p99 {row['dmm_p99_ms']:.2f} ms "
-              f"({row['dmm_p99_ms'] / row['floor_p99_ms']:.2f}x), fault {row['fault']}, rejected {row['rejected']}, "
+              f"({row['dmm_p99_ms'] / row['floor_p99_ms']:.2f}x; a bare rclpy stream {row['stream_p99_ms']:.2f} ms: "
+              f"{row['dmm_p99_ms'] / row['stream_p99_ms']:.2f}x; DDS-stamped {row['dmm_dds_p99_ms']:.2f} against "
+              f"{row['stream_dds_p99_ms']:.2f} ms; the plant's publish p99 {row['plant_pub_p99_ms']:.2f} ms), "
+              f"fault {row['fault']}, rejected {row['rejected']}, "
               f"watchdog trips {row['watchdog_trips']}, late {row['late']}, bridged {row['bridged']}, "
               f"hand-overs {row['handovers']}, slipped {row['slipped']}", flush=True)
         for line in row["watchdog"]:
             print(f"    plant: {line}", flush=True)
+
+    def med(a: str, b: str) -> float:
+        return float(np.median([r[a] / r[b] for r in rows]))
+
     return {"runs": rows, "faults": sum(r["fault"] is not None for r in rows),
             "rejected": sum(r["rejected"] for r in rows), "watchdog_trips": sum(r["watchdog_trips"] for r in rows),
-            "median_ratio_to_floor": float(np.median([r["dmm_p99_ms"] / r["floor_p99_ms"] for r in rows]))}
+            "median_ratio_to_floor": med("dmm_p99_ms", "floor_p99_ms"),
+            "median_ratio_to_stream": med("dmm_p99_ms", "stream_p99_ms"),
+            "median_dds_ratio_to_stream": med("dmm_dds_p99_ms", "stream_dds_p99_ms"),
+            "median_pub_ratio_to_floor": med("plant_pub_p99_ms", "floor_p99_ms")}
 
 
 def bench_rates() -> list[dict]:
@@ -468,8 +486,10 @@ def _measure(a: argparse.Namespace) -> int:
     if a.soak:
         r = soak(a.soak, a.seconds)
         print(f"soak: {a.soak} real-time runs of {a.seconds:g} s with {a.hogs} CPU hogs: faults {r['faults']}, "
-              f"rejected commands {r['rejected']}, watchdog trips {r['watchdog_trips']}, DMM p99 / floor p99 median "
-              f"{r['median_ratio_to_floor']:.2f}x")
+              f"rejected commands {r['rejected']}, watchdog trips {r['watchdog_trips']}; medians: DMM p99 / sleep-loop "
+              f"floor p99 {r['median_ratio_to_floor']:.2f}x, / a bare rclpy stream's p99 {r['median_ratio_to_stream']:.2f}x "
+              f"(DDS-stamped {r['median_dds_ratio_to_stream']:.2f}x), the plant's publish p99 / sleep-loop floor "
+              f"{r['median_pub_ratio_to_floor']:.2f}x")
         print("  json:", json.dumps(r))
         return 0
     if a.baseline is not None:

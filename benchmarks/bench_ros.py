@@ -283,8 +283,8 @@ def soak(runs: int, seconds: float) -> dict:
 
     rows = []
     for i in range(runs):
-        fl = floor_grid(0.01, min(10.0, seconds))
-        st = floor_stream(0.02, min(10.0, seconds))
+        fl = floor_grid(0.01, min(5.0, seconds))  # (5 s each: 500 and 250 periods)
+        st = floor_stream(0.02, min(5.0, seconds))
         r = bench_realtime(seconds)
         rep = r["report"]
         row = {"floor_p99_ms": fl["floor_late_p99_ms"], "dmm_p99_ms": r["rx_jitter_p99_ms"],

@@ -371,14 +371,22 @@ class PlantNode(Node):
                 self.get_clock().set_ros_time_override(RosTime(nanoseconds=ns))
             self.pub_clock.publish(c)
         self.pub_torque.publish(Float64(data=tw.torque_nm))
-        if not final:  # the controller's input goes first; the DMM sample overlaps its reply
+        # Lock-step: the controller's input first, the DMM sample overlaps its reply. Real time: the DMM
+        # sample first, as the controller process woken by its input may take this core at once (the
+        # scheduler puts a wakee beside its waker) and delay the DMM sample by its whole reply; the
+        # three publishes first delay the input by about 0.1 ms of its 10 ms period (bench_ros, one CPU
+        # hog, 4 runs each side by side: DMM p99 at a subscriber 1.93 -> 1.62 ms, median)
+        realtime = self.mode == "realtime"
+        if not final and not realtime:
             self._send_sample()
         if k % self.dmm_every == 0:
             self.pub_bit.publish(Float64(data=tw.bit_speed))
             self.pub_tob.publish(Float64(data=tw.tob))
             self.pub_wob.publish(Float64(data=tw.wob_n))
-            if self.mode == "realtime":  # wall-clock period statistics mean nothing in lock-step
+            if realtime:  # wall-clock period statistics mean nothing in lock-step
                 self.dmm_stats.mark(time.monotonic())
+        if not final and realtime:
+            self._send_sample()
         if self._diag.due(k):
             self._publish_diagnostics()
         if self.pub_monitor is not None:
@@ -662,11 +670,12 @@ class PlantNode(Node):
             t = self.get_parameter("startup_timeout_s").value
             if not self._await(ex, ReplyWait(time.monotonic, None if t == 0 else t), conflicts=False):
                 self.get_logger().warning(f"no reply to the first top_drive/speed sample within {t:g} s: starting anyway")
-        # the clock starts when the controller has answered once, as a drive is enabled
-        self.sup.watch_from(time.monotonic())
-        self._pacer.start(time.monotonic(), 0)  # wall time of state 0 of this time base
-        self._wall0 = self._pacer.t0
+        # (the full collection and freeze first: tens of ms, which inside the clock slipped the first periods)
         with QuietGC() as quiet:
+            # the clock starts when the controller has answered once, as a drive is enabled
+            self.sup.watch_from(time.monotonic())
+            self._pacer.start(time.monotonic(), 0)  # wall time of state 0 of this time base
+            self._wall0 = self._pacer.t0
             self._pace(ex, quiet)
         if self.fault is not None and not self.finished:
             return self._hold(ex)

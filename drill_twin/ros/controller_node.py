@@ -22,6 +22,7 @@ trip (``benchmarks/bench_ros.py --only lockstep --baseline DIR``).
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
@@ -322,6 +323,11 @@ def _warm_then_spin(node: ControllerNode, ex: Any) -> None:
     node.warm_s = warm_controller(node.cfg, node.period_s)  # before the first sample is answered
     node.get_logger().info(f"kernels ready in {node.warm_s:.2f} s (compiled or loaded before the first sample)")
     ex = _events_executor(node, ex)
+    # everything made at start-up (modules, kernels, the node) out of the collector's reach: a full
+    # collection of that heap takes 120-140 ms here (docs/ros.md), which in a run is replies missed for
+    # longer than the real-time plant's 0.2 s watchdog on a busy machine; young objects are still collected
+    gc.collect()
+    gc.freeze()
     while True:
         spin_once(node, ex, 0.5)
 

@@ -34,8 +34,11 @@ def test_a_controller_answering_one_sample_late_is_handed_over_and_the_run_stays
         diag = probe.collect("/diagnostics", DiagnosticArray, depth=1000)
         torque = probe.collect("top_drive/torque")
         ExternalController(probe, late_law)
+        # created last: the plant awaits it (await_subscriber), and so every reader of this probe is
+        # matched before state 0's samples go out (a reader matched later never gets them)
+        probe.collect("dmm/bit_speed")
         with start_plant({"mode": "realtime", "duration_s": 3.0, "summary_path": str(summary),
-                          "startup_timeout_s": 2.0}) as plant:
+                          "startup_timeout_s": 2.0, "await_subscriber": probe.node.get_name()}) as plant:
             probe.spin_until(lambda: not plant.alive(), 120.0, "the 3 s real-time run to end", procs=[plant])
             assert plant.wait(10) == 0, plant.output()
             rep = json.loads(summary.read_text())

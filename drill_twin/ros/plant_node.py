@@ -581,7 +581,7 @@ class PlantNode(Node):
     def _wait_lean(self, ex: Executor, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` on the command reader and the services (compat.LeanWait); take every
         command there (with its info: the writer, the reception time); a service request gets an
-        executor round."""
+        executor round. The lock-step reply wait and the real-time loop's sleep to its deadline."""
         if not rclpy.ok(context=self.context):
             raise ExternalShutdownException()
         if self._lean is None:
@@ -595,12 +595,16 @@ class PlantNode(Node):
                 raise ExternalShutdownException() from None
             raise
         if ready:
-            sub = self.sub_cmd
-            with sub.handle:
-                while (got := take_message(sub, False)) is not None:
-                    self._on_cmd(*got)
+            self._take_commands()
         if service:
             spin_once(self, ex, 0.0)
+
+    def _take_commands(self) -> None:
+        """Take every command the reader holds now (with its info), without waiting."""
+        sub = self.sub_cmd
+        with sub.handle:
+            while (got := take_message(sub, False)) is not None:
+                self._on_cmd(*got)
 
     def _run_lockstep(self, ex: Executor, matched: bool) -> int:
         sup, ls = self.sup, self._lockstep
@@ -688,35 +692,17 @@ class PlantNode(Node):
         for a command (taken and handled here) or a service request (left to the executor), then tick.
         After each tick, with the DMM sample out: once a second a full executor round (QoS events,
         anything else the node holds) and the loop's cyclic-garbage collection (runtime.rtsched)."""
-        pacer, tw, sub = self._pacer, self.twin, self.sub_cmd
-        wait = LeanWait(self.context, (sub,), tuple(self.services))
+        pacer, tw = self._pacer, self.twin
         per_second = max(1, int(round(1.0 / self.period_s)))
         ticks = 0
         while not (self.finished or self.fault is not None):
             rem = pacer.next_due(tw.steps) - time.monotonic()
             if rem > 0:
-                if not rclpy.ok(context=self.context):
-                    raise ExternalShutdownException()
-                try:
-                    ready, service = wait.wait(rem)
-                except (KeyboardInterrupt, ExternalShutdownException):
-                    raise
-                except Exception:
-                    if not rclpy.ok(context=self.context):
-                        raise ExternalShutdownException() from None
-                    raise
-                if ready:
-                    with sub.handle:
-                        while (got := take_message(sub, False)) is not None:
-                            self._on_cmd(*got)
-                if service:
-                    spin_once(self, ex, 0.0)
+                self._wait_lean(ex, rem)
                 continue
             # due (or late: the plant itself stalled): first take the replies already here, so an
             # answer that came before this tick applies and counts as the controller's sign of life
-            with sub.handle:
-                while (got := take_message(sub, False)) is not None:
-                    self._on_cmd(*got)
+            self._take_commands()
             self._tick()
             ticks += 1
             if ticks % per_second == 0:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 
 import pytest
@@ -148,7 +149,11 @@ def test_up_with_an_orphan_controller_on_the_graph_exits_non_zero(mode, ros_env)
     """A controller left over (an orphan of an earlier twin) + `up`: `up` says so and exits 1.
 
     (Lock-step refuses to step; real time falls back: either way the plant reports the
-    conflict at once and `up` stops the twin.)"""
+    conflict once it sees the orphan's replies, and `up` stops the twin.) `up` runs with no
+    duration: it ends only on the conflict. Whether the plant has discovered the orphan when
+    its handshake ends is up to DDS discovery (here the orphan was found at the start in half
+    of the runs, else 1-2 s of wall later); a bounded run (60 s of sim time, 6 s of wall in
+    lock-step) could end before that on a loaded machine, and did once in CI."""
     import subprocess
 
     from rosutil import PY
@@ -156,11 +161,17 @@ def test_up_with_an_orphan_controller_on_the_graph_exits_non_zero(mode, ros_env)
 
     with start_controller({"wob_kn": 191.0}, lockstep=mode == "lockstep", ros_args=["-r", "__node:=orphan_controller"],
                           name="orphan") as orphan:
-        r = subprocess.run([PY, "-m", "drill_twin", "up", "--mode", mode, "--duration", "60", "-p", "wob_kn:=191.0"],
-                           env=ros_env, capture_output=True, text=True, timeout=300)
+        up = subprocess.Popen([PY, "-m", "drill_twin", "up", "--mode", mode, "-p", "wob_kn:=191.0"], env=ros_env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            stdout, stderr = up.communicate(timeout=300)
+        except subprocess.TimeoutExpired:  # never saw the conflict: stop the twin (up and its nodes) first
+            os.killpg(up.pid, signal.SIGINT)
+            stdout, stderr = up.communicate(timeout=60)
+            raise AssertionError("up never saw the orphan's conflict in 300 s:\n" + stdout[-3000:] + stderr[-3000:])
         assert orphan.alive()
-    assert r.returncode == 1, r.stdout[-3000:] + r.stderr[-3000:]
-    assert CONFLICT_TEXT in r.stderr and CONFLICT_TEXT in r.stdout, r.stderr[-3000:]
+    assert up.returncode == 1, stdout[-3000:] + stderr[-3000:]
+    assert CONFLICT_TEXT in stderr and CONFLICT_TEXT in stdout, stderr[-3000:]
 
 
 _FROZEN_READER = """

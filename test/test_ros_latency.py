@@ -17,16 +17,26 @@ KP_OMEGA = 120e3 * 120 * math.pi / 30  # the stiff PI's spin-up command [N m]
 
 
 def test_a_controller_answering_one_sample_late_is_handed_over_and_the_run_stays_bounded(tmp_path, ros_env):
-    """Each reply is sent only when the next sample comes: no period ever has its answer in time."""
+    """Sample 0 is answered at once (the real-time clock starts on the first reply, as a drive is
+    enabled); every later reply is sent only when the next sample comes: no period after the first
+    has its answer in time.
+
+    (The plant waits for the controller as long as it takes: a short ``startup_timeout_s`` made the
+    handshake a race with discovery, and a run that started on the fallback before this probe's
+    readers matched lost its first samples.)"""
     from drill_twin.core.simulate import make_controller
     from drill_twin.config import load_twin_config
 
     summary = tmp_path / "summary.json"
     ctrl = make_controller(load_twin_config())
     pending: list[float] = []
+    calls = [0]
 
     def late_law(w: float) -> float | None:
         u = ctrl.update(w, 0.01)
+        calls[0] += 1
+        if calls[0] == 1:
+            return u  # sample 0: the first reply, in time
         pending.append(u)
         return pending.pop(0) if len(pending) > 1 else None  # the previous sample's command
 
@@ -38,9 +48,10 @@ def test_a_controller_answering_one_sample_late_is_handed_over_and_the_run_stays
         # matched before state 0's samples go out (a reader matched later never gets them)
         probe.collect("dmm/bit_speed")
         with start_plant({"mode": "realtime", "duration_s": 3.0, "summary_path": str(summary),
-                          "startup_timeout_s": 2.0, "await_subscriber": probe.node.get_name()}) as plant:
+                          "await_subscriber": probe.node.get_name()}) as plant:
             probe.spin_until(lambda: not plant.alive(), 120.0, "the 3 s real-time run to end", procs=[plant])
             assert plant.wait(10) == 0, plant.output()
+            assert "controller matched after" in plant.output(), plant.output()  # not a start on the fallback
             rep = json.loads(summary.read_text())
             # every state's torque, 0..N (the plant exits once its readers acknowledged them)
             probe.spin_until(lambda: len(torque) == rep["steps"] + 1, 10.0, "every top_drive/torque sample")
@@ -79,7 +90,11 @@ def test_a_second_sim_time_twin_in_one_domain_refuses_to_start(tmp_path, ros_env
     summary = tmp_path / "summary.json"
     with RosProbe() as probe:
         probe.node.create_publisher(Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        with start_plant({"duration_s": 1.0, "summary_path": str(summary), "startup_timeout_s": 3.0}) as plant:
+        # a controller created after the /clock writer: the plant's handshake ends once it has matched
+        # this one, and a participant announces its endpoints in order, so the /clock writer is on the
+        # plant's graph by then (a start-up timeout instead raced discovery)
+        ExternalController(probe, lambda w: 0.0)
+        with start_plant({"duration_s": 1.0, "summary_path": str(summary)}) as plant:
             probe.spin_until(lambda: not plant.alive(), 60.0, "the plant to refuse", procs=[plant])
             assert plant.wait(10) == 1, plant.output()
     rep = json.loads(summary.read_text())

@@ -94,13 +94,22 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
         dds_rx: list[int] = []
         probe.node.create_subscription(Float64, "dmm/bit_speed",
                                        lambda m, info: dds_rx.append(int(info["received_timestamp"])), 100000)
-        with start_plant({"mode": "realtime", "summary_path": str(summary), "wob_kn": 191.0}, env=env) as plant, \
-                start_controller({"wob_kn": 191.0}, lockstep=False, env=env) as ctrl:
+        # this tree's nodes take rt_priority as their own parameter (what `up --rt-priority` does); a
+        # baseline tree's nodes may predate it and are set from outside once they run, as the probe is
+        by_param = {name: ({"rt_priority": rt_priority} if rt_priority and tree is None and name in rt_processes
+                           else {}) for name in ("plant", "controller")}
+        with start_plant({"mode": "realtime", "summary_path": str(summary), "wob_kn": 191.0, **by_param["plant"]},
+                         env=env) as plant, \
+                start_controller({"wob_kn": 191.0, **by_param["controller"]}, lockstep=False, env=env) as ctrl:
             probe.spin_until(lambda: len(bit) > 0, 60.0, "the DMM stream")
             if rt_priority:  # the twin and its consumer here (the probe's DDS threads too), back after the run
                 pids = {"plant": plant.proc.pid, "controller": ctrl.proc.pid, "probe": os.getpid()}
                 for name in rt_processes:
-                    set_rt_priority(pids[name], rt_priority)
+                    if not by_param.get(name):
+                        set_rt_priority(pids[name], rt_priority)
+                for name, proc in (("plant", plant), ("controller", ctrl)):
+                    if by_param[name] and f"real time on SCHED_FIFO {rt_priority}" not in proc.output():
+                        raise RuntimeError(f"the {name} did not take rt_priority {rt_priority}:\n{proc.output()[-2000:]}")
             probe.spin_for(1.0)  # start-up transient of the processes
             n0, d0 = len(bit), len(dds_rx)
             probe.spin_for(seconds)

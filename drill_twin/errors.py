@@ -12,6 +12,7 @@ __all__ = [
     "BlowUpError",
     "BagError",
     "CalibrationError",
+    "SchedulingError",
 ]
 
 
@@ -37,3 +38,7 @@ class BagError(DrillTwinError):
 
 class CalibrationError(DrillTwinError):
     """Calibration from logs failed (bad data, no convergence...)."""
+
+
+class SchedulingError(DrillTwinError):
+    """A scheduling policy (SCHED_FIFO for the real-time loop) is not permitted on this machine."""

@@ -99,4 +99,5 @@ NODE_ONLY_PARAMS = ROS_PARAMS | frozenset({
     "top_drive_mode", "max_speed_ref_rad_s",  # plant_node: torque or speed commands, the speed reference's bound
     "plugin",  # controller_node's plug-in law
     "monitor_period_s",  # plant_node: the batched twin/monitor stream for viewers
+    "rt_priority",  # plant_node, controller_node: SCHED_FIFO in real time
 })

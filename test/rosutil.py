@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 __all__ = ["PY", "loopback_env", "ros_value", "NodeProcess", "start_plant", "start_controller", "RosProbe",
-           "Collector", "ExternalController", "diagnostics_values"]
+           "Collector", "ExternalController", "diagnostics_values", "may_use_fifo"]
 
 PY = sys.executable
 # Every timeout in these tests bounds how long a *condition* may take to come true (a node
@@ -315,3 +315,14 @@ def diagnostics_values(collector: Collector, name_contains: str) -> list[dict[st
 
 def finite(xs: Iterable[float]) -> bool:
     return all(math.isfinite(x) for x in xs)
+
+
+def may_use_fifo(priority: int) -> bool:
+    """Whether this process may set SCHED_FIFO ``priority`` here: CAP_SYS_NICE in its effective set (root
+    in most places, not in every container), or an rtprio limit of at least ``priority``."""
+    import resource
+
+    caps = next(line.split()[1] for line in open("/proc/self/status") if line.startswith("CapEff:"))
+    cap_sys_nice = 23
+    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return bool(int(caps, 16) >> cap_sys_nice & 1) or soft == resource.RLIM_INFINITY or soft >= priority

@@ -62,6 +62,41 @@ def test_a_controller_answering_one_sample_late_is_handed_over_and_the_run_stays
     assert torque.data and max(abs(t) for t in torque.data) <= 1.01 * KP_OMEGA
 
 
+def test_the_wait_for_the_first_reply_is_no_period_of_the_dmm_statistics(tmp_path, ros_env):
+    """State 0 goes out before the plant waits for the first reply; the clock (and the DMM's period
+    statistics) start when it comes. Here it comes 2 s late on purpose: an interval across that
+    wait would read as a 2000 ms period, 100 missed (a healthy run's summary said "missed periods
+    6, max 122 ms" from it)."""
+    from drill_twin.core.simulate import make_controller
+    from drill_twin.config import load_twin_config
+
+    summary = tmp_path / "summary.json"
+    ctrl = make_controller(load_twin_config())
+    first: list[float] = []
+
+    def law(w: float) -> float | None:
+        u = ctrl.update(w, 0.01)
+        if not first:
+            first.append(u)
+            return None  # held back: sent by hand below
+        return u
+
+    with RosProbe() as probe:
+        ext = ExternalController(probe, law)
+        probe.collect("dmm/bit_speed")
+        with start_plant({"mode": "realtime", "duration_s": 2.0, "summary_path": str(summary),
+                          "await_subscriber": probe.node.get_name()}) as plant:
+            probe.spin_until(lambda: bool(first), 120.0, "sample 0", procs=[plant])
+            probe.spin_for(2.0)  # the hold under test, not a wait for an event
+            ext._held.append(first[0])
+            ext._flush()
+            probe.spin_until(lambda: not plant.alive(), 120.0, "the 2 s real-time run to end", procs=[plant])
+            assert plant.wait(10) == 0, plant.output()
+    rep = json.loads(summary.read_text())
+    assert rep["fault"] is None and rep["steps"] == 200
+    assert rep["dmm_jitter_max_ms"] < 1000.0 and rep["dmm_missed_periods"] < 50, rep
+
+
 def test_a_default_realtime_run_never_commands_beyond_the_spin_up(tmp_path, ros_env):
     summary = tmp_path / "summary.json"
     with RosProbe() as probe:

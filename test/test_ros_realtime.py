@@ -164,3 +164,30 @@ def test_kill_9_of_up_takes_plant_controller_and_recorder_with_it(tmp_path, priv
                     os.kill(p, signal.SIGKILL)
     # SIGTERM is a clean stop for the recorder: the bag is closed, whole
     assert bag_info(bag).damage is None
+
+
+def test_rt_priority_puts_the_real_time_nodes_on_sched_fifo(tmp_path, ros_env):
+    """``rt_priority``: every thread of the real-time plant and controller on SCHED_FIFO at that
+    priority (where this machine permits it; else each says so and runs at the normal policy), and
+    the plant's report says which. A lock-step plant ignores it, with a warning."""
+    from rosutil import may_use_fifo
+
+    fifo = may_use_fifo(7)
+    summary = tmp_path / "summary.json"
+    with start_plant({"mode": "realtime", "rt_priority": 7, "summary_path": str(summary)}) as plant, \
+            start_controller({"rt_priority": 7}, lockstep=False) as ctrl:
+        with RosProbe() as probe:
+            said = "real time on SCHED_FIFO 7" if fifo else "rt_priority: SCHED_FIFO 7 not permitted here"
+            probe.spin_until(lambda: said in plant.output() and said in ctrl.output(), 60.0, repr(said),
+                             procs=[plant, ctrl])
+            for proc in (plant, ctrl):
+                tids = [int(t) for t in os.listdir(f"/proc/{proc.proc.pid}/task")]
+                policies = {os.sched_getscheduler(t) for t in tids}
+                prios = {os.sched_getparam(t).sched_priority for t in tids}
+                assert (policies, prios) == (({os.SCHED_FIFO}, {7}) if fifo else ({os.SCHED_OTHER}, {0})), proc.name
+        assert plant.stop(signal.SIGINT) == 0, plant.output()
+    assert json.loads(summary.read_text())["rt_priority"] == (7 if fifo else 0)
+
+    with start_plant({"rt_priority": 7, "duration_s": 0.5}) as lockstep, start_controller():
+        assert lockstep.wait(60) == 0, lockstep.output()
+        assert "rt_priority 7 ignored: the node runs on sim time" in lockstep.output()

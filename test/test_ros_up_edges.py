@@ -25,7 +25,10 @@ def test_up_with_no_controller_ever_matched_says_so_and_exits_non_zero(ros_env, 
 
 @pytest.mark.parametrize("args, error", [(["--startup-timeout", "-1"], "error: --startup-timeout = -1 is outside"),
                                          (["-p", "startup_timeout_s:=-3"], "error: startup_timeout_s must be in"),
-                                         (["-p", "startup_timeout_s:=soon"], "error: startup_timeout_s must be a number")])
+                                         (["-p", "startup_timeout_s:=soon"], "error: startup_timeout_s must be a number"),
+                                         (["--rt-priority", "5"], "error: --rt-priority applies to --mode realtime"),
+                                         (["--mode", "realtime", "--rt-priority", "0"],
+                                          "error: --rt-priority = 0 is outside [1, 99]")])
 def test_up_startup_timeout_out_of_range_is_one_error_line(capsys, args, error):
     from drill_twin.cli import main
 

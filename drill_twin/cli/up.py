@@ -559,6 +559,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="wait this long [s, wall] for a controller and its first reply before the plant starts on "
                         f"its fallback, 0 = forever (the plant's startup_timeout_s; default {STARTUP_TIMEOUT_S:g} "
                         "s, or -p startup_timeout_s:=S)")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                   help="real time: plant and controller on SCHED_FIFO at priority N (1-99; needs root, "
+                        "CAP_SYS_NICE or an rtprio limit, else a warning and the normal policy); the nodes' "
+                        "rt_priority, or -p rt_priority:=N")
     p.add_argument("--estimator", action="store_true",
                    help="also run estimator_node: the live twin's estimate of the bit from the surface topics "
                         f"(estimate/*, from {ESTIMATOR_JOIN_S:g} s sim time on, after the spin-up; recorded with "
@@ -577,13 +581,20 @@ def run(args: argparse.Namespace) -> int:
         check_number("--startup-timeout", args.startup_timeout, 0.0, 1e6, "s")
     if args.namespace is not None:
         check_ros_name("--namespace", args.namespace, "namespace")
+    overrides = parse_ros_style(args.params)
+    if args.rt_priority is not None:
+        check_number("--rt-priority", args.rt_priority, 1, 99, "")
+        if args.mode != "realtime":
+            raise ConfigError("--rt-priority applies to --mode realtime (lock-step paces nothing on the wall clock); "
+                              "add --mode realtime or drop --rt-priority")
+        overrides["rt_priority"] = args.rt_priority
     for t in args.topics or ():
         check_ros_name("--topics", t)
     if args.record is not None and os.path.exists(args.record):  # one error line, before any node starts
         raise ConfigError(f"--record {args.record} exists already; choose a new directory (the bag is written there)")
 
     return run_closed_loop(controller=args.controller, mode=args.mode, duration_s=args.duration,
-                           params_file=args.params_file, overrides=parse_ros_style(args.params),
+                           params_file=args.params_file, overrides=overrides,
                            record_dir=args.record, namespace=args.namespace, record_topics=args.topics,
                            view_args=[] if getattr(args, "view", False) else None,
                            startup_timeout_s=args.startup_timeout,

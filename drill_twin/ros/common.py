@@ -49,6 +49,8 @@ __all__ = [
     "diag_array",
     "spin_once",
     "run_node",
+    "RT_PRIORITY_PARAM",
+    "apply_rt_priority",
 ]
 
 # Lock-step is one request (top_drive/speed) and one reply (top_drive/torque_cmd) per
@@ -111,6 +113,35 @@ def declare_schema_params(node: Node, names: Iterable[str], runtime: Iterable[st
     for name in names:
         spec = PARAMS_BY_NAME[name]
         _declare(node, spec, spec.read_only or name not in runtime)
+
+
+# plant_node and controller_node: their share of the machine in real time (runtime.rtsched)
+RT_PRIORITY_PARAM = ParamSpec("rt_priority", 0, "real time: every thread of the node on SCHED_FIFO at this priority "
+                              "(1-99; needs root, CAP_SYS_NICE or an rtprio limit: a warning where not permitted, "
+                              "and the normal policy); 0 = the normal policy. Ignored on sim time", "-", 0, 99,
+                              read_only=True)
+
+
+def apply_rt_priority(node: Node, realtime: bool) -> int:
+    """Set the node's ``rt_priority`` (SCHED_FIFO, every thread of the process) when it runs in real
+    time; logs what it did, warns where the policy is not permitted. The priority applied (0: none)."""
+    from ..errors import SchedulingError
+    from ..runtime.rtsched import set_fifo_priority
+
+    prio = int(node.get_parameter(RT_PRIORITY_PARAM.name).value)
+    if prio == 0:
+        return 0
+    if not realtime:
+        node.get_logger().warning(f"rt_priority {prio} ignored: the node runs on sim time (lock-step paces nothing "
+                                  "on the wall clock)")
+        return 0
+    try:
+        n = set_fifo_priority(prio)
+    except SchedulingError as err:
+        node.get_logger().warning(f"rt_priority: {err}; running at the normal policy")
+        return 0
+    node.get_logger().info(f"real time on SCHED_FIFO {prio} ({n} threads)")
+    return prio
 
 
 def declare_node_params(node: Node, params: Sequence[NodeParam]) -> None:

@@ -45,7 +45,8 @@ from ..core.simulate import make_controller
 from ..errors import ConfigError
 from ..runtime.warm import warm_controller
 from .. import topics
-from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, ERROR, OK, WARN, NodeParam, PeriodStats, accept, build_config,
+from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, ERROR, OK, RT_PRIORITY_PARAM, WARN, NodeParam, PeriodStats, accept,
+                     apply_rt_priority, build_config,
                      declare_node_params, declare_schema_params, diag_array, diag_status, finite_float, live_values,
                      reject, run_node, spin_once)
 
@@ -65,6 +66,7 @@ CONTROLLER_NODE_PARAMS: tuple[NodeParam, ...] = (
               read_only=True),
     NodeParam("plugin", "", "plug-in law PATH.py:make_law or module:attr, run when strategy is 'plugin' "
               "(its gains: stiff.kp/stiff.ki)", read_only=True),
+    RT_PRIORITY_PARAM,
     NodeParam("await_subscriber", "", "advertise top_drive/torque_cmd only once the node of this name (e.g. recorder; "
               "several: comma-separated) subscribes to it (at most 5 s), and reply once every subscriber on the "
               "graph is matched; '' = only the plant", read_only=True),
@@ -87,6 +89,7 @@ class ControllerNode(Node):
         self.plugin: SampleLaw | None = self._load_plugin()
         self.stability_warning = self._check_stability()
         self.warm_s: float | None = None  # seconds the law's kernel took to compile or load (main(), before spinning)
+        self.rt_priority = 0  # the SCHED_FIFO priority applied before spinning (rt_priority, real time only)
         self.replies = 0
         self.rejected_inputs = 0
         self.deadline_misses = 0
@@ -323,6 +326,7 @@ def _warm_then_spin(node: ControllerNode, ex: Any) -> None:
     node.warm_s = warm_controller(node.cfg, node.period_s)  # before the first sample is answered
     node.get_logger().info(f"kernels ready in {node.warm_s:.2f} s (compiled or loaded before the first sample)")
     ex = _events_executor(node, ex)
+    node.rt_priority = apply_rt_priority(node, not node.use_sim_time())  # the executor's threads too
     # everything made at start-up (modules, kernels, the node) out of the collector's reach: a full
     # collection of that heap takes 120-140 ms here (docs/ros.md), which in a run is replies missed for
     # longer than the real-time plant's 0.2 s watchdog on a busy machine; young objects are still collected

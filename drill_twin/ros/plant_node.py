@@ -101,7 +101,8 @@ from ..runtime.rtsched import QuietGC
 from ..runtime.supervisor import (COMMANDS, DEFAULT_MAX_SPEED_REF_RAD_S, DEFAULT_MAX_TORQUE_CMD_NM, FALLBACKS,
                                   Supervisor, SupervisorSettings, command_topic, write_summary)
 from .compat import LeanWait, drive_own_ros_time, take_message
-from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_QOS, NodeParam, PeriodStats, accept,
+from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_QOS, RT_PRIORITY_PARAM, NodeParam,
+                     PeriodStats, accept, apply_rt_priority,
                      build_config, declare_node_params, declare_schema_params, diag_array, diag_status, live_values,
                      reject, run_node, spin_once)
 
@@ -148,6 +149,7 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
               "recorder; several: comma-separated) subscribes to dmm/bit_speed (NAME:TOPIC: to that output, "
               "e.g. estimator_node:top_drive/speed) and every subscriber on the graph is matched; '' = don't",
               read_only=True),
+    RT_PRIORITY_PARAM,
     NodeParam("summary_path", "", "write the run's report (JSON) here on exit, on a fault and on a conflict; "
               "'' = don't", read_only=True),
     NodeParam("severity_window_s", 60.0, "stick-slip severity (Eq. 33) over the last window of the run", "s",
@@ -281,6 +283,7 @@ class PlantNode(Node):
             self.get_logger().warning(f"internal speed loop: {self.stability_warning}")
         self._signatures: int | None = None
         self.warm_s: float | None = None  # seconds the kernels took to compile or load (run(), before the handshake)
+        self.rt_priority = 0  # the SCHED_FIFO priority run() applied (rt_priority, real time only)
 
     # ------------------------------------------------------------------ plumbing
     @property
@@ -439,6 +442,7 @@ class PlantNode(Node):
             "kernels_after_start": kernel_signatures() - self._signatures if self._signatures is not None else None,
             "controller_matched": self.controller_matched,
             "stability_warning": self.stability_warning or "",
+            "rt_priority": self.rt_priority,  # SCHED_FIFO priority applied (0: the normal policy)
         })
 
     def _publish_diagnostics(self) -> None:
@@ -517,6 +521,7 @@ class PlantNode(Node):
 
     def run(self, ex: Executor) -> int:
         self.warm()  # never inside the first period: with a cold cache that is about a minute
+        self.rt_priority = apply_rt_priority(self, self.mode == "realtime")  # its threads, before the clock
         matched = self.handshake(ex)
         self.controller_matched = matched
         other = self._other_clock()
@@ -680,6 +685,9 @@ class PlantNode(Node):
             self.sup.watch_from(time.monotonic())
             self._pacer.start(time.monotonic(), 0)  # wall time of state 0 of this time base
             self._wall0 = self._pacer.t0
+            # the DMM's period statistics start with the clock: state 0's sample went out before the
+            # wait for the first reply, and an interval across that wait is no period of the run
+            self.dmm_stats.reset_origin()
             self._pace(ex, quiet)
         if self.fault is not None and not self.finished:
             return self._hold(ex)

@@ -118,6 +118,8 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
             plant.stop(signal.SIGINT)
             # why the watchdog tripped, if it did: the plant's own lines (its log goes with the process)
             watchdog = [line.strip() for line in plant.output().splitlines() if "watchdog:" in line]
+            # and the controller's view of it: samples that came late to it (no line: its replies were late)
+            watchdog += [line.strip() for line in ctrl.output().splitlines() if "no top_drive/speed sample" in line]
     if rt_priority and "probe" in rt_processes:
         for tid in os.listdir(f"/proc/{os.getpid()}/task"):
             try:
@@ -283,19 +285,23 @@ def stop_hogs(hogs: list) -> None:
         h.wait(10)
 
 
-def soak(runs: int, seconds: float) -> dict:
+def soak(runs: int, seconds: float, rt_priority: int = 0, rt_processes: tuple[str, ...] = RT_PROCESSES) -> dict:
     """``runs`` default real-time runs of ``seconds``: faults, rejected commands, watchdog trips, hand-overs,
     DMM p99 against two floors measured before each run: the bare sleep loop (pacing alone) and a bare
     rclpy stream on the DMM's grid and QoS received the same way (pacing, DDS and the consumer's wake-up:
-    ``stream_floor.py``)."""
+    ``stream_floor.py``). With ``rt_priority`` the twin's ``rt_processes`` run on SCHED_FIFO (the plant and
+    the controller through their ``rt_priority`` parameter), and both floors are measured at it too (the
+    sleep loop; the bare stream's publisher and its subscriber here)."""
     from stream_floor import floor_stream
 
     rows = []
     for i in range(runs):
         fl = floor_grid(0.01, min(5.0, seconds))  # (5 s each: 500 and 250 periods)
-        st = floor_stream(0.02, min(5.0, seconds))
-        r = bench_realtime(seconds)
+        st = floor_stream(0.02, min(5.0, seconds), rt_priority)
+        r = bench_realtime(seconds, rt_priority=rt_priority, rt_processes=rt_processes)
         rep = r["report"]
+        if rt_priority:
+            fl["floor_late_p99_ms"] = floor_grid(0.01, min(5.0, seconds), rt_priority)["floor_late_p99_ms"]
         row = {"floor_p99_ms": fl["floor_late_p99_ms"], "dmm_p99_ms": r["rx_jitter_p99_ms"],
                "stream_p99_ms": st["stream_rx_p99_ms"], "stream_dds_p99_ms": st["stream_dds_rx_p99_ms"],
                "dmm_dds_p99_ms": r["dds_rx_jitter_p99_ms"], "plant_pub_p99_ms": r["plant_pub_jitter_p99_ms"],
@@ -493,7 +499,7 @@ def main() -> int:
 
 def _measure(a: argparse.Namespace) -> int:
     if a.soak:
-        r = soak(a.soak, a.seconds)
+        r = soak(a.soak, a.seconds, a.rt_priority, a.rt_processes)
         print(f"soak: {a.soak} real-time runs of {a.seconds:g} s with {a.hogs} CPU hogs: faults {r['faults']}, "
               f"rejected commands {r['rejected']}, watchdog trips {r['watchdog_trips']}; medians: DMM p99 / sleep-loop "
               f"floor p99 {r['median_ratio_to_floor']:.2f}x, / a bare rclpy stream's p99 {r['median_ratio_to_stream']:.2f}x "

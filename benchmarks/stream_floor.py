@@ -49,9 +49,11 @@ rclpy.try_shutdown()
 """
 
 
-def floor_stream(period_s: float, seconds: float) -> dict:
+def floor_stream(period_s: float, seconds: float, rt_priority: int = 0) -> dict:
     """Interval jitter |interval - period| [ms] of a bare rclpy stream at a subscriber: p50/p99/max at the
-    callback (``rx``) and at DDS reception (``dds_rx``), as bench_ros measures the DMM stream."""
+    callback (``rx``) and at DDS reception (``dds_rx``), as bench_ros measures the DMM stream. With
+    ``rt_priority``, the publisher and this process (the subscriber) on SCHED_FIFO, as bench_ros puts
+    the twin and its probe (this process's threads back to the normal policy after)."""
     from rosutil import RosProbe, loopback_env
     from std_msgs.msg import Float64
 
@@ -64,9 +66,21 @@ def floor_stream(period_s: float, seconds: float) -> dict:
                                cwd=ROOT)
         n = int(seconds / period_s)
         try:
+            if rt_priority:  # once the publisher is on the graph (its DDS threads made), before its first sample
+                from bench_ros import set_rt_priority
+
+                probe.spin_until(lambda: probe.node.count_publishers("floor/stream") >= 1, 60.0, "the stream's writer")
+                set_rt_priority(pub.pid, rt_priority)
+                set_rt_priority(os.getpid(), rt_priority)
             probe.spin_until(lambda: len(cb) >= n and len(dds) >= n, seconds + 60.0, "the bare stream", procs=[])
         finally:
             pub.wait(30)
+            if rt_priority:
+                for tid in os.listdir(f"/proc/{os.getpid()}/task"):
+                    try:
+                        os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+                    except ProcessLookupError:
+                        pass
         t_cb = np.array(cb.t)
         t_dds = np.array(dds[:len(t_cb)], dtype=float) * 1e-9
     out = {}

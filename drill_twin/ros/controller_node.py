@@ -73,6 +73,7 @@ CONTROLLER_NODE_PARAMS: tuple[NodeParam, ...] = (
 )
 _HOLD_MAX_S = 5.0
 _GAP_S = 0.2  # a sample after this long without one starts a new exchange (a new plant, a restart)
+_STALL_LOG_S = 0.05  # real time: a gap between samples this long is logged (five 100 Hz periods)
 _MATCH_WAIT_S = 2.0  # at most this long a reply waits for our writer to match every reader on the graph
 
 
@@ -168,6 +169,12 @@ class ControllerNode(Node):
         iv = self.speed_stats.last_interval_s
         if iv is not None and iv > 1.5 * self.period_s and not self.use_sim_time():
             self.deadline_misses += 1
+            if iv > _STALL_LOG_S:
+                # says which way a real-time loop stalled: the samples came late here (the plant or the
+                # transport to us), or, when the plant's watchdog trips without this line, our replies
+                self.get_logger().warning(f"no top_drive/speed sample for {iv * 1e3:.0f} ms (the plant or the "
+                                          "transport stalled; each reply waits for its sample)",
+                                          throttle_duration_sec=1.0)
         # held until our writer is matched: a sample re-sent meanwhile replaces it, so the
         # law runs once per sample the plant is waiting on
         now = time.monotonic()

@@ -101,6 +101,7 @@ class ControllerNode(Node):
         self._released = False
         self._hold_t0: float | None = None
         self._last_sample_wall: float | None = None
+        self._exchange_samples = 0  # samples since the exchange started (a plant starting or restarting)
         self._need_all = False  # the held sample starts an exchange: reply once every reader is matched
         self._need_since = 0.0
         self.speed_stats = PeriodStats(self.period_s)
@@ -169,7 +170,7 @@ class ControllerNode(Node):
         iv = self.speed_stats.last_interval_s
         if iv is not None and iv > 1.5 * self.period_s and not self.use_sim_time():
             self.deadline_misses += 1
-            if iv > _STALL_LOG_S:
+            if iv > _STALL_LOG_S and self._exchange_samples >= 2:  # (0 -> 1 spans the plant's first-reply wait)
                 # says which way a real-time loop stalled: the samples came late here (the plant or the
                 # transport to us), or, when the plant's watchdog trips without this line, our replies
                 self.get_logger().warning(f"no top_drive/speed sample for {iv * 1e3:.0f} ms (the plant or the "
@@ -182,6 +183,8 @@ class ControllerNode(Node):
             # the first sample of an exchange (a plant starting or restarting): its sender's reader
             # may not be matched by our writer yet, and a reply sent before that would be lost
             self._need_all, self._need_since = True, now
+            self._exchange_samples = 0
+        self._exchange_samples += 1
         self._last_sample_wall = now
         self._held = msg.data
         if self._ready():

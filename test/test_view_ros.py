@@ -121,10 +121,13 @@ def test_dashboard_state_namespaced_twin_and_waiting(ros_env):
         http = view_urls(view)["http"]
         assert _state(http)["status"] == "waiting"
         with start_controller({"strategy": "softspeed"}, namespace="/rig1"), start_plant(namespace="/rig1") as plant:
+            # (until the plant's twin/monitor reaches the view, its single topics and /clock feed it:
+            # the wait includes the monitor's time base, or a slow monitor match reads as 'clock')
             _until(lambda: (s := _state(http))["status"] == "live" and len(s["rows"]) > 50
                    and s["latest"].get("severity") is not None and bool(s["controller"].get("strategy"))
-                   and s["time"].get("sim_time_s") is not None,
-                   60, "the dashboard state to go live with severity, the controller and the plant's sim time")
+                   and s["time"].get("sim_time_s") is not None and s["time"].get("base") == "monitor",
+                   60, "the dashboard state to go live on the plant's twin/monitor with severity, the "
+                       "controller and its sim time")
             s = _state(http)
             assert plant.stop(signal.SIGINT) == 0, plant.output()
         assert s["ns"] == "/rig1" and s["namespaces"] == ["/rig1"]

@@ -372,13 +372,16 @@ class RecorderNode(Node):
         """The earliest stamp a message still to come may get; the writer holds those from it on,
         so the file stays in log-time order. With sim time: the oldest of the latest stamps of the
         topics active in the last second (a topic's stamps only grow; one whose messages queue up
-        behind the executor is behind), and the latest /clock while messages wait for theirs."""
+        behind the executor is behind), and the least stamp a waiting message can get: the sim
+        time at its publication as far as the /clock seen so far tells (a later /clock can only
+        raise it). Not the latest /clock: a message of a topic with two writers (/diagnostics from
+        plant and controller) can wait behind one published after it, and be stamped below it."""
         if not self.sim_time:
             return None  # stamped on arrival: in order already
         now = time.monotonic()
         marks = [t for t, seen in self._latest.values() if now - seen < _ACTIVE_S]
         if self._waiting:
-            marks.append(self._clock_sim[-1] if self._clock_sim else 0)
+            marks.append(min(self._sim_at(src) for _cid, src, _raw, _recv in self._waiting))
         return min(marks) if marks else None
 
     def close(self) -> Path:

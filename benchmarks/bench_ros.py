@@ -484,6 +484,11 @@ def main() -> int:
                                          f"{','.join(RT_PROCESSES)} (default all)")
     ap.add_argument("--pingpong", type=int, default=3000, help="round trips of the DDS floor (default 3000)")
     a = ap.parse_args()
+
+    def on_term(signum: int, frame: object) -> None:  # `kill` as Ctrl-C: the twin's processes are stopped too
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
     if set(a.rt_processes) - set(RT_PROCESSES):
         ap.error(f"--rt-processes: choose from {', '.join(RT_PROCESSES)}")
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
@@ -493,6 +498,9 @@ def main() -> int:
     hogs = start_hogs(a.hogs)
     try:
         return _measure(a)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the `with` blocks have stopped the twin's processes
+        print("bench_ros: interrupted; no figures", file=sys.stderr)
+        return 130
     finally:
         stop_hogs(hogs)
 

@@ -132,7 +132,8 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
               "larger magnitude is rejected and counted", "rad/s", 0.001, 1e4, read_only=True),
     NodeParam("reply_timeout_s", 0.5, "lock-step: wall time to wait for one torque_cmd reply before the fallback",
               "s", 0.001, 60.0),
-    NodeParam("watchdog_timeout_s", 0.2, "real-time: no torque_cmd for this long trips the fallback", "s", 0.001, 60.0),
+    NodeParam("watchdog_timeout_s", 0.2, "real-time: a sample left unanswered this long (wall time since it went "
+              "out, less the plant's own stalls) trips the fallback", "s", 0.001, 60.0),
     NodeParam("fallback", "internal", "torque when the controller is silent: internal speed loop, hold last, or zero",
               choices=FALLBACKS),
     NodeParam("max_torque_cmd_nm", DEFAULT_MAX_TORQUE_CMD_NM, "plausibility bound: a torque_cmd of larger magnitude "

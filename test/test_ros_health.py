@@ -91,7 +91,9 @@ def test_bad_parameters_rejected_with_a_reason_nodes_survive(ros_env):
             n = len(top)
             probe.spin_until(lambda: len(top) > n + 800, 60.0, "8 s more sim time")
             tail = top.data[-100:]
-            assert abs(sum(tail) / len(tail) - 90 * math.pi / 30) < 0.5
+            # (the logs say why if not: the plant on its fallback holds its own 120 rpm)
+            assert abs(sum(tail) / len(tail) - 90 * math.pi / 30) < 0.5, \
+                (sum(tail) / len(tail), plant.output()[-3000:], ctrl.output()[-2000:])
             # bumpless: no step in the command (a plain PI would jump by KP x 30 rpm = 377 kN m;
             # the bumpless one moves 4 kN m in that period)
             u = cmd.data[n_before - 50:]

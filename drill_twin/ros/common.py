@@ -15,7 +15,8 @@ import signal
 import sys
 import threading
 from collections import deque
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from contextlib import contextmanager
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 import rclpy
@@ -27,8 +28,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..config import TwinConfig, twin_config
-from ..errors import ConfigError, DrillTwinError
+from ..errors import ConfigError, DrillTwinError, SchedulingError
 from ..params import PARAMS_BY_NAME, ParamSpec
+from ..runtime.rtsched import set_fifo_priority
 
 __all__ = [
     "CONTROL_QOS",
@@ -48,6 +50,7 @@ __all__ = [
     "diag_status",
     "diag_array",
     "spin_once",
+    "shutdown_as_external",
     "run_node",
     "RT_PRIORITY_PARAM",
     "apply_rt_priority",
@@ -125,9 +128,6 @@ RT_PRIORITY_PARAM = ParamSpec("rt_priority", 0, "real time: every thread of the 
 def apply_rt_priority(node: Node, realtime: bool) -> int:
     """Set the node's ``rt_priority`` (SCHED_FIFO, every thread of the process) when it runs in real
     time; logs what it did, warns where the policy is not permitted. The priority applied (0: none)."""
-    from ..errors import SchedulingError
-    from ..runtime.rtsched import set_fifo_priority
-
     prio = int(node.get_parameter(RT_PRIORITY_PARAM.name).value)
     if prio == 0:
         return 0
@@ -243,22 +243,31 @@ def diag_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> DiagnosticAr
 
 
 # --------------------------------------------------------------------------- entry point
-def spin_once(node: Node, executor: Executor, timeout_sec: float) -> None:
-    """``executor.spin_once`` that turns a shutdown (SIGTERM, Ctrl-C) mid-wait into ExternalShutdownException.
+@contextmanager
+def shutdown_as_external(context: Any) -> Iterator[None]:
+    """Around a wait on ``context``: a shutdown (SIGTERM, Ctrl-C) before or during it raises
+    ExternalShutdownException.
 
     rclpy's signal handler shuts the context down; a wait set then fails to build with an
     RCLError ("context is not valid") instead of raising ExternalShutdownException.
     """
-    if not rclpy.ok(context=node.context):
+    if not rclpy.ok(context=context):
         raise ExternalShutdownException()
     try:
-        executor.spin_once(timeout_sec=timeout_sec)
+        yield
     except (KeyboardInterrupt, ExternalShutdownException):
         raise
     except Exception:
-        if not rclpy.ok(context=node.context):
+        if not rclpy.ok(context=context):
             raise ExternalShutdownException() from None
         raise
+
+
+def spin_once(node: Node, executor: Executor, timeout_sec: float) -> None:
+    """``executor.spin_once`` that turns a shutdown mid-wait into ExternalShutdownException
+    (:func:`shutdown_as_external`)."""
+    with shutdown_as_external(node.context):
+        executor.spin_once(timeout_sec=timeout_sec)
 
 
 def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] | None = None,

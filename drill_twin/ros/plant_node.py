@@ -78,7 +78,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration as RosDuration
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time as RosTime
@@ -104,7 +104,7 @@ from .compat import LeanWait, drive_own_ros_time, take_message
 from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_QOS, RT_PRIORITY_PARAM, NodeParam,
                      PeriodStats, accept, apply_rt_priority,
                      build_config, declare_node_params, declare_schema_params, diag_array, diag_status, live_values,
-                     reject, run_node, spin_once)
+                     reject, run_node, shutdown_as_external, spin_once)
 
 __all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES",
            "FIRST_RESEND_S", "main"]
@@ -588,18 +588,10 @@ class PlantNode(Node):
         """Wait up to ``timeout_s`` on the command reader and the services (compat.LeanWait); take every
         command there (with its info: the writer, the reception time); a service request gets an
         executor round. The lock-step reply wait and the real-time loop's sleep to its deadline."""
-        if not rclpy.ok(context=self.context):
-            raise ExternalShutdownException()
-        if self._lean is None:
-            self._lean = LeanWait(self.context, (self.sub_cmd,), tuple(self.services))
-        try:
+        with shutdown_as_external(self.context):
+            if self._lean is None:
+                self._lean = LeanWait(self.context, (self.sub_cmd,), tuple(self.services))
             ready, service = self._lean.wait(timeout_s)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            raise
-        except Exception:
-            if not rclpy.ok(context=self.context):
-                raise ExternalShutdownException() from None
-            raise
         if ready:
             self._take_commands()
         if service:

@@ -123,7 +123,8 @@ def test_up_estimator_records_its_topics(tmp_path, ros_env):
     assert r.returncode == 0, r.stderr[-3000:]
     s = read_float_series(bag, ["dmm/bit_speed", *ESTIMATE])
     n = int(round((duration - ESTIMATOR_JOIN_S) / 0.02))  # samples k = 2000..2599, published at even k
-    assert all(len(s[t]) == n for t in ESTIMATE), {t: len(s[t]) for t in ESTIMATE}
+    assert all(len(s[t]) == n for t in ESTIMATE), ({t: len(s[t]) for t in ESTIMATE}, r.stderr[-3000:])
+    assert "warning: the estimator" not in r.stderr, r.stderr[-3000:]  # it counted the plant's periods
     # estimate i is sample k = 2000 + 2 i, the DMM's sample k / 2 (the model is the plant's: it must follow)
     truth = s["dmm/bit_speed"].values[int(ESTIMATOR_JOIN_S / 0.02):][:n]
     err = np.asarray(s["estimate/bit_speed"].values) - truth

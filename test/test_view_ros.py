@@ -123,20 +123,29 @@ def test_dashboard_state_namespaced_twin_and_waiting(ros_env):
         with start_controller({"strategy": "softspeed"}, namespace="/rig1"), start_plant(namespace="/rig1") as plant:
             # (until the plant's twin/monitor reaches the view, its single topics and /clock feed it:
             # the wait includes the monitor's time base, or a slow monitor match reads as 'clock')
-            _until(lambda: (s := _state(http))["status"] == "live" and len(s["rows"]) > 50
-                   and s["latest"].get("severity") is not None and bool(s["controller"].get("strategy"))
-                   and s["time"].get("sim_time_s") is not None and s["time"].get("base") == "monitor",
-                   60, "the dashboard state to go live on the plant's twin/monitor with severity, the "
-                       "controller and its sim time")
-            s = _state(http)
+            last: list[dict] = []
+
+            def live_on_sim_time() -> bool:
+                s = _state(http)
+                last[:] = [s]
+                t = s["time"]
+                # sim time on the axis: at some moment the rows' last time and the plant's own sim time
+                # (its /diagnostics, every 1 s of sim time) agree within a few s; the two topics arrive
+                # apart (CI read 5.7 s of sim between them at 13x real time, 0.44 s of wall)
+                return (s["status"] == "live" and len(s["rows"]) > 50 and s["latest"].get("severity") is not None
+                        and bool(s["controller"].get("strategy")) and t.get("base") == "monitor"
+                        and t.get("sim_time_s") is not None and t["sim_time_s"] >= 5.0
+                        and abs(s["rows"][-1][1] - t["sim_time_s"]) < 3.0)
+
+            _until(live_on_sim_time, 60, "the dashboard state to go live on the plant's twin/monitor with severity, "
+                                         "the controller and its sim time, the rows' time axis within 3 s of it")
+            s = last[0]  # the state that met it
             assert plant.stop(signal.SIGINT) == 0, plant.output()
         assert s["ns"] == "/rig1" and s["namespaces"] == ["/rig1"]
         assert s["controller"]["strategy"] == "softspeed" and float(s["controller"]["set_speed_rpm"]) == 120.0
         assert s["time"]["base"] == "monitor"  # the time axis is the plant's sim time, from its twin/monitor
         ts = [r[1] for r in s["rows"]]
         assert ts == sorted(ts) and ts[-1] > ts[0]
-        # sim time on the axis: the plant's own sim time (its diagnostics, every 1 s of sim time) within a few s
-        assert abs(ts[-1] - s["time"]["sim_time_s"]) < 3.0, (ts[-1], s["time"])
         assert s["units"]["tob"] == "kN m" and s["units"]["wob"] == "kN"
         assert s["rows"][-1][5] == 245000.0  # WOB [N]
         _until(lambda: _state(http)["status"] == "waiting", 30, "'waiting' after the twin stopped")

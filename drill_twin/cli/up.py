@@ -251,7 +251,7 @@ def _wait_for_estimator(ns: str, proc: _Proc, env: dict[str, str], timeout_s: fl
 
 
 def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], periods: int | None, quiet_s: float = 10.0,
-                     timeout_s: float = 120.0) -> None:
+                     timeout_s: float = 120.0) -> int | None:
     """At the end of a bounded run: wait until estimator_node has taken every surface sample.
 
     It may still be working through the plant's last samples on a loaded machine. Done when its
@@ -259,7 +259,8 @@ def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], periods: int | N
     one per control period, a period's torque and the speed at its end; state 0 has no torque), so
     every estimate it will make has been published. Without that count (no plant report), or when
     it never gets there (a sample lost on the way), until the estimator has published nothing for
-    ``quiet_s``; at most ``timeout_s`` in all.
+    ``quiet_s``; at most ``timeout_s`` in all. Returns the estimator's last reported count of
+    surface samples (None: no report).
     """
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
     import rclpy
@@ -297,12 +298,13 @@ def _drain_estimator(ns: str, proc: _Proc, env: dict[str, str], periods: int | N
         while time.monotonic() < deadline and proc.alive():
             ex.spin_once(timeout_sec=0.05)
             if periods is not None and taken[0] >= periods:
-                return
+                break
             matched = sub.get_publisher_count() > 0
             if not matched and time.monotonic() > match_by:
-                return
+                break
             if matched and time.monotonic() - last[0] > quiet_s:
-                return
+                break
+        return taken[0] if taken[0] >= 0 else None
     finally:
         ex.shutdown()
         node.destroy_node()
@@ -445,8 +447,12 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             rcs: dict[str, int | None] = {}
             if "estimator" in procs and not interrupted and not procs["plant"].alive():
                 done = _read_report(summary)  # its last samples, before it is stopped: one per period
-                _drain_estimator(ns, procs["estimator"], child_env,
-                                 None if done is None or "steps" not in done else int(done["steps"]))
+                steps = None if done is None or "steps" not in done else int(done["steps"])
+                taken = _drain_estimator(ns, procs["estimator"], child_env, steps)
+                if steps is not None and taken != steps:
+                    sys.stderr.write(f"warning: the estimator counted {'no' if taken is None else taken} surface "
+                                     f"samples for the plant's {steps} periods: its estimates are not one per "
+                                     f"DMM sample of the run (lost samples, or it fell behind)\n")
             for name, wait in (("plant", 30.0), ("controller", 30.0), ("estimator", 30.0), ("recorder", 60.0),
                                ("view", 5.0)):
                 if name in procs:

@@ -7,13 +7,13 @@ and runs :class:`drill_twin.core.estimation.EnsembleEstimator` once per surface 
 ``estimate/bit_speed_std`` [rad/s], ``estimate/tob`` [N m] and ``estimate/severity`` [-] (over
 the last ``severity_window_s``); ``/diagnostics`` each second.
 
-Pairing: the plant publishes a period's torque just before the speed at its end; each speed goes
-with the latest torque published before it (the writers' source timestamps), whatever order the
-two topics' callbacks run in and whichever of their first messages a late-matched reader missed.
-A torque with no speed is a period forecast without an update, a speed whose torque was lost the
-same with the last torque; sample 0 re-sent (while the plant waits for its first reply) is not a
-new period. A non-finite torque or speed is rejected and counted: that period is forecast with the
-last torque, without an update. The node never steps the plant and never publishes on its topics.
+Pairing (:mod:`drill_twin.runtime.pairing`): each speed goes with the latest torque published
+before it (the writers' source timestamps), whatever order the two topics arrive in and however
+far one runs ahead of the other (a loss is decided from their order, not from a count). A torque whose
+speed was lost, and a speed whose torque was lost, are periods forecast without an update; sample
+0 re-sent (while the plant waits for its first reply) is not a new period. A non-finite torque or
+speed is rejected and counted: that period is forecast with the last torque, without an update.
+The node never steps the plant and never publishes on its topics.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ import copy
 import math
 import sys
 import time
-from collections import deque
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -34,6 +33,7 @@ from .. import topics
 from ..config import TwinConfig
 from ..core.estimation import EnsembleEstimator, EstimatorConfig, can_join
 from ..core.plant import substeps_per_period
+from ..runtime.pairing import SurfacePairer
 from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, OK, WARN, NodeParam, build_config, declare_node_params,
                      declare_schema_params, diag_array, diag_status, finite_float, live_values, run_node, spin_once)
 
@@ -64,8 +64,6 @@ ESTIMATOR_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("diagnostics_period_s", 1.0, "publish /diagnostics every this much wall time", "s", 0.01, 3600.0,
               read_only=True),
 )
-
-_MAX_UNPAIRED = 50  # samples one topic may run ahead of the other before they are taken as lost
 
 
 def _stamp(info: Any) -> int:
@@ -102,13 +100,9 @@ class EstimatorNode(Node):
         self.updates = 0
         self.forecasts_only = 0
         self.rejected_inputs = 0
-        self.ignored_speeds = 0
         self.step_ms_max = 0.0
         self._step_s_sum = 0.0
-        self._torques: deque[tuple[int, float | None]] = deque()  # (source timestamp [ns], value)
-        self._speeds: deque[tuple[int, float | None]] = deque()
-        self._last_speed: float | None = None
-        self._last_torque = 0.0
+        self.pairer = SurfacePairer(time.monotonic)  # runtime.pairing: each speed with its period's torque
         self.last = None
         self.sub_torque = self.create_subscription(Float64, topics.TOP_TORQUE, self._on_torque, CONTROL_QOS)
         # the speed reader last: a plant awaiting it (await_subscriber estimator_node:top_drive/speed)
@@ -126,55 +120,15 @@ class EstimatorNode(Node):
         ok = finite_float(msg.data)
         if not ok:
             self._reject("top_drive/torque", msg.data)
-        self._torques.append((_stamp(info), float(msg.data) if ok else None))
-        self._pair()
+        for sample in self.pairer.torque(_stamp(info), float(msg.data) if ok else None):
+            self._sample(sample.torque_nm, sample.speed_rad_s)
 
     def _on_speed(self, msg: Float64, info: Any) -> None:
-        w = float(msg.data) if finite_float(msg.data) else None
-        if w is None:
+        ok = finite_float(msg.data)
+        if not ok:
             self._reject("top_drive/speed", msg.data)
-        self._speeds.append((_stamp(info), w))
-        self._pair()
-
-    def _pair(self) -> None:
-        """Each speed with the latest torque published before it (their writers' source timestamps).
-
-        The plant publishes a period's torque just before the speed at its end; each topic arrives in
-        order. Torques published before a speed and not taken are periods whose speed was lost: forecast
-        alone. A speed with no torque before it waits for the next torque: if that one was published
-        after it, the speed's own torque was lost (the filter forecasts the period with the last torque,
-        no update) or, with nothing ever paired, it is a start-up sample; a speed equal bit for bit to the
-        last one with no new torque is sample 0 re-sent while the plant waits for its first reply.
-        """
-        while self._speeds:
-            ts, w = self._speeds[0]
-            before = [i for i, (tt, _) in enumerate(self._torques) if tt <= ts]
-            if before:
-                for _ in range(before[-1]):  # older untaken torques: their speeds were lost
-                    _, u = self._torques.popleft()
-                    self._sample(self._last_torque if u is None else u, None)
-                _, u = self._torques.popleft()
-                self._speeds.popleft()
-                if w is not None:
-                    self._last_speed = w
-                self._sample(self._last_torque if u is None else u, None if u is None else w)
-                continue
-            if not self._torques:
-                if w is not None and w == self._last_speed:
-                    self._speeds.popleft()
-                    self.ignored_speeds += 1  # a re-sent sample: no new period
-                    continue
-                if len(self._speeds) <= _MAX_UNPAIRED:
-                    return  # its torque may still be on its way
-            # the next torque was published after this speed (or none for too long): its own was lost
-            self._speeds.popleft()
-            if self._last_speed is None:
-                self.ignored_speeds += 1  # before anything was paired (a reader matched late): not a period
-            else:
-                self._sample(self._last_torque, None)
-        while len(self._torques) > _MAX_UNPAIRED:  # no speeds for too long: periods forecast alone
-            _, u = self._torques.popleft()
-            self._sample(self._last_torque if u is None else u, None)
+        for sample in self.pairer.speed(_stamp(info), float(msg.data) if ok else None):
+            self._sample(sample.torque_nm, sample.speed_rad_s)
 
     def _reject(self, topic: str, value: Any) -> None:
         self.rejected_inputs += 1
@@ -190,7 +144,6 @@ class EstimatorNode(Node):
                 return
             self.joined = True
             self.get_logger().info(f"joined at sample {self.seen - 1} (top speed {speed:.3f} rad/s)")
-        self._last_torque = torque
         t0 = time.perf_counter()
         try:
             e = self.est.step(torque, speed)
@@ -218,7 +171,7 @@ class EstimatorNode(Node):
         values = {
             "members": self.ecfg.members, "samples": self.seen, "updates": self.updates,
             "forecasts_only": self.forecasts_only, "rejected_inputs": self.rejected_inputs,
-            "ignored_speeds": self.ignored_speeds,
+            "ignored_speeds": self.pairer.ignored_speeds, "stalled_inputs": self.pairer.stalled,
             "step_ms_mean": (1e3 * self._step_s_sum / n) if n else math.nan, "step_ms_max": self.step_ms_max,
             "rock_factor": e.rock_factor if e is not None else math.nan,
             "rock_factor_std": e.rock_factor_std if e is not None else math.nan,

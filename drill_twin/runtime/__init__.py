@@ -10,6 +10,7 @@ an injected clock: :mod:`~drill_twin.runtime.handshake` (the start-up handshake)
 hold, the end-of-run acknowledgement budget), :mod:`~drill_twin.runtime.diagnostics` (the
 ``/diagnostics`` level) and :mod:`~drill_twin.runtime.pacing` (the real-time pacer, the monitor
 batches). :mod:`drill_twin.ros.plant_node` only translates messages, paces the loop and calls them.
+For the estimator, :mod:`~drill_twin.runtime.pairing` makes surface samples of its two topics.
 """
 
 __all__: list[str] = []

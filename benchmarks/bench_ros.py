@@ -52,6 +52,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "test"))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+sys.path.insert(0, str(ROOT))
+from drill_twin.ros.transport import use_twin_profile  # noqa: E402
+
+use_twin_profile()  # the twin's DDS transport defaults for this process and its children (the floors too)
 
 
 def _tree_env(tree: Path | None) -> dict[str, str]:

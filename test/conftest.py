@@ -4,6 +4,7 @@ These machines may send traffic to loopback only, and DDS discovery multicasts o
 interface by default. The suite therefore sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 (ROS_LOCALHOST_ONLY is ignored by Kilted) and refuses to run if it is set to anything
 else. Every test run gets its own ROS_DOMAIN_ID so parallel runs don't see each other.
+The test process's own participants (the probes) get the nodes' transport defaults too.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import tempfile
 from pathlib import Path
 
 import pytest
+
+from drill_twin.ros.transport import use_twin_profile
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "test"))
@@ -31,6 +34,8 @@ _base = int(os.environ.get("DRILL_TWIN_TEST_DOMAIN_ID", str(1 + os.getppid() % 9
                                                           "PYTEST_XDIST_WORKER" in os.environ else 1 + os.getpid() % 90)))
 os.environ["ROS_DOMAIN_ID"] = str(_base + (int(_worker) if _worker.isdigit() else 0))
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="drill_twin_roslog_"))
+# the twin's DDS transport defaults (drill_twin.ros.transport) for the probes in this process too
+use_twin_profile()
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 # A suite started in the background by a non-interactive shell (`make test &`) inherits an

@@ -38,8 +38,9 @@ def test_colcon_build_and_ament_index_find_the_executables(tmp_path):
         "from ament_index_python.packages import get_package_prefix, get_package_share_directory\n"
         "import drill_twin.config as c\n"
         "p = get_package_prefix('drill_twin')\n"
+        "from drill_twin.ros.transport import PROFILE\n"
         "print(json.dumps({'prefix': p, 'share': get_package_share_directory('drill_twin'),"
-        " 'config': str(c.config_dir()), 'module': c.__file__}))\n"
+        " 'config': str(c.config_dir()), 'module': c.__file__, 'profile': str(PROFILE) if PROFILE.is_file() else ''}))\n"
     )
     out = subprocess.run(["bash", "-c", f"source {tmp_path}/install/setup.bash && {sys.executable} -c \"$PROBE\""],
                          env=dict(env, PROBE=probe), check=True, capture_output=True, text=True, cwd=tmp_path)
@@ -58,6 +59,8 @@ def test_colcon_build_and_ament_index_find_the_executables(tmp_path):
     # the installed copy of the package runs from the install space, with its installed config
     assert info["module"].startswith(str(tmp_path / "install"))
     assert Path(info["config"]) == share / "config"
+    # the packaged Fast DDS profile (ros.transport) is installed beside its module
+    assert info["profile"].startswith(str(tmp_path / "install")), info["profile"]
     # the installed entry point resolves to the node's main()
     text = (prefix / "lib" / "drill_twin" / "plant_node").read_text()
     assert "plant_node" in text

@@ -237,3 +237,20 @@ def test_a_lost_first_sample_is_sent_again(ros_env):
     assert "sending it again" in out, out
     assert seen[0] == seen[1]  # the copy sent again is sample 0 itself
     assert len(seen) >= 21  # the lost copy, then one answered sample per step
+
+
+def test_the_nodes_take_the_twin_transport_profile_unless_the_user_has_one(tmp_path, ros_env):
+    """ros.transport: a node started with no Fast DDS profile of the user's runs on the packaged one
+    (a reliable writer's heartbeat every 50 ms); a user's FASTDDS_DEFAULT_PROFILES_FILE is left alone."""
+    from drill_twin.ros.transport import PROFILE
+
+    own = tmp_path / "own_profile.xml"
+    own.write_text(PROFILE.read_text())  # a valid profile of the user's own (a copy, at another path)
+    for env, want in (({"FASTDDS_DEFAULT_PROFILES_FILE": ""}, str(PROFILE)),
+                      ({"FASTDDS_DEFAULT_PROFILES_FILE": str(own)}, str(own))):
+        summary = tmp_path / "summary.json"
+        with start_plant({"duration_s": 0.3, "summary_path": str(summary)}, env=env) as plant, \
+                start_controller(env=env):
+            assert plant.wait(120) == 0, plant.output()
+        assert json.loads(summary.read_text())["dds_profile"] == want
+        summary.unlink()

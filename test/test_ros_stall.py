@@ -98,7 +98,7 @@ def test_a_plant_stalled_for_longer_than_the_watchdog_timeout_does_not_trip_it(t
     # the controller says the samples stopped coming (the plant's stall, not its own)
     assert "no top_drive/speed sample for" in cout and "(the plant or the transport stalled" in cout, cout[-3000:]
     assert rep["fault"] is None and rep["rejected_commands"] == 0
-    assert rep["watchdog_trips"] == 0 and "watchdog:" not in out, out[-3000:]
+    assert rep["watchdog_trips"] == 0 and "watchdog:" not in out, (out[-3000:], cout[-3000:])
     assert not rep["fallback_active"] and rep["degraded"] is None
     # the stops show as the plant's own: deadline misses and (nearly) their length of slipped periods
     assert rep["deadline_misses"] >= 2

@@ -31,6 +31,7 @@ from ..config import TwinConfig, twin_config
 from ..errors import ConfigError, DrillTwinError, SchedulingError
 from ..params import PARAMS_BY_NAME, ParamSpec
 from ..runtime.rtsched import set_fifo_priority
+from .transport import use_twin_profile
 
 __all__ = [
     "CONTROL_QOS",
@@ -283,6 +284,7 @@ def run_node(factory: Callable[[], Node], body: Callable[[Node, Executor], Any] 
     other than 0 replaces it, one that raises a :class:`DrillTwinError` prints ``error: ...``
     and makes it 2 (any other error in it is a ``warning:`` line).
     """
+    use_twin_profile()  # the transport's defaults (ros.transport), before the first participant
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node: Node | None = None
     code = 0

@@ -67,6 +67,7 @@ waits until every matched reliable reader has acknowledged every sample (up to
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from array import array
@@ -444,6 +445,7 @@ class PlantNode(Node):
             "controller_matched": self.controller_matched,
             "stability_warning": self.stability_warning or "",
             "rt_priority": self.rt_priority,  # SCHED_FIFO priority applied (0: the normal policy)
+            "dds_profile": os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE", ""),  # ros.transport (or the user's)
         })
 
     def _publish_diagnostics(self) -> None:

@@ -77,7 +77,10 @@ def test_up_rejects_bad_input_with_one_line(ros_env):
 
 
 def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env):
-    """Ctrl-C on `up` (SIGINT to it alone: children live in their own sessions) stops all, bag closed."""
+    """Ctrl-C on `up` (SIGINT to it alone: children live in their own sessions) stops all, bag closed,
+    and the bag holds every DMM sample the plant published: `up` first asks the plant to finish
+    (PLANT_FINISH_SIGNAL), which waits for its readers' acknowledgements (CI's bag once held 25 of
+    the 26 or more this probe had seen: the plant, stopped by SIGINT, took the last ones with it)."""
     from drill_twin.io.bags import bag_info
 
     bag = tmp_path / "bag"
@@ -98,13 +101,19 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
             except subprocess.TimeoutExpired:
                 raise AssertionError(f"up did not stop within 300 s of SIGINT:\n{log.read_text()[-4000:]}") from None
             out = log.read_text()
+            info = bag_info(bag)
+            recorded = info.topic("/dmm/bit_speed").count
+            # the plant waited for this probe's acknowledgements too: its reader holds the rest
+            probe.spin_until(lambda: len(bit) >= recorded, 30.0, f"{recorded} DMM samples at the probe")
+            probe.spin_for(0.2)
         finally:
             if up.poll() is None:
                 up.kill()
     assert up.returncode == 0, out[-3000:]
     assert "severity" in out and "recorded" in out, out[-3000:]
-    info = bag_info(bag)
-    assert info.damage is None and info.topic("/dmm/bit_speed").count > 25
+    assert "did not stop on" not in out, out[-3000:]  # the plant finished on the first signal
+    assert info.damage is None and recorded > 25
+    assert recorded == len(bit), (recorded, len(bit), out[-3000:])
 
 
 def _proc_stat(pid: int) -> tuple[int, str, int] | None:

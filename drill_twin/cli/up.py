@@ -44,7 +44,7 @@ from typing import IO, Any, Mapping, Sequence
 from ..config import config_dir, load_params, twin_config
 from ..errors import ConfigError, DrillTwinError
 from ..params import NODE_ONLY_PARAMS, PARAMS_BY_NAME
-from ..runtime.graph import CONTROLLERS, MODES, recorder_params, twin_node_params
+from ..runtime.graph import CONTROLLERS, MODES, PLANT_FINISH_SIGNAL, recorder_params, twin_node_params
 from ..topics import CONTROLLER_TOPICS, PLANT_TOPICS, TOP_SPEED
 
 RECORDED = PLANT_TOPICS + CONTROLLER_TOPICS  # the recorder's default topics that up waits on
@@ -175,9 +175,11 @@ class _Proc:
     def alive(self) -> bool:
         return self.p.poll() is None
 
-    def stop(self, timeout_s: float) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL; the exit code (negative: killed by a signal)."""
-        for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+    def stop(self, timeout_s: float, first: signal.Signals | None = None) -> int | None:
+        """``first`` (if given), then SIGINT, then SIGTERM, then SIGKILL; the exit code (negative: killed
+        by a signal)."""
+        steps = ((first, timeout_s),) if first is not None else ()
+        for sig, wait in (*steps, (signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
             if self.p.poll() is not None:
                 break
             try:
@@ -456,7 +458,10 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
             for name, wait in (("plant", 30.0), ("controller", 30.0), ("estimator", 30.0), ("recorder", 60.0),
                                ("view", 5.0)):
                 if name in procs:
-                    rcs[name] = procs[name].stop(wait)
+                    # the plant first finishes its run as a bounded one does (its readers, the recorder
+                    # among them, acknowledge its last samples: a SIGINT would shut its DDS down at once)
+                    rcs[name] = procs[name].stop(wait if name != "plant" else 10.0,
+                                                 first=PLANT_FINISH_SIGNAL if name == "plant" else None)
             if old_int is not None:
                 signal.signal(signal.SIGINT, old_int)
             if old_term is not None:

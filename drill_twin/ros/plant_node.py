@@ -61,14 +61,18 @@ published, so the step k+1 -> k+2 is the first to use it and the DMM sample of s
 The end of a bounded run (``duration_s`` > 0): the last state is published and the plant
 waits until every matched reliable reader has acknowledged every sample (up to
 ``ack_timeout_s``; a reader that did not is named in a warning and in the report's
-``unacked_topics``), then exits 0. A fault (blow-up) exits 1.
+``unacked_topics``), then exits 0. A fault (blow-up) exits 1. SIGUSR1 (``FINISH_SIGNAL``, what
+`drill-twin up` sends on Ctrl-C) ends any run that way at the next step boundary; SIGINT and
+SIGTERM stop the node at once (rclpy shuts its context down: nothing can be acknowledged then).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from array import array
 from collections import deque
@@ -93,6 +97,7 @@ from ..core.controllers import check_sampled_stability
 from ..errors import ConfigError
 from ..params import PARAMS
 from ..runtime.diagnostics import PlantDiagnostics
+from ..runtime.graph import PLANT_FINISH_SIGNAL
 from ..runtime.handshake import Handshake, other_clock_fault
 from ..runtime.lockstep import (FIRST_RESEND_S, AckBudget, ConflictHold, Lockstep, ReplyEvent, ReplyWait,
                                 unsolicited)
@@ -107,10 +112,11 @@ from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_Q
                      build_config, declare_node_params, declare_schema_params, diag_array, diag_status, live_values,
                      reject, run_node, shutdown_as_external, spin_once)
 
-__all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES",
+__all__ = ["PlantNode", "FINISH_SIGNAL", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES",
            "FIRST_RESEND_S", "main"]
 
 MODES = ("lockstep", "realtime")
+FINISH_SIGNAL = PLANT_FINISH_SIGNAL  # (runtime.graph) `up` on Ctrl-C: PlantNode.request_finish
 LEAN_ROUND_STEPS = 100  # lock-step: a full executor round every this many steps (the replies need none)
 
 # Every schema entry: the string, bit-rock and stochastic ones are the physics; the
@@ -235,6 +241,7 @@ class PlantNode(Node):
                               f"{1.0 / self.period_s:g} Hz (one DMM sample every whole number of control periods)")
         self.dmm_every = int(round(ratio))
         self.duration_steps = int(round(g("duration_s") / self.period_s)) if g("duration_s") > 0 else None
+        self._finish_requested = False  # request_finish (FINISH_SIGNAL)
         self._diag = PlantDiagnostics(self.period_s, g("diagnostics_period_s"), realtime=self.mode == "realtime")
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS) if self.mode == "lockstep" else None
@@ -523,6 +530,8 @@ class PlantNode(Node):
         return self.warm_s
 
     def run(self, ex: Executor) -> int:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(FINISH_SIGNAL, lambda signum, frame: self.request_finish())
         self.warm()  # never inside the first period: with a cold cache that is about a minute
         self.rt_priority = apply_rt_priority(self, self.mode == "realtime")  # its threads, before the clock
         matched = self.handshake(ex)
@@ -544,6 +553,12 @@ class PlantNode(Node):
 
     def _done(self) -> bool:
         return self.duration_steps is not None and self.twin.steps >= self.duration_steps
+
+    def request_finish(self) -> None:
+        """End the run at the next step boundary as a bounded run ends (``FINISH_SIGNAL``: `up` on
+        Ctrl-C): the last state out, every matched reader's acknowledgement awaited, exit 0. A
+        SIGINT or SIGTERM shuts the context down at once, and nothing can be acknowledged then."""
+        self._finish_requested = True
 
     # -- lock-step
     def _hold_conflict(self, ex: Executor) -> None:
@@ -610,7 +625,7 @@ class PlantNode(Node):
         sup, ls = self.sup, self._lockstep
         if not matched:
             sup.fallback_active = True
-        while not self._done():
+        while not (self._done() or self._finish_requested):
             sup.apply_pending()
             self._publish_outputs()
             if self._own_clock and self.twin.steps % LEAN_ROUND_STEPS == 0:
@@ -639,8 +654,10 @@ class PlantNode(Node):
         return self._finish(ex)
 
     def _finish(self, ex: Executor) -> int:
-        """End of a bounded run: the last state out, then wait for every reader's acknowledgement."""
-        self.sup.finish()
+        """End of a bounded run (or a finish request): the last state out, then wait for every reader's
+        acknowledgement."""
+        if self._done():  # (a run ended on request is not complete)
+            self.sup.finish()
         self._publish_outputs(final=True)
         self._wall_end = time.monotonic()
         self._publish_diagnostics()
@@ -698,7 +715,7 @@ class PlantNode(Node):
         pacer, tw = self._pacer, self.twin
         per_second = max(1, int(round(1.0 / self.period_s)))
         ticks = 0
-        while not (self.finished or self.fault is not None):
+        while not (self.finished or self.fault is not None or self._finish_requested):
             rem = pacer.next_due(tw.steps) - time.monotonic()
             if rem > 0:
                 self._wait_lean(ex, rem)
@@ -750,7 +767,7 @@ class PlantNode(Node):
         """After a fault: exit 1 for a bounded run, else hold (diagnostics only) until stopped."""
         if self.duration_steps is not None:
             return 1
-        self._spin_until(ex, lambda: False, None, 0.5)
+        self._spin_until(ex, lambda: self._finish_requested, None, 0.5)
         return 1
 
 

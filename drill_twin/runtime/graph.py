@@ -11,15 +11,19 @@ on sim time (``use_sim_time: true``). In real time nobody uses sim time.
 
 from __future__ import annotations
 
+import signal
 from typing import Any
 
 from ..errors import ConfigError
 from ..params import STRATEGIES
 
-__all__ = ["MODES", "CONTROLLERS", "twin_node_params", "recorder_params"]
+__all__ = ["MODES", "CONTROLLERS", "PLANT_FINISH_SIGNAL", "twin_node_params", "recorder_params"]
 
 MODES = ("lockstep", "realtime")
 CONTROLLERS = STRATEGIES + ("none",)
+# the plant ends its run on it as a bounded run ends (its readers acknowledge the last samples);
+# `up` sends it on Ctrl-C before anything else (a SIGINT shuts the plant's DDS down at once)
+PLANT_FINISH_SIGNAL = signal.SIGUSR1
 
 
 def _check(mode: str, controller: str) -> None:

@@ -112,8 +112,8 @@ from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_Q
                      build_config, declare_node_params, declare_schema_params, diag_array, diag_status, live_values,
                      reject, run_node, shutdown_as_external, spin_once)
 
-__all__ = ["PlantNode", "FINISH_SIGNAL", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS", "FALLBACKS", "MODES",
-           "FIRST_RESEND_S", "main"]
+__all__ = ["PlantNode", "FINISH_SIGNAL", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS",
+           "FALLBACKS", "MODES", "FIRST_RESEND_S", "main"]
 
 MODES = ("lockstep", "realtime")
 FINISH_SIGNAL = PLANT_FINISH_SIGNAL  # (runtime.graph) `up` on Ctrl-C: PlantNode.request_finish

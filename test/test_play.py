@@ -37,23 +37,33 @@ def test_play_keeps_values_order_and_timing_with_remap_and_clock(tmp_path: Path)
     log = _speed_log(100, 50.0)
     bag = write_float_bag(tmp_path / "field", log)
     ns = _ns()
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
     with RosProbe("play_probe_a") as probe:
         got = probe.collect(f"{ns}/field/speed")
         clock = probe.collect("/clock", Clock)
+        # the player's own publication times (the writer's source timestamps): its pacing, whatever
+        # the delivery does (CI once delivered the first samples 0.3 s late, in a burst with the next)
+        src: list[int] = []
+        probe.node.create_subscription(Float64, f"{ns}/field/speed",
+                                       lambda m, info: src.append(int(info["source_timestamp"])),
+                                       QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
         with NodeProcess("drill_twin.ros.player_node", name="player",
                          args=[str(bag), "--rate", "2", "--remap", f"top_drive/speed:={ns}/field/speed", "--clock",
                                "--wait-s", "300"]) as player:
-            probe.spin_until(lambda: len(got) >= 100 and len(clock) >= 100, 60, "100 played samples and clocks",
-                             procs=[player])
+            probe.spin_until(lambda: len(got) >= 100 and len(clock) >= 100 and len(src) >= 100, 60,
+                             "100 played samples and clocks", procs=[player])
             assert player.wait(30) == 0, player.output()
             assert "played 100 messages" in player.output()
     np.testing.assert_array_equal(got.data, log["top_drive/speed"][1])
     stamps = [m.clock.sec * 10**9 + m.clock.nanosec for m in clock.msgs]
     assert stamps == list(log["top_drive/speed"][0])  # /clock = the bag time of each message
-    # original timing at --rate 2: 20 ms apart in the log -> 10 ms apart on the wire
-    span = got.t[-1] - got.t[0]
-    assert span >= 0.8 * 99 * 0.010  # never earlier than scheduled (minus delivery of the first)
-    assert 0.005 <= float(np.median(np.diff(got.t))) <= 0.02
+    # original timing at --rate 2: 20 ms apart in the log -> 10 ms apart as the player publishes them
+    t_pub = np.asarray(src, dtype=float) * 1e-9
+    assert len(t_pub) == 100 and np.all(np.diff(t_pub) >= 0)
+    assert t_pub[-1] - t_pub[0] >= 0.8 * 99 * 0.010  # never earlier than scheduled
+    assert 0.005 <= float(np.median(np.diff(t_pub))) <= 0.02
 
 
 def test_loop_of_a_window_repeats_until_sigint(tmp_path: Path) -> None:

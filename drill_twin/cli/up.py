@@ -175,10 +175,10 @@ class _Proc:
     def alive(self) -> bool:
         return self.p.poll() is None
 
-    def stop(self, timeout_s: float, first: signal.Signals | None = None) -> int | None:
-        """``first`` (if given), then SIGINT, then SIGTERM, then SIGKILL; the exit code (negative: killed
-        by a signal)."""
-        steps = ((first, timeout_s),) if first is not None else ()
+    def stop(self, timeout_s: float, first: tuple[signal.Signals, float] | None = None) -> int | None:
+        """``first`` (a signal and its wait [s], if given), then SIGINT, then SIGTERM, then SIGKILL; the
+        exit code (negative: killed by a signal)."""
+        steps = (first,) if first is not None else ()
         for sig, wait in (*steps, (signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
             if self.p.poll() is not None:
                 break
@@ -455,13 +455,13 @@ def closed_loop(controller: str = "stiff", mode: str = "lockstep", duration_s: f
                     sys.stderr.write(f"warning: the estimator counted {'no' if taken is None else taken} surface "
                                      f"samples for the plant's {steps} periods: its estimates are not one per "
                                      f"DMM sample of the run (lost samples, or it fell behind)\n")
-            for name, wait in (("plant", 30.0), ("controller", 30.0), ("estimator", 30.0), ("recorder", 60.0),
-                               ("view", 5.0)):
+            # the plant first finishes its run as a bounded one does (its readers, the recorder among
+            # them, acknowledge its last samples: a SIGINT would shut its DDS down at once)
+            finish = (PLANT_FINISH_SIGNAL, 10.0)
+            for name, wait, first in (("plant", 30.0, finish), ("controller", 30.0, None), ("estimator", 30.0, None),
+                                      ("recorder", 60.0, None), ("view", 5.0, None)):
                 if name in procs:
-                    # the plant first finishes its run as a bounded one does (its readers, the recorder
-                    # among them, acknowledge its last samples: a SIGINT would shut its DDS down at once)
-                    rcs[name] = procs[name].stop(wait if name != "plant" else 10.0,
-                                                 first=PLANT_FINISH_SIGNAL if name == "plant" else None)
+                    rcs[name] = procs[name].stop(wait, first=first)
             if old_int is not None:
                 signal.signal(signal.SIGINT, old_int)
             if old_term is not None:

@@ -117,17 +117,17 @@ class EstimatorNode(Node):
 
     # ------------------------------------------------------------------ the samples
     def _on_torque(self, msg: Float64, info: Any) -> None:
-        ok = finite_float(msg.data)
-        if not ok:
-            self._reject("top_drive/torque", msg.data)
-        for sample in self.pairer.torque(_stamp(info), float(msg.data) if ok else None):
-            self._sample(sample.torque_nm, sample.speed_rad_s)
+        self._on_input("top_drive/torque", self.pairer.torque, msg, info)
 
     def _on_speed(self, msg: Float64, info: Any) -> None:
+        self._on_input("top_drive/speed", self.pairer.speed, msg, info)
+
+    def _on_input(self, topic: str, push: Any, msg: Float64, info: Any) -> None:
+        """One message of ``topic`` to the pairer (None when rejected); each period it completes to the filter."""
         ok = finite_float(msg.data)
         if not ok:
-            self._reject("top_drive/speed", msg.data)
-        for sample in self.pairer.speed(_stamp(info), float(msg.data) if ok else None):
+            self._reject(topic, msg.data)
+        for sample in push(_stamp(info), float(msg.data) if ok else None):
             self._sample(sample.torque_nm, sample.speed_rad_s)
 
     def _reject(self, topic: str, value: Any) -> None:

@@ -61,7 +61,7 @@ published, so the step k+1 -> k+2 is the first to use it and the DMM sample of s
 The end of a bounded run (``duration_s`` > 0): the last state is published and the plant
 waits until every matched reliable reader has acknowledged every sample (up to
 ``ack_timeout_s``; a reader that did not is named in a warning and in the report's
-``unacked_topics``), then exits 0. A fault (blow-up) exits 1. SIGUSR1 (``FINISH_SIGNAL``, what
+``unacked_topics``), then exits 0. A fault (blow-up) exits 1. SIGUSR1 (``runtime.graph.PLANT_FINISH_SIGNAL``, what
 `drill-twin up` sends on Ctrl-C) ends any run that way at the next step boundary; SIGINT and
 SIGTERM stop the node at once (rclpy shuts its context down: nothing can be acknowledged then).
 """
@@ -112,11 +112,10 @@ from .common import (CLOCK_QOS, CONTROL_QOS, DIAGNOSTICS_QOS, DMM_QOS, MONITOR_Q
                      build_config, declare_node_params, declare_schema_params, diag_array, diag_status, live_values,
                      reject, run_node, shutdown_as_external, spin_once)
 
-__all__ = ["PlantNode", "FINISH_SIGNAL", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS",
+__all__ = ["PlantNode", "PLANT_SCHEMA_PARAMS", "PLANT_RUNTIME_PARAMS", "PLANT_NODE_PARAMS",
            "FALLBACKS", "MODES", "FIRST_RESEND_S", "main"]
 
 MODES = ("lockstep", "realtime")
-FINISH_SIGNAL = PLANT_FINISH_SIGNAL  # (runtime.graph) `up` on Ctrl-C: PlantNode.request_finish
 LEAN_ROUND_STEPS = 100  # lock-step: a full executor round every this many steps (the replies need none)
 
 # Every schema entry: the string, bit-rock and stochastic ones are the physics; the
@@ -241,7 +240,7 @@ class PlantNode(Node):
                               f"{1.0 / self.period_s:g} Hz (one DMM sample every whole number of control periods)")
         self.dmm_every = int(round(ratio))
         self.duration_steps = int(round(g("duration_s") / self.period_s)) if g("duration_s") > 0 else None
-        self._finish_requested = False  # request_finish (FINISH_SIGNAL)
+        self._finish_requested = False  # request_finish (PLANT_FINISH_SIGNAL)
         self._diag = PlantDiagnostics(self.period_s, g("diagnostics_period_s"), realtime=self.mode == "realtime")
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS) if self.mode == "lockstep" else None
@@ -531,7 +530,7 @@ class PlantNode(Node):
 
     def run(self, ex: Executor) -> int:
         if threading.current_thread() is threading.main_thread():
-            signal.signal(FINISH_SIGNAL, lambda signum, frame: self.request_finish())
+            signal.signal(PLANT_FINISH_SIGNAL, lambda signum, frame: self.request_finish())
         self.warm()  # never inside the first period: with a cold cache that is about a minute
         self.rt_priority = apply_rt_priority(self, self.mode == "realtime")  # its threads, before the clock
         matched = self.handshake(ex)
@@ -555,7 +554,7 @@ class PlantNode(Node):
         return self.duration_steps is not None and self.twin.steps >= self.duration_steps
 
     def request_finish(self) -> None:
-        """End the run at the next step boundary as a bounded run ends (``FINISH_SIGNAL``: `up` on
+        """End the run at the next step boundary as a bounded run ends (``PLANT_FINISH_SIGNAL``: `up` on
         Ctrl-C): the last state out, every matched reader's acknowledgement awaited, exit 0. A
         SIGINT or SIGTERM shuts the context down at once, and nothing can be acknowledged then."""
         self._finish_requested = True

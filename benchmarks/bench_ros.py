@@ -105,7 +105,9 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
         with start_plant({"mode": "realtime", "summary_path": str(summary), "wob_kn": 191.0, **by_param["plant"]},
                          env=env) as plant, \
                 start_controller({"wob_kn": 191.0, **by_param["controller"]}, lockstep=False, env=env) as ctrl:
-            probe.spin_until(lambda: len(bit) > 0, 60.0, "the DMM stream")
+            # (the second DMM sample: the clock has started; sample 0 goes out before the first reply and the
+            # discovery settle)
+            probe.spin_until(lambda: len(bit) > 1, 60.0, "the DMM stream")
             if rt_priority:  # the twin and its consumer here (the probe's DDS threads too), back after the run
                 pids = {"plant": plant.proc.pid, "controller": ctrl.proc.pid, "probe": os.getpid()}
                 for name in rt_processes:

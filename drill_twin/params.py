@@ -6,10 +6,11 @@ CLIs' ``--config`` all come from this table. No ROS import here.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Iterable, Mapping
 
-__all__ = ["ParamSpec", "PARAMS", "PARAMS_BY_NAME", "defaults", "STRATEGIES", "NODE_ONLY_PARAMS", "ROS_PARAMS", "TABLE3_CP", "TABLE4_CP"]
+__all__ = ["ParamSpec", "PARAMS", "PARAMS_BY_NAME", "defaults", "change_error", "STRATEGIES", "NODE_ONLY_PARAMS", "ROS_PARAMS", "TABLE3_CP", "TABLE4_CP"]
 
 STRATEGIES = ("stiff", "softspeed", "ztorque")
 
@@ -85,6 +86,22 @@ def defaults() -> dict[str, Any]:
     return {p.name: p.default for p in PARAMS}
 
 
+def change_error(changes: Iterable[tuple[str, Any]], specs: Mapping[str, ParamSpec] | None = None) -> str | None:
+    """Why a running node refuses a batch of parameter changes ``(name, value)``, or None.
+
+    A float must be finite; a parameter whose spec (``specs``, default the schema) has choices
+    takes one of them. Types and ranges are the declared descriptors' check (rclpy's), and the
+    configuration a change of the physics builds is the node's (``build_config``)."""
+    specs = PARAMS_BY_NAME if specs is None else specs
+    for name, value in changes:
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{name} must be finite, got {value}"
+        spec = specs.get(name)
+        if spec is not None and spec.choices and value not in spec.choices:
+            return f"{name} '{value}': choose one of {', '.join(spec.choices)}"
+    return None
+
+
 #: Parameters ROS itself gives every node (a params file may set them; they are not the twin's).
 ROS_PARAMS = frozenset({"use_sim_time", "start_type_description_service", "start_parameter_event_publisher"})
 
@@ -95,7 +112,7 @@ NODE_ONLY_PARAMS = ROS_PARAMS | frozenset({
     "mode", "reply_timeout_s", "watchdog_timeout_s", "fallback", "duration_s", "startup_timeout_s",
     "min_dmm_subscribers", "await_subscriber", "summary_path", "severity_window_s", "diagnostics_period_s",
     "flush_period_s", "discovery_period_s", "discovery_warn_s", "queue_depth",
-    "max_torque_cmd_nm", "ack_timeout_s",  # plant_node
+    "max_torque_cmd_nm", "ack_timeout_s", "discovery_settle_s",  # plant_node
     "top_drive_mode", "max_speed_ref_rad_s",  # plant_node: torque or speed commands, the speed reference's bound
     "plugin",  # controller_node's plug-in law
     "monitor_period_s",  # plant_node: the batched twin/monitor stream for viewers

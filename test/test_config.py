@@ -12,7 +12,7 @@ from drill_twin.config import (TABLE3, ControllerConfig, Section, StochasticPara
                                load_stochastic, load_twin_config, twin_config)
 from drill_twin.core.simulate import simulate
 from drill_twin.errors import ConfigError
-from drill_twin.params import PARAMS, defaults
+from drill_twin.params import PARAMS, PARAMS_BY_NAME, ParamSpec, change_error, defaults
 
 
 def test_twin_yaml_holds_exactly_the_schema_defaults():
@@ -84,3 +84,14 @@ def test_stochastic_run_starts_from_the_deterministic_end_state():
     # H burned in: a draw of the stationary law, not zero
     assert s.H[0] != 0.0 and abs(s.H[0]) < 5 * math.sqrt(TABLE3.variance)
     assert np.all(np.isfinite(s.w_bit))
+
+
+def test_a_runtime_change_is_refused_for_a_non_finite_float_or_a_choice_outside_the_spec():
+    own = {**PARAMS_BY_NAME, "fallback": ParamSpec("fallback", "internal", "", choices=("internal", "hold", "zero"))}
+    assert change_error([("wob_kn", 200.0), ("strategy", "ztorque"), ("fallback", "hold")], own) is None
+    assert change_error([("wob_kn", 200.0), ("a0", math.nan)]) == "a0 must be finite, got nan"
+    assert change_error([("wob_kn", -math.inf)]) == "wob_kn must be finite, got -inf"
+    assert change_error([("fallback", "brake")], own) == "fallback 'brake': choose one of internal, hold, zero"
+    assert change_error([("strategy", "pid")]) == "strategy 'pid': choose one of stiff, softspeed, ztorque"
+    assert change_error([("fallback", "brake")]) is None  # not the schema's: the node's own specs say
+    assert change_error([("n_pipe_elements", 10)]) is None  # an int is the descriptor's to check

@@ -200,3 +200,39 @@ def test_rt_priority_puts_the_real_time_nodes_on_sched_fifo(tmp_path, ros_env):
     with start_plant({"rt_priority": 7, "duration_s": 0.5}) as lockstep, start_controller():
         assert lockstep.wait(60) == 0, lockstep.output()
         assert "rt_priority 7 ignored: the node runs on sim time" in lockstep.output()
+
+
+def test_the_real_time_clock_starts_after_the_discovery_settle(tmp_path):
+    """The plant's clock starts ``discovery_settle_s`` after the controller matched (every participant
+    on the graph is discovered first: docs/ros.md, "What the trips are"): sample 0 goes out at the
+    handshake, sample 1 one period after the clock starts, both stamped by the plant's writer; the
+    interval is the settle, which the controller counts as no deadline miss."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    from drill_twin.runtime.handshake import DISCOVERY_SETTLE_S
+
+    summary = tmp_path / "summary.json"
+    with RosProbe() as probe:
+        diag = probe.collect("/diagnostics", DiagnosticArray)
+        src: list[int] = []  # (created last: the plant awaits it, and sample 0 reaches it)
+        probe.node.create_subscription(Float64, "top_drive/speed", lambda m, info: src.append(int(info["source_timestamp"])),
+                                       QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+        with start_plant({"mode": "realtime", "summary_path": str(summary),
+                          "await_subscriber": f"{probe.node.get_name()}:top_drive/speed"}) as plant, \
+                start_controller({}, lockstep=False) as ctrl:
+            probe.spin_until(lambda: len(src) >= 150, 60.0, "top_drive/speed after the clock started",
+                             procs=[plant, ctrl])
+            probe.spin_until(lambda: any(int(v.get("replies", 0) or 0) > 100
+                                         for v in diagnostics_values(diag, "controller")), 30.0,
+                             "the controller's diagnostics", procs=[plant, ctrl])
+            assert plant.stop(signal.SIGINT) == 0, plant.output()
+            out_plant, out_ctrl = plant.output(), ctrl.output()
+    gaps = [(b - a) * 1e-9 for a, b in zip(src[:5], src[1:6])]
+    assert gaps[0] >= DISCOVERY_SETTLE_S - 0.5, (gaps, out_plant)  # counted from the match, before sample 0
+    assert "clock starts in" in out_plant and "discovery_settle_s" in out_plant
+    rep = json.loads(summary.read_text())
+    assert rep["watchdog_trips"] == 0 and rep["fallback_active"] is False, rep
+    ctrl_v = diagnostics_values(diag, "controller")[-1]
+    assert "no top_drive/speed sample" not in out_ctrl, out_ctrl  # the settle is no stall
+    assert float(ctrl_v["speed_jitter_max_ms"]) < 1000.0 * (DISCOVERY_SETTLE_S - 0.5), ctrl_v  # nor a period

@@ -8,8 +8,10 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from drill_twin.runtime.handshake import (MATCH_GRACE_S, POLL_S, SETTLE_S, UNMATCHED_WAIT_S, Handshake,
-                                          other_clock_fault, unmatched_outputs)
+from drill_twin.errors import ConfigError
+from drill_twin.runtime.handshake import (DISCOVERY_SETTLE_S, MATCH_GRACE_S, POLL_S, SETTLE_S, UNMATCHED_WAIT_S,
+                                          Handshake, discovery_settle_left, other_clock_fault, parse_awaited,
+                                          unmatched_outputs)
 
 SPEED, CMD, BIT = "/top_drive/speed", "/top_drive/torque_cmd", "/dmm/bit_speed"
 CTRL = ("/", "controller_node")
@@ -268,6 +270,54 @@ def test_another_clock_publisher_is_a_fault():
     assert other_clock_fault("/clock", 1) is None
     text = other_clock_fault("/clock", 2)
     assert text is not None and "another sim-time source publishes /clock" in text and "(2 publishers" in text
+
+
+# --------------------------------------------------------------------------- the real-time discovery settle
+def test_the_match_time_is_kept_and_the_clock_waits_out_the_announcement_period_from_it():
+    clock = FakeClock()
+    hs, _ = make(clock)
+    g = controller_graph()
+    g.cmd = 0  # the controller's writer is matched 3 s later
+    run(hs, g, clock, on_poll=lambda t, g: setattr(g, "cmd", 1 if t >= 103.0 else 0))
+    assert hs.matched is True and hs.matched_at == pytest.approx(103.0, abs=POLL_S)
+    assert DISCOVERY_SETTLE_S > 3.0  # Fast DDS announces a participant every 3 s
+    left = discovery_settle_left(clock.t, hs.matched_at, DISCOVERY_SETTLE_S)
+    assert left == pytest.approx(hs.matched_at + DISCOVERY_SETTLE_S - clock.t) and 0 < left < DISCOVERY_SETTLE_S
+    assert discovery_settle_left(hs.matched_at + 10.0, hs.matched_at, DISCOVERY_SETTLE_S) == 0.0  # (a cold start)
+    assert discovery_settle_left(clock.t, hs.matched_at, 0.0) == 0.0  # discovery_settle_s 0: no wait
+
+
+def test_no_controller_means_no_settle():
+    clock = FakeClock()
+    hs, _ = make(clock, timeout=1.0)
+    run(hs, FakeGraph(), clock)
+    assert hs.matched is False and hs.matched_at is None
+    assert discovery_settle_left(clock.t, hs.matched_at, DISCOVERY_SETTLE_S) == 0.0
+
+
+# --------------------------------------------------------------------------- await_subscriber
+OUTPUTS = ["/rig1/top_drive/speed", "/rig1/top_drive/torque", "/rig1/dmm/bit_speed", "/rig1/twin/monitor"]
+
+
+def resolve(topic: str) -> str:  # as a node in /rig1 qualifies a relative name
+    return topic if topic.startswith("/") else "/rig1/" + topic
+
+
+def test_await_subscriber_names_nodes_and_their_topics_in_the_plants_namespace():
+    got = parse_awaited(" recorder , estimator_node:top_drive/speed,view:twin/monitor, x:/rig1/dmm/bit_speed,",
+                        OUTPUTS, resolve, "/rig1/dmm/bit_speed")
+    assert got == (("recorder", "/rig1/dmm/bit_speed"), ("estimator_node", "/rig1/top_drive/speed"),
+                   ("view", "/rig1/twin/monitor"), ("x", "/rig1/dmm/bit_speed"))
+    assert parse_awaited("", OUTPUTS, resolve, "/rig1/dmm/bit_speed") == ()
+
+
+@pytest.mark.parametrize("value", ["estimator_node:top_drive/sped", ":top_drive/speed", "n:/top_drive/speed",
+                                   "n:twin/nothing"])
+def test_a_bad_await_subscriber_entry_names_itself_and_the_outputs(value):
+    with pytest.raises(ConfigError) as err:
+        parse_awaited(f"recorder,{value}", OUTPUTS, resolve, "/rig1/dmm/bit_speed")
+    text = str(err.value)
+    assert f"entry '{value}'" in text and "/rig1/twin/monitor" in text and "NODE:TOPIC" in text
 
 
 def test_rclpy_stays_out_of_the_runtime_state_machines():

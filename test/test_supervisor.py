@@ -364,6 +364,17 @@ def test_speeds_beyond_the_physical_bound_are_a_fault_never_a_result():
     assert sup.fault is not None  # the core's blow-up check or the severity bound, never a number
     s = sup.severity()
     assert sup.report()["complete"] and (math.isnan(s) or s > SEVERITY_BOUND or "step" in sup.fault)
+    assert sup.exit_code == 1
+
+
+def test_the_exit_status_is_0_for_a_run_that_ended_and_1_after_a_fault():
+    sup, _ = _sup()
+    _closed_loop(sup, 20)
+    assert sup.exit_code == 0  # (ended on request: not finished)
+    sup.finish()
+    assert sup.fault is None and sup.exit_code == 0
+    sup.set_fault("another sim-time source publishes /clock")
+    assert sup.exit_code == 1
 
 
 def test_parameter_change_takes_effect_at_the_next_step_boundary():

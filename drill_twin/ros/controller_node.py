@@ -23,7 +23,6 @@ trip (``benchmarks/bench_ros.py --only lockstep --baseline DIR``).
 from __future__ import annotations
 
 import gc
-import math
 import sys
 import time
 from typing import Any
@@ -43,6 +42,7 @@ from ..core.plant import substeps_per_period
 from ..core.plugin import PLUGIN_STRATEGY, SampleLaw, plugin_values
 from ..core.simulate import make_controller
 from ..errors import ConfigError
+from ..params import change_error
 from ..runtime.warm import warm_controller
 from .. import topics
 from .common import (CONTROL_QOS, DIAGNOSTICS_QOS, ERROR, OK, RT_PRIORITY_PARAM, WARN, NodeParam, PeriodStats, accept,
@@ -129,14 +129,13 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            if isinstance(p.value, float) and not math.isfinite(p.value):
-                return reject(f"{p.name} must be finite, got {p.value}")
-        try:
-            build_config(plugin_values(live_values(self, CONTROLLER_SCHEMA_PARAMS, params)))
-        except ConfigError as err:
-            return reject(str(err))
-        return accept()
+        why = change_error((p.name, p.value) for p in params)
+        if why is None:
+            try:
+                build_config(plugin_values(live_values(self, CONTROLLER_SCHEMA_PARAMS, params)))
+            except ConfigError as err:
+                why = str(err)
+        return accept() if why is None else reject(why)
 
     def _apply(self, params: list[Parameter]) -> None:
         names = {p.name for p in params} & set(CONTROLLER_SCHEMA_PARAMS)
@@ -166,11 +165,15 @@ class ControllerNode(Node):
             self._applied = float(msg.data)
 
     def _on_speed(self, msg: Float64) -> None:
-        self.speed_stats.mark(time.monotonic())
+        now = time.monotonic()
+        first = self._exchange_samples < 2  # the interval 0 -> 1 of an exchange spans the plant's first-reply
+        if first and self._last_sample_wall is not None and now - self._last_sample_wall > _GAP_S:
+            self.speed_stats.reset_origin()  # wait and its discovery settle (real time): no control period
+        self.speed_stats.mark(now)
         iv = self.speed_stats.last_interval_s
-        if iv is not None and iv > 1.5 * self.period_s and not self.use_sim_time():
+        if iv is not None and iv > 1.5 * self.period_s and not self.use_sim_time() and not first:
             self.deadline_misses += 1
-            if iv > _STALL_LOG_S and self._exchange_samples >= 2:  # (0 -> 1 spans the plant's first-reply wait)
+            if iv > _STALL_LOG_S:
                 # says which way a real-time loop stalled: the samples came late here (the plant or the
                 # transport to us), or, when the plant's watchdog trips without this line, our replies
                 self.get_logger().warning(f"no top_drive/speed sample for {iv * 1e3:.0f} ms (the plant or the "
@@ -178,7 +181,6 @@ class ControllerNode(Node):
                                           throttle_duration_sec=1.0)
         # held until our writer is matched: a sample re-sent meanwhile replaces it, so the
         # law runs once per sample the plant is waiting on
-        now = time.monotonic()
         if self._last_sample_wall is None or now - self._last_sample_wall > _GAP_S:
             # the first sample of an exchange (a plant starting or restarting): its sender's reader
             # may not be matched by our writer yet, and a reply sent before that would be lost

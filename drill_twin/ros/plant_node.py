@@ -95,10 +95,11 @@ from .. import topics
 from ..config import TwinConfig
 from ..core.controllers import check_sampled_stability
 from ..errors import ConfigError
-from ..params import PARAMS
+from ..params import PARAMS, PARAMS_BY_NAME, change_error
 from ..runtime.diagnostics import PlantDiagnostics
 from ..runtime.graph import PLANT_FINISH_SIGNAL
-from ..runtime.handshake import Handshake, other_clock_fault
+from ..runtime.handshake import (DISCOVERY_SETTLE_S, Handshake, discovery_settle_left, other_clock_fault,
+                                 parse_awaited)
 from ..runtime.lockstep import (FIRST_RESEND_S, AckBudget, ConflictHold, Lockstep, ReplyEvent, ReplyWait,
                                 unsolicited)
 from ..runtime.warm import kernel_signatures, warm_twin
@@ -147,6 +148,10 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("duration_s", 0.0, "sim time to run, then exit 0; 0 = until stopped", "s", 0.0, 1e9, read_only=True),
     NodeParam("startup_timeout_s", 60.0, "wait this long for a controller (and its first reply) before starting on "
               "the fallback; 0 = forever", "s", 0.0, 1e6, read_only=True),
+    NodeParam("discovery_settle_s", DISCOVERY_SETTLE_S, "real time: start the clock no earlier than this long after "
+              "the controller matched, so that every participant already on the graph has been discovered (a Fast "
+              "DDS process that discovers one inside the clock can deliver nothing for 340 ms: docs/ros.md); "
+              "0 = at the controller's first reply", "s", 0.0, 60.0, read_only=True),
     NodeParam("ack_timeout_s", 30.0, "end of a bounded run: wait at most this long [wall] for every matched reader "
               "to acknowledge the last samples", "s", 0.0, 3600.0, read_only=True),
     NodeParam("min_dmm_subscribers", 0, "before the first step, wait until dmm/bit_speed has this many matched "
@@ -154,7 +159,8 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
               "-", 0, 1000, read_only=True),
     NodeParam("await_subscriber", "", "before the first step, also wait until the node of this name (e.g. "
               "recorder; several: comma-separated) subscribes to dmm/bit_speed (NAME:TOPIC: to that output, "
-              "e.g. estimator_node:top_drive/speed) and every subscriber on the graph is matched; '' = don't",
+              "e.g. estimator_node:top_drive/speed, or twin/monitor) and every subscriber on the graph is matched; "
+              "'' = don't",
               read_only=True),
     RT_PRIORITY_PARAM,
     NodeParam("summary_path", "", "write the run's report (JSON) here on exit, on a fault and on a conflict; "
@@ -166,6 +172,8 @@ PLANT_NODE_PARAMS: tuple[NodeParam, ...] = (
     NodeParam("monitor_period_s", 0.05, "while a viewer subscribes to twin/monitor, publish the steps since the "
               "last batch every this much wall time; 0 = never", "s", 0.0, 10.0, read_only=True),
 )
+
+_SPECS = {**PARAMS_BY_NAME, **{p.name: p for p in PLANT_NODE_PARAMS}}  # what a runtime change is checked against
 
 
 def monitor_message(flat: list[float]) -> Float64MultiArray:
@@ -259,7 +267,13 @@ class PlantNode(Node):
                                                 CONTROL_QOS)
         self._outputs = (self.pub_speed, self.pub_torque, self.pub_bit, self.pub_tob, self.pub_wob,
                          *((self.pub_clock,) if self.pub_clock is not None else ()))
-        self._awaited = self._parse_awaited(g("await_subscriber"))
+        try:  # (the monitor too: a viewer)
+            self._awaited = parse_awaited(g("await_subscriber"),
+                                          [p.topic_name for p in (*self._outputs, *((self.pub_monitor,)
+                                                                   if self.pub_monitor is not None else ()))],
+                                          self.resolve_topic_name, self.pub_bit.topic_name)
+        except ConfigError as err:
+            raise ConfigError(f"plant_node: {err}") from err
 
         self._t_pub_ns = 0
         self._t_pub_wall = 0.0
@@ -277,6 +291,7 @@ class PlantNode(Node):
         self._pacer = RealtimePacer(self.period_s, MAX_CATCH_UP)
         self.unacked_topics: list[str] = []
         self.controller_matched: bool | None = None  # None: the handshake has not ended yet
+        self._matched_at: float | None = None  # when the handshake matched the controller [monotonic]
 
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -322,17 +337,13 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            if isinstance(p.value, float) and not math.isfinite(p.value):
-                return reject(f"{p.name} must be finite, got {p.value}")
-            if p.name == "fallback" and p.value not in FALLBACKS:
-                return reject(f"fallback '{p.value}': choose one of {', '.join(FALLBACKS)}")
-        if any(p.name in PLANT_SCHEMA_PARAMS for p in params):
+        why = change_error(((p.name, p.value) for p in params), _SPECS)
+        if why is None and any(p.name in PLANT_SCHEMA_PARAMS for p in params):
             try:
                 build_config(live_values(self, PLANT_SCHEMA_PARAMS, params))
             except ConfigError as err:
-                return reject(str(err))
-        return accept()
+                why = str(err)
+        return accept() if why is None else reject(why)
 
     def _apply(self, params: list[Parameter]) -> None:
         names = {p.name for p in params}
@@ -484,25 +495,6 @@ class PlantNode(Node):
             spin_once(self, ex, step_s if rem is None else min(rem, step_s))
         return True
 
-    def _parse_awaited(self, value: str) -> tuple[tuple[str, str], ...]:
-        """``await_subscriber`` as (node name, fully qualified output topic) pairs.
-
-        ``NAME`` awaits NAME's reader of dmm/bit_speed, ``NAME:TOPIC`` its reader of that output
-        (a node that reads several: the one it creates last; a participant announces its readers
-        in order, so the others are on our graph by then and get matched too)."""
-        outputs = {p.topic_name: p for p in self._outputs}
-        out = []
-        for entry in (v.strip() for v in value.split(",")):
-            if not entry:
-                continue
-            name, _, topic = (part.strip() for part in entry.partition(":"))
-            fq = self.resolve_topic_name(topic) if topic else self.pub_bit.topic_name
-            if not name or fq not in outputs:
-                raise ConfigError(f"plant_node: await_subscriber entry '{entry}': give NODE or NODE:TOPIC with TOPIC "
-                                  f"one of the plant's outputs ({', '.join(sorted(outputs))})")
-            out.append((name, fq))
-        return tuple(out)
-
     def handshake(self, ex: Executor) -> bool:
         """Wait for a controller (matched both ways), then briefly for every subscriber on the graph.
 
@@ -518,6 +510,7 @@ class PlantNode(Node):
             spin_once(self, ex, wait)
         if hs.conflict is not None:
             self.sup.set_conflict(hs.conflict)
+        self._matched_at = hs.matched_at
         self._wall0 = time.monotonic()
         return bool(hs.matched)
 
@@ -663,8 +656,7 @@ class PlantNode(Node):
         self._await_acks(self.get_parameter("ack_timeout_s").value)
         if self.fault is not None:
             self._write_summary()
-            return 1
-        return 0
+        return self.sup.exit_code
 
     def _await_acks(self, budget_s: float) -> None:
         """Wait (up to ``budget_s`` in all) until every matched reliable reader has acknowledged every sample.
@@ -690,6 +682,7 @@ class PlantNode(Node):
             t = self.get_parameter("startup_timeout_s").value
             if not self._await(ex, ReplyWait(time.monotonic, None if t == 0 else t), conflicts=False):
                 self.get_logger().warning(f"no reply to the first top_drive/speed sample within {t:g} s: starting anyway")
+        self._settle(ex)
         # (the full collection and freeze first: tens of ms, which inside the clock slipped the first periods)
         with QuietGC() as quiet:
             # the clock starts when the controller has answered once, as a drive is enabled
@@ -704,7 +697,16 @@ class PlantNode(Node):
             return self._hold(ex)
         self._wall_end = time.monotonic()
         self._await_acks(self.get_parameter("ack_timeout_s").value)
-        return 1 if self.fault is not None else 0
+        return self.sup.exit_code
+
+    def _settle(self, ex: Executor) -> None:
+        """Real time: keep the clock stopped until ``discovery_settle_s`` after the controller matched
+        (runtime.handshake.DISCOVERY_SETTLE_S), spinning; a finish request ends the wait."""
+        left = discovery_settle_left(time.monotonic(), self._matched_at, self.get_parameter("discovery_settle_s").value)
+        if left > 0:
+            self.get_logger().info(f"clock starts in {left:.2f} s (discovery_settle_s: the graph's participants "
+                                   "discovered first)")
+            self._spin_until(ex, lambda: self._finish_requested, time.monotonic() + left, 0.05)
 
     def _pace(self, ex: Executor, quiet: QuietGC) -> None:
         """The real-time loop: sleep to the next state's absolute deadline (runtime.pacing), waking only
@@ -763,11 +765,10 @@ class PlantNode(Node):
             self._publish_outputs()
 
     def _hold(self, ex: Executor) -> int:
-        """After a fault: exit 1 for a bounded run, else hold (diagnostics only) until stopped."""
-        if self.duration_steps is not None:
-            return 1
-        self._spin_until(ex, lambda: self._finish_requested, None, 0.5)
-        return 1
+        """After a fault: exit (status 1) at once for a bounded run, else hold (diagnostics only) until stopped."""
+        if self.duration_steps is None:
+            self._spin_until(ex, lambda: self._finish_requested, None, 0.5)
+        return self.sup.exit_code
 
 
 def main(args: list[str] | None = None) -> int:

@@ -30,19 +30,53 @@ from __future__ import annotations
 
 from typing import Callable, Iterable, Protocol, Sequence
 
-__all__ = ["Handshake", "GraphProbe", "other_clock_fault", "unmatched_outputs", "MATCH_GRACE_S", "POLL_S", "SETTLE_S",
-           "UNMATCHED_WAIT_S"]
+from ..errors import ConfigError
+
+__all__ = ["Handshake", "GraphProbe", "other_clock_fault", "parse_awaited", "unmatched_outputs",
+           "discovery_settle_left", "DISCOVERY_SETTLE_S", "MATCH_GRACE_S", "POLL_S", "SETTLE_S", "UNMATCHED_WAIT_S"]
 
 MATCH_GRACE_S = 2.0  # both ends matched this long: accepted without the both-ways proof
 POLL_S = 0.005  # the graph is polled this often
 SETTLE_S = 0.01  # after the controller: polled twice more, a few ms apart
 UNMATCHED_WAIT_S = 2.0  # at most this long for every graph subscriber to be matched
+#: Real time: the plant's clock starts no earlier than this long after the controller was matched
+#: (the plant's ``discovery_settle_s``). Every participant announces itself every 3 s (Fast DDS's
+#: default) and is discovered by then; a Fast DDS process that discovers a participant whose
+#: shared-memory port has been quiet opens that port with a health check that can sleep 333 ms
+#: (a third of its 1 s timeout) in the thread that receives discovery, and the process delivers
+#: no sample meanwhile: inside the clock, a 340 ms silence and a watchdog trip (docs/ros.md, "What
+#: the trips are"). 3 s of announcement period and 0.5 s of initial announcements.
+DISCOVERY_SETTLE_S = 3.5
 FIRST_LOG_S = 2.0  # "waiting for a controller" after this long, then every LOG_EVERY_S
 LOG_EVERY_S = 10.0
 
 Clock = Callable[[], float]
 Log = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
 Node = tuple[str, str]  # (namespace, name)
+
+
+def parse_awaited(value: str, outputs: Iterable[str], resolve: Callable[[str], str],
+                  default: str) -> tuple[tuple[str, str], ...]:
+    """The plant's ``await_subscriber`` as (node name, fully qualified output topic) pairs.
+
+    ``value`` is comma-separated ``NAME`` (NAME's reader of ``default``, the plant's
+    ``dmm/bit_speed``) or ``NAME:TOPIC`` (its reader of that output; a node that reads several: the
+    one it creates last, since a participant announces its readers in order, so the others are on
+    the graph by then and get matched too). ``resolve`` qualifies a topic as the plant's node does
+    (its namespace); ``outputs`` are the plant's output topics, fully qualified. A bad entry is a
+    :class:`~drill_twin.errors.ConfigError` that names the outputs."""
+    outputs = set(outputs)
+    out = []
+    for entry in (v.strip() for v in value.split(",")):
+        if not entry:
+            continue
+        name, _, topic = (part.strip() for part in entry.partition(":"))
+        fq = resolve(topic) if topic else default
+        if not name or fq not in outputs:
+            raise ConfigError(f"await_subscriber entry '{entry}': give NODE or NODE:TOPIC with TOPIC one of the "
+                              f"plant's outputs ({', '.join(sorted(outputs))})")
+        out.append((name, fq))
+    return tuple(out)
 
 
 class GraphProbe(Protocol):
@@ -80,6 +114,14 @@ def other_clock_fault(topic: str, publishers: int) -> str | None:
             f"clocks: run each lock-step twin in its own ROS_DOMAIN_ID, or in real time (no /clock)")
 
 
+def discovery_settle_left(now: float, matched_at: float | None, settle_s: float) -> float:
+    """Seconds the real-time clock still waits at ``now`` for :data:`DISCOVERY_SETTLE_S` (``settle_s``)
+    counted from the controller's match at ``matched_at``; 0 when no controller was matched."""
+    if matched_at is None or settle_s <= 0:
+        return 0.0
+    return max(0.0, matched_at + settle_s - now)
+
+
 class Handshake:
     """The start-up handshake; build it when it starts (the clock is read then), then :meth:`poll` it.
 
@@ -102,6 +144,7 @@ class Handshake:
         self._until = 0.0
         self.phase = "controller"  # -> settle -> subscribers -> done
         self.matched: bool | None = None  # the controller came (None: not decided yet)
+        self.matched_at: float | None = None  # when (the clock's time)
         self.conflict: str | None = None  # more than one command publisher matched at the end
         self.unmatched: list[str] = []  # outputs still unmatched at the end
 
@@ -139,7 +182,7 @@ class Handshake:
                                  f"{self.speed_topic})")
                 self._next_log += LOG_EVERY_S
             if self.controller_matched(g):
-                self.matched = True
+                self.matched, self.matched_at = True, self.clock()
             else:
                 rem = None if self._deadline is None else self._deadline - self.clock()
                 if rem is None or rem > 0:

@@ -596,6 +596,13 @@ class Supervisor:
             self.set_fault(f"severity {s:.6g} beyond the physical bound {SEVERITY_BOUND:g} (speeds over "
                            f"{SEVERITY_BOUND:g}x the set speed)")
 
+    @property
+    def exit_code(self) -> int:
+        """The plant process's exit status for this run: 1 after a fault (a numerical blow-up, a
+        severity beyond the physical bound, another twin's clock), else 0 (a bounded run that ended,
+        or one ended on request: the report's ``complete`` tells the two apart)."""
+        return 1 if self.fault is not None else 0
+
     # ------------------------------------------------------------------ results
     def severity(self) -> float:
         """Stick-slip severity (Eq. 33) over the window [-]; NaN before two states."""

@@ -28,6 +28,8 @@
   real-time runs of ``--seconds`` (faults, rejected commands, watchdog trips, hand-overs,
   DMM p99 against two floors measured before each run: the sleep loop, and a bare rclpy
   publisher sleeping to the DMM's 20 ms grid received the same way, ``stream_floor.py``).
+  ``--cpus plant=1,controller=1,probe=1,hogs=0``: CPU affinity, every thread of each named
+  process on one CPU (the twin's from its second DMM sample on; the floors stay unpinned).
 - rates: offline (no DDS), stiff controller, severity after spin-up (150 s, last 60 s)
   at 245 and 191 kN: continuous (the paper's) vs sampled at 200, 100 and 50 Hz.
 
@@ -81,6 +83,32 @@ def set_rt_priority(pid: int, priority: int) -> int:
 
 
 RT_PROCESSES = ("plant", "controller", "probe")
+#: ``--cpus``: process name (plant, controller, probe, hogs) -> the one CPU every thread of it runs on
+CPUS: dict[str, int] = {}
+
+
+def set_affinity(pid: int, cpus: set[int]) -> int:
+    """Every thread of process ``pid`` (its DDS threads too) on ``cpus``; threads set."""
+    n = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except ProcessLookupError:  # a thread that ended meanwhile
+            continue
+        n += 1
+    return n
+
+
+def parse_cpus(value: str) -> dict[str, int]:
+    """``plant=1,controller=1,probe=1,hogs=0`` as {name: cpu}; ValueError naming what is wrong."""
+    out = {}
+    for entry in (e.strip() for e in value.split(",") if e.strip()):
+        name, _, cpu = entry.partition("=")
+        if name not in (*RT_PROCESSES, "hogs") or not cpu.isdigit() or int(cpu) not in os.sched_getaffinity(0):
+            raise ValueError(f"--cpus entry '{entry}': give NAME=CPU with NAME one of "
+                             f"{', '.join((*RT_PROCESSES, 'hogs'))} and CPU one of {sorted(os.sched_getaffinity(0))}")
+        out[name] = int(cpu)
+    return out
 
 
 def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 0,
@@ -116,6 +144,10 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
                 for name, proc in (("plant", plant), ("controller", ctrl)):
                     if by_param[name] and f"real time on SCHED_FIFO {rt_priority}" not in proc.output():
                         raise RuntimeError(f"the {name} did not take rt_priority {rt_priority}:\n{proc.output()[-2000:]}")
+            pins = {"plant": plant.proc.pid, "controller": ctrl.proc.pid, "probe": os.getpid()}
+            for name, cpu in CPUS.items():  # --cpus (back after the run, for this process)
+                if name in pins:
+                    set_affinity(pins[name], {cpu})
             probe.spin_for(1.0)  # start-up transient of the processes
             n0, d0 = len(bit), len(dds_rx)
             probe.spin_for(seconds)
@@ -126,6 +158,8 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
             watchdog = [line.strip() for line in plant.output().splitlines() if "watchdog:" in line]
             # and the controller's view of it: samples that came late to it (no line: its replies were late)
             watchdog += [line.strip() for line in ctrl.output().splitlines() if "no top_drive/speed sample" in line]
+    if "probe" in CPUS:
+        set_affinity(os.getpid(), set(range(os.cpu_count() or 1)))
     if rt_priority and "probe" in rt_processes:
         for tid in os.listdir(f"/proc/{os.getpid()}/task"):
             try:
@@ -282,7 +316,11 @@ def start_hogs(n: int) -> list:
     """``n`` busy processes (CPU hogs) for a loaded-machine measurement; stop them with :func:`stop_hogs`."""
     import subprocess
 
-    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    for h in hogs:
+        if "hogs" in CPUS:
+            os.sched_setaffinity(h.pid, {CPUS["hogs"]})
+    return hogs
 
 
 def stop_hogs(hogs: list) -> None:
@@ -489,7 +527,14 @@ def main() -> int:
                     metavar="LIST", help="which processes --rt-priority applies to, comma-separated from "
                                          f"{','.join(RT_PROCESSES)} (default all)")
     ap.add_argument("--pingpong", type=int, default=3000, help="round trips of the DDS floor (default 3000)")
+    ap.add_argument("--cpus", default="", metavar="LIST",
+                    help="real time: pin every thread of these processes to one CPU each, e.g. "
+                         "plant=1,controller=1,probe=1,hogs=0 (the floors stay unpinned; default: none)")
     a = ap.parse_args()
+    try:
+        CPUS.update(parse_cpus(a.cpus))
+    except ValueError as err:
+        ap.error(str(err))
 
     def on_term(signum: int, frame: object) -> None:  # `kill` as Ctrl-C: the twin's processes are stopped too
         raise KeyboardInterrupt
@@ -500,7 +545,8 @@ def main() -> int:
     print(f"command: {' '.join([os.path.relpath(sys.executable, ROOT)] + sys.argv)}")
     from timing import cpu_description
 
-    print(f"machine: {cpu_description()}; load average {os.getloadavg()}, CPU hogs {a.hogs}")
+    print(f"machine: {cpu_description()}; load average {os.getloadavg()}, CPU hogs {a.hogs}"
+          + (f"; pinned (--cpus): {', '.join(f'{k} on CPU {v}' for k, v in CPUS.items())}" if CPUS else ""))
     hogs = start_hogs(a.hogs)
     try:
         return _measure(a)

@@ -85,6 +85,8 @@ def set_rt_priority(pid: int, priority: int) -> int:
 RT_PROCESSES = ("plant", "controller", "probe")
 #: ``--cpus``: process name (plant, controller, probe, hogs) -> the one CPU every thread of it runs on
 CPUS: dict[str, int] = {}
+#: the CPUs this process may run on at its start (the probe's affinity is put back to these after a run)
+START_CPUS = frozenset(os.sched_getaffinity(0))
 
 
 def set_affinity(pid: int, cpus: set[int]) -> int:
@@ -104,9 +106,9 @@ def parse_cpus(value: str) -> dict[str, int]:
     out = {}
     for entry in (e.strip() for e in value.split(",") if e.strip()):
         name, _, cpu = entry.partition("=")
-        if name not in (*RT_PROCESSES, "hogs") or not cpu.isdigit() or int(cpu) not in os.sched_getaffinity(0):
+        if name not in (*RT_PROCESSES, "hogs") or not cpu.isdigit() or int(cpu) not in START_CPUS:
             raise ValueError(f"--cpus entry '{entry}': give NAME=CPU with NAME one of "
-                             f"{', '.join((*RT_PROCESSES, 'hogs'))} and CPU one of {sorted(os.sched_getaffinity(0))}")
+                             f"{', '.join((*RT_PROCESSES, 'hogs'))} and CPU one of {sorted(START_CPUS)}")
         out[name] = int(cpu)
     return out
 
@@ -159,7 +161,7 @@ def bench_realtime(seconds: float, tree: Path | None = None, rt_priority: int = 
             # and the controller's view of it: samples that came late to it (no line: its replies were late)
             watchdog += [line.strip() for line in ctrl.output().splitlines() if "no top_drive/speed sample" in line]
     if "probe" in CPUS:
-        set_affinity(os.getpid(), set(range(os.cpu_count() or 1)))
+        set_affinity(os.getpid(), set(START_CPUS))
     if rt_priority and "probe" in rt_processes:
         for tid in os.listdir(f"/proc/{os.getpid()}/task"):
             try:

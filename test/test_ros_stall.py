@@ -99,7 +99,7 @@ def test_a_plant_stalled_for_longer_than_the_watchdog_timeout_does_not_trip_it(t
     assert "no top_drive/speed sample for" in cout and "(the plant or the transport stalled" in cout, cout[-3000:]
     assert rep["fault"] is None and rep["rejected_commands"] == 0
     assert rep["watchdog_trips"] == 0 and "watchdog:" not in out, (out[-3000:], cout[-3000:])
-    assert not rep["fallback_active"] and rep["degraded"] is None
+    assert not rep["fallback_active"] and rep["degraded"] is None, (rep, out[-3000:])
     # the stops show as the plant's own: deadline misses and (nearly) their length of slipped periods
     assert rep["deadline_misses"] >= 2
     assert rep["slipped_periods"] >= 0.8 * 2 * STALL_S / PERIOD_S, rep

@@ -80,8 +80,10 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
     """Ctrl-C on `up` (SIGINT to it alone: children live in their own sessions) stops all, bag closed,
     and the bag holds every DMM sample the plant published: `up` first asks the plant to finish
     (PLANT_FINISH_SIGNAL), which waits for its readers' acknowledgements (CI's bag once held 25 of
-    the 26 or more this probe had seen: the plant, stopped by SIGINT, took the last ones with it)."""
-    from drill_twin.io.bags import bag_info
+    the 26 or more this probe had seen: the plant, stopped by SIGINT, took the last ones with it).
+    The probe is the witness of the bag's tail, not of its start (CI's probe once had fewer samples
+    than the 27 in the bag, most likely the first ones: nothing makes the plant wait for it)."""
+    from drill_twin.io.bags import bag_info, read_float_series
 
     bag = tmp_path / "bag"
     with RosProbe() as probe:  # before `up`: it counts the DMM readers the plant must wait for
@@ -102,9 +104,14 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
                 raise AssertionError(f"up did not stop within 300 s of SIGINT:\n{log.read_text()[-4000:]}") from None
             out = log.read_text()
             info = bag_info(bag)
-            recorded = info.topic("/dmm/bit_speed").count
-            # the plant waited for this probe's acknowledgements too: its reader holds the rest
-            probe.spin_until(lambda: len(bit) >= recorded, 30.0, f"{recorded} DMM samples at the probe")
+            got = list(read_float_series(bag, ["/dmm/bit_speed"])["/dmm/bit_speed"].values)
+            # the plant waited for this probe's acknowledgements too: its reader holds the bag's tail
+            try:
+                probe.spin_until(lambda: len(bit) > 0 and bit.data == got[-len(bit):], 30.0,
+                                 "the probe's DMM samples to be the bag's last ones")
+            except AssertionError as err:
+                raise AssertionError(f"{err}: bag {len(got)} samples, ends {got[-5:]}; probe {len(bit)}, "
+                                     f"ends {bit.data[-5:]}\n{out[-3000:]}") from None
             probe.spin_for(0.2)
         finally:
             if up.poll() is None:
@@ -112,8 +119,12 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
     assert up.returncode == 0, out[-3000:]
     assert "severity" in out and "recorded" in out, out[-3000:]
     assert "did not stop on" not in out, out[-3000:]  # the plant finished on the first signal
-    assert info.damage is None and recorded > 25
-    assert recorded == len(bit), (recorded, len(bit), out[-3000:])
+    assert info.damage is None and len(got) > 25
+    # every sample the probe saw is in the bag, up to the last the plant published (the probe may
+    # have missed the first ones: the plant waits for its recorder, not for this probe, and a reader
+    # already on the graph can be discovered after step 0; the bag's start is checked by
+    # test_up_record_spawns_the_recorder_first_and_stops_it_last)
+    assert bit.data == got[len(got) - len(bit):] and len(bit) <= len(got), (len(got), len(bit), out[-3000:])
 
 
 def _proc_stat(pid: int) -> tuple[int, str, int] | None:

@@ -21,17 +21,44 @@ PERIOD_S = 0.01  # the default control period (100 Hz)
 # The stiff PI as a plug-in law that holds its reply back while the file HOLD exists (the controller
 # node keeps running and receiving: only its answer waits; SIGSTOPping the controller instead would
 # leave its DDS reader to a reliable repair, seconds later, of whatever reached it while stopped).
+# HOLD may name a process: then the law lets its reply go as soon as that process, once seen stopped,
+# runs again. The release is the controller's own, about a millisecond after the SIGCONT: a release
+# by the test process, after it has seen a sample of the woken plant, waits on the test's own
+# scheduling, and on a loaded machine that wait alone can be the 20 late periods of a hand-over.
 HOLDING_PI = textwrap.dedent("""
     import os, time
     import numpy as np
 
     HOLD = os.environ["DRILL_TWIN_TEST_HOLD"]
 
+    def _state(pid):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            return None
+
+    _stopped = set()  # the processes seen stopped: once one runs again, HOLD naming it holds nothing
+
+    def _hold():
+        while True:
+            try:
+                with open(HOLD) as f:
+                    text = f.read().strip()
+            except FileNotFoundError:
+                return
+            if text:
+                state = _state(int(text))
+                if state in ("T", "t"):
+                    _stopped.add(text)
+                elif text in _stopped or state is None:
+                    return
+            time.sleep(0.001)
+
     def make_law(cfg):
         c, w_set = cfg.controller, cfg.omega_set
         def law(w_top, torque_top, t_s, state):
-            while os.path.exists(HOLD):
-                time.sleep(0.001)
+            _hold()
             e = w_set - w_top
             z = state.get("z", np.zeros_like(w_top)) + e * c.control_period_s
             state["z"] = z
@@ -82,14 +109,17 @@ def test_a_plant_stalled_for_longer_than_the_watchdog_timeout_does_not_trip_it(t
             assert len(speed) - n <= 1, "the plant kept publishing through its SIGSTOP"
             next_samples(100, "1 s of samples after the first stop")
             # 2: the controller holds its replies; two samples later the plant stops; the replies go
-            # out only once the plant has woken and published again
+            # out only once the plant runs again (the law watches the plant's process state)
             hold.touch()
             try:
                 next_samples(2, "two samples whose replies are held")
+                named = tmp_path / "hold.new"
+                named.write_text(str(plant.proc.pid))
+                os.replace(named, hold)  # the law reads the whole pid or none
                 _stop(probe, plant, STALL_S)
                 next_samples(1, "a sample of the woken plant")
             finally:
-                hold.unlink()
+                hold.unlink(missing_ok=True)
             probe.spin_until(lambda: not plant.alive(), 120.0, "the real-time run to end", procs=procs)
             assert plant.wait(10) == 0, plant.output()
             rep = json.loads(summary.read_text())

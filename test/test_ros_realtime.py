@@ -86,7 +86,7 @@ def test_up_ctrl_c_stops_plant_controller_then_recorder_exit_0(tmp_path, ros_env
     from drill_twin.io.bags import bag_info, read_float_series
 
     bag = tmp_path / "bag"
-    with RosProbe() as probe:  # before `up`: it counts the DMM readers the plant must wait for
+    with RosProbe() as probe:  # before `up`: a DMM reader whose acknowledgements the plant's finish awaits
         bit = probe.collect("dmm/bit_speed")
         log = tmp_path / "up.log"
         with open(log, "w") as f:
